@@ -1,0 +1,145 @@
+"""Many capture runs at once, stepped on threads with ``mujoco.batch``.
+
+Each run keeps its own :class:`~capture.sim.CaptureRun` (the same event logic as a serial
+run); the batch steps every unfinished run to the earliest next event of any of them in one
+call into MuJoCo's C code on ``nthread`` threads.  Because events fall on integer step counts
+and ``mujoco.batch`` is bit-identical to a loop of ``mj_step``, every outcome equals the serial
+:func:`capture.sim.simulate` result for the same arguments, at any thread count.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import mujoco.batch
+import numpy as np
+from numpy.typing import NDArray
+
+from capture.config import CaptureConfig
+from capture.scenario import Scenario
+from capture.sim import (
+    MUJOCO_RESET_REASON,
+    CaptureOutcome,
+    CaptureRun,
+    ClosingRule,
+    compiled_model,
+)
+from capture.uncertainty import UncertaintyModel
+
+__all__ = ["RunSpec", "simulate_batch"]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a batch: what :func:`capture.sim.simulate` takes per run."""
+
+    scenario: Scenario
+    closing_rule: ClosingRule
+    seed: int
+    sample_index: int
+
+
+class _BatchRow:
+    """The :class:`~capture.sim.PhysicsRow` of simulation ``i`` in a batch (live views)."""
+
+    def __init__(
+        self,
+        i: int,
+        qpos: NDArray[np.float64],
+        qvel: NDArray[np.float64],
+        ctrl: NDArray[np.float64],
+        eq_active: NDArray[np.float64],
+        eq_data: NDArray[np.float64],
+        sim_time: NDArray[np.float64],
+        dt: float,
+    ) -> None:
+        self.i = i
+        self.qpos, self.qvel, self.ctrl = qpos[i], qvel[i], ctrl[i]
+        self.eq_active, self.eq_data = eq_active[i], eq_data[i]
+        self._time = sim_time
+        self._dt = dt
+        self.expected_step = 0
+
+    def unstable(self) -> str:
+        # MuJoCo resets a simulation whose accelerations blow up; its clock then disagrees.
+        if abs(float(self._time[self.i]) - self.expected_step * self._dt) > 0.5 * self._dt:
+            return MUJOCO_RESET_REASON
+        return ""
+
+
+def simulate_batch(
+    runs: Sequence[RunSpec],
+    *,
+    config: CaptureConfig | None = None,
+    uncertainty: UncertaintyModel | None = None,
+    nthread: int = 2,
+) -> list[CaptureOutcome]:
+    """Simulate ``runs`` together on ``nthread`` threads; outcomes in the order given.
+
+    :param runs: the runs (scenario, closing rule, seed, sample index each).
+    :param config: model configuration shared by all runs (default seed Table 1).
+    :param uncertainty: noise model (default ``config.uncertainty``).
+    :param nthread: threads for ``mujoco.batch`` (1 = all in the calling thread).
+    :return: one :class:`~capture.sim.CaptureOutcome` per run; each run's ``wall_time_s`` is
+        the batch's wall time divided by the number of runs.
+    """
+    if nthread < 1:
+        raise ValueError(f"nthread = {nthread} must be >= 1")
+    if not runs:
+        return []
+    config = config if config is not None else CaptureConfig()
+    uncertainty = uncertainty if uncertainty is not None else config.uncertainty
+    model, index = compiled_model(config)
+    nsim = len(runs)
+    wall0 = time.perf_counter()
+    batch = mujoco.batch.Batch(model, nsim=nsim, nthread=nthread)
+    qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
+    ctrl, eq_active = batch.bind("ctrl"), batch.bind("eq_active")
+    sim_time = batch.bind("time")
+    eq_data = batch.expand("eq_data")
+    dt = float(model.opt.timestep)
+    rows = [_BatchRow(i, qpos, qvel, ctrl, eq_active, eq_data, sim_time, dt) for i in range(nsim)]
+    controllers = [
+        CaptureRun(
+            model,
+            index,
+            config,
+            rows[i],
+            spec.scenario,
+            spec.seed,
+            spec.sample_index,
+            uncertainty,
+            closing_rule=spec.closing_rule,
+        )
+        for i, spec in enumerate(runs)
+    ]
+    batch.forward()
+    for run in controllers:
+        run.start()
+    while True:
+        active = [i for i, run in enumerate(controllers) if not run.done]
+        if not active:
+            break
+        n = min(controllers[i].steps_to_next_event() for i in active)
+        if n:
+            try:
+                batch.step(ids=np.asarray(active), nstep=n)
+            except mujoco.batch.SimulationError as err:
+                for i in err.ids:
+                    controllers[int(i)].diverged_reason = f"MuJoCo error: {batch.error(int(i))}"
+                    controllers[int(i)].done = True
+        for i in active:
+            run = controllers[i]
+            if run.done:
+                continue
+            rows[i].expected_step = run.step + n
+            run.handle_events(n)
+    wall = (time.perf_counter() - wall0) / nsim
+    outcomes = []
+    for run in controllers:
+        run.wall_time_s = wall
+        outcomes.append(run.outcome())
+    return outcomes

@@ -1,0 +1,434 @@
+"""Typed configuration of the capture model, with seed Table 1 as the defaults.
+
+Every physical parameter of the simulation lives in one of the frozen dataclasses below,
+grouped by the part of the system it describes.  :class:`CaptureConfig` gathers them and
+loads from / saves to TOML.  Validation is one general mechanism: each numeric field declares
+its allowed range (and unit) in its dataclass ``metadata`` and :func:`_validate` checks every
+field against it, so a bad value is reported as, e.g.::
+
+    net.thread_stiffness_n_per_m = -5.0 is outside the allowed range (0, 1e+09] N/m
+
+Values that are not in the seed are documented assumptions (see ``docs/model.md``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, TypeVar
+
+from capture.cqi import CQIWeights
+from capture.uncertainty import UncertaintyModel
+
+__all__ = [
+    "CQIConfig",
+    "CaptureConfig",
+    "ChaserConfig",
+    "ClosingConfig",
+    "ConfigError",
+    "NetConfig",
+    "SimConfig",
+    "TargetConfig",
+    "TetherConfig",
+    "preset",
+]
+
+
+class ConfigError(ValueError):
+    """A configuration value or key is invalid; the message names the field."""
+
+
+def _num(
+    default: float,
+    lo: float,
+    hi: float,
+    unit: str = "",
+    *,
+    lo_open: bool = False,
+    integer: bool = False,
+) -> Any:
+    """A numeric dataclass field with its allowed range recorded for validation."""
+    return field(
+        default=default,
+        metadata={"range": (lo, hi), "unit": unit, "lo_open": lo_open, "integer": integer},
+    )
+
+
+def _vec3(default: tuple[float, float, float], lo: float, hi: float, unit: str = "") -> Any:
+    return field(default=default, metadata={"range": (lo, hi), "unit": unit, "vec": 3})
+
+
+def _check_number(name: str, value: Any, meta: Mapping[str, Any]) -> float:
+    lo, hi = meta["range"]
+    unit = f" {meta['unit']}" if meta.get("unit") else ""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{name} = {value!r} must be a number{unit}")
+    if meta.get("integer") and not float(value).is_integer():
+        raise ConfigError(f"{name} = {value!r} must be an integer")
+    value = float(value)
+    lo_ok = value > lo if meta.get("lo_open") else value >= lo
+    if not math.isfinite(value) or not lo_ok or value > hi:
+        bracket = "(" if meta.get("lo_open") else "["
+        raise ConfigError(
+            f"{name} = {value!r} is outside the allowed range {bracket}{lo:g}, {hi:g}]{unit}"
+        )
+    return value
+
+
+def _validate(obj: Any, section: str) -> None:
+    """Check every ranged field of a config dataclass; normalise vectors to float tuples."""
+    for f in dataclasses.fields(obj):
+        meta = f.metadata
+        if "range" not in meta:
+            continue
+        value = getattr(obj, f.name)
+        name = f"{section}.{f.name}"
+        if "vec" in meta:
+            if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != 3:
+                raise ConfigError(f"{name} = {value!r} must be a list of 3 numbers")
+            checked: Any = tuple(
+                _check_number(f"{name}[{i}]", v, meta) for i, v in enumerate(value)
+            )
+        else:
+            checked = _check_number(name, value, meta)
+            if meta.get("integer"):
+                checked = int(checked)
+        object.__setattr__(obj, f.name, checked)
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """The square net, its threads and the corner masses (seed Table 1).
+
+    The net is ``nodes_per_side x nodes_per_side`` lumped point masses (the knots), joined by
+    threads along the two mesh directions.  Each thread is a tension-only Kelvin-Voigt element:
+    spring and damper act only while it is stretched past its rest length (the mesh length).
+    The corner masses are lumped into the four corner nodes.
+
+    :param side_length_m: side of the deployed square net, seed L = 22.0 m.
+    :param nodes_per_side: knots along a side; 17 gives 16 meshes of 1.375 m (seed L_mesh).
+    :param thread_radius_m: thread radius, seed r_n = 6 mm (sets the Kevlar-like EA/L reference).
+    :param net_mass_kg: total net mass, seed m_n = 100 kg, shared equally by the nodes.
+    :param corner_mass_kg: mass of each of the 4 corner masses, seed m_c = 10 kg.
+    :param thread_stiffness_n_per_m: axial stiffness k of one mesh-length thread.  The default
+        8e4 N/m is softer than Kevlar's EA/L ~ 5.8e6 N/m so that a 1 ms step is stable; the
+        fidelity study (docs/fidelity.md) measures what this costs in CQI and success rate.
+    :param thread_damping_ratio: damping ratio zeta of one thread between two nodes,
+        c = 2 zeta sqrt(k m_node / 2).  It acts only while the thread is taut.
+    :param node_contact_radius_m: radius of the collision sphere at each node (net-target
+        contact).  Larger than the thread so that a node cannot pass through the target hull.
+    :param folded_spacing_fraction: the stowed net's knots sit at this fraction of the mesh
+        length apart (a compact fold just in front of the chaser).
+    :param launch_velocity_m_s: seed V_eb, the corner masses' launch velocity magnitudes; each
+        corner gets the x/y signs pointing outward from the net centre, z along +z.
+    """
+
+    side_length_m: float = _num(22.0, 0.0, 1000.0, "m", lo_open=True)
+    nodes_per_side: int = _num(17, 3, 101, integer=True)
+    thread_radius_m: float = _num(0.006, 0.0, 0.1, "m", lo_open=True)
+    net_mass_kg: float = _num(100.0, 0.0, 1e5, "kg", lo_open=True)
+    corner_mass_kg: float = _num(10.0, 0.0, 1e4, "kg")
+    thread_stiffness_n_per_m: float = _num(8.0e4, 0.0, 1e9, "N/m", lo_open=True)
+    thread_damping_ratio: float = _num(0.1, 0.0, 10.0)
+    node_contact_radius_m: float = _num(0.1, 0.0, 5.0, "m", lo_open=True)
+    folded_spacing_fraction: float = _num(0.05, 0.0, 1.0, lo_open=True)
+    launch_velocity_m_s: tuple[float, float, float] = _vec3((3.30, 3.54, 7.16), 0.0, 100.0, "m/s")
+
+    def __post_init__(self) -> None:
+        _validate(self, "net")
+
+    @property
+    def mesh_length_m(self) -> float:
+        """Rest length of one thread (m)."""
+        return self.side_length_m / (self.nodes_per_side - 1)
+
+    @property
+    def n_nodes(self) -> int:
+        return self.nodes_per_side**2
+
+    @property
+    def node_mass_kg(self) -> float:
+        """Mass of one knot, without the corner mass (kg)."""
+        return self.net_mass_kg / self.n_nodes
+
+    @property
+    def thread_damping_n_s_per_m(self) -> float:
+        """Damping coefficient c of one thread (N s/m), from the damping ratio."""
+        reduced_mass_kg = self.node_mass_kg / 2.0
+        return (
+            2.0
+            * self.thread_damping_ratio
+            * math.sqrt(self.thread_stiffness_n_per_m * reduced_mass_kg)
+        )
+
+
+@dataclass(frozen=True)
+class TetherConfig:
+    """Main tether from the chaser to the net centre: a chain of tension-only segments.
+
+    The seed models it as slender rigid bodies with relaxed prismatic joints; here it is a chain
+    of point masses joined by tension-only spring-dampers (the same element as the threads),
+    stowed coiled at the chaser.  It matters only once the net has flown its full length.
+
+    :param length_m: unstretched length (m).  50 m lets the net reach a target 35 m away.
+    :param n_segments: number of segments (``n_segments - 1`` interior point masses).
+    :param mass_kg: total tether mass (kg), shared by the interior points.
+    :param segment_stiffness_n_per_m: axial stiffness of one segment (N/m); kept soft enough
+        for the default 1 ms step with light tether points.
+    :param damping_ratio: damping ratio of one segment, as for the net threads.
+    """
+
+    length_m: float = _num(50.0, 0.0, 1e4, "m", lo_open=True)
+    n_segments: int = _num(20, 1, 1000, integer=True)
+    mass_kg: float = _num(1.0, 0.0, 1e4, "kg", lo_open=True)
+    segment_stiffness_n_per_m: float = _num(1.0e4, 0.0, 1e9, "N/m", lo_open=True)
+    damping_ratio: float = _num(0.1, 0.0, 10.0)
+
+    def __post_init__(self) -> None:
+        _validate(self, "tether")
+
+
+@dataclass(frozen=True)
+class ChaserConfig:
+    """The chaser spacecraft: a free rigid cube at the origin, launching along +z.
+
+    :param side_m: cube side (m).
+    :param mass_kg: mass (kg).
+    """
+
+    side_m: float = _num(2.0, 0.0, 100.0, "m", lo_open=True)
+    mass_kg: float = _num(1500.0, 0.0, 1e7, "kg", lo_open=True)
+
+    def __post_init__(self) -> None:
+        _validate(self, "chaser")
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """The debris: a free rigid cylinder (default a Zenit-2-like rocket body, DESIGN.md §3).
+
+    Its axis lies along +z (end-on to the chaser) at zero orientation.
+
+    :param radius_m: cylinder radius (m); 3.9 m diameter.
+    :param length_m: cylinder length (m); also the CQI's characteristic length.
+    :param mass_kg: mass (kg).
+    :param friction: sliding friction coefficient of net-target contact.
+    """
+
+    radius_m: float = _num(1.95, 0.0, 100.0, "m", lo_open=True)
+    length_m: float = _num(10.4, 0.0, 200.0, "m", lo_open=True)
+    mass_kg: float = _num(8300.0, 0.0, 1e7, "kg", lo_open=True)
+    friction: float = _num(0.3, 0.0, 5.0)
+
+    def __post_init__(self) -> None:
+        _validate(self, "target")
+
+
+@dataclass(frozen=True)
+class ClosingConfig:
+    """The drawstring closing mechanism (seed §II).
+
+    The drawstring passes through 12 perimeter nodes (the 4 corners and 2 more per side,
+    evenly spaced).  On trigger a constant force pulls each of the 12 adjacent pairs together;
+    a pair whose nodes come within ``lock_distance_m`` ("touch") is locked for the rest of the
+    run by an equality constraint anchored at its pose at that instant.
+
+    :param force_n: constant pulling force per pair (N).  Not given in the seed; 50 N closes
+        the 22 m net's mouth in a few seconds.
+    :param lock_distance_m: centre distance at which a pair counts as touching (m); twice the
+        default node contact radius plus a margin.
+    :param check_interval_s: how often pair distances are checked for locking (s).
+    :param capture_window_s: a run ends this long after closing starts, where the CQI is taken
+        (seed: t_close + 20 s).
+    :param close_deadline_s: closing must start by this time or the run is a failure (seed 60 s).
+    """
+
+    force_n: float = _num(50.0, 0.0, 1e6, "N")
+    lock_distance_m: float = _num(0.3, 0.0, 10.0, "m", lo_open=True)
+    check_interval_s: float = _num(0.01, 0.0, 1.0, "s", lo_open=True)
+    capture_window_s: float = _num(20.0, 0.0, 60.0, "s", lo_open=True)
+    close_deadline_s: float = _num(60.0, 0.0, 100.0, "s", lo_open=True)
+
+    def __post_init__(self) -> None:
+        _validate(self, "closing")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Integration settings.
+
+    :param timestep_s: physics step (s).  Thread stiffness sets the stable step,
+        roughly dt < 0.5 sqrt(m_node / k); 1 ms suits the default 8e4 N/m.
+    :param integrator: MuJoCo integrator; semi-implicit Euler is the cheapest and, since
+        thread stiffness and damping enter as actuator forces, the implicit ones gain nothing.
+    :param control_interval_s: default interval between observations / closing decisions (s).
+    :param max_time_s: hard limit on simulated time (s); seed Table 2 bounds time to 120 s.
+    :param divergence_speed_m_s: a body faster than this counts as diverged (m/s).
+    """
+
+    timestep_s: float = _num(1.0e-3, 0.0, 0.01, "s", lo_open=True)
+    integrator: Literal["euler", "implicitfast", "rk4"] = "euler"
+    control_interval_s: float = _num(0.1, 0.0, 10.0, "s", lo_open=True)
+    max_time_s: float = _num(120.0, 0.0, 120.0, "s", lo_open=True)
+    divergence_speed_m_s: float = _num(500.0, 0.0, 1e6, "m/s", lo_open=True)
+
+    def __post_init__(self) -> None:
+        _validate(self, "sim")
+        if self.integrator not in ("euler", "implicitfast", "rk4"):
+            raise ConfigError(
+                f"sim.integrator = {self.integrator!r} must be one of 'euler', "
+                "'implicitfast', 'rk4'"
+            )
+        if self.control_interval_s < self.timestep_s:
+            raise ConfigError(
+                f"sim.control_interval_s = {self.control_interval_s} must be at least "
+                f"sim.timestep_s = {self.timestep_s}"
+            )
+
+
+@dataclass(frozen=True)
+class CQIConfig:
+    """Capture Quality Index weights and success threshold (DESIGN.md §4).
+
+    Never tune these to make results look better: calibrate the physics, report the metric.
+
+    :param weight_volume: w_V.
+    :param weight_area: w_S.
+    :param weight_position: w_q.
+    :param threshold: success needs CQI below this (and the target inside the net's hull).
+    """
+
+    weight_volume: float = _num(1.0, 0.0, 1e3)
+    weight_area: float = _num(1.0, 0.0, 1e3)
+    weight_position: float = _num(1.0, 0.0, 1e3)
+    threshold: float = _num(2.0, 0.0, 1e3, lo_open=True)
+
+    def __post_init__(self) -> None:
+        _validate(self, "cqi")
+
+    @property
+    def weights(self) -> CQIWeights:
+        return CQIWeights(self.weight_volume, self.weight_area, self.weight_position)
+
+
+_C = TypeVar("_C")
+
+
+def _section_from_dict(base: _C, data: Any, section: str) -> _C:
+    """``base`` with the keys of ``data`` replaced (validated again)."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"[{section}] must be a table, got {type(data).__name__}")
+    names = {f.name for f in dataclasses.fields(base)}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ConfigError(
+            f"unknown key {section}.{unknown[0]}; allowed keys in [{section}]: "
+            + ", ".join(sorted(names))
+        )
+    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+    return dataclasses.replace(base, **kwargs)  # type: ignore[type-var]
+
+
+_SECTIONS = ("net", "tether", "chaser", "target", "closing", "sim", "cqi")
+
+
+@dataclass(frozen=True)
+class CaptureConfig:
+    """Everything that defines a capture simulation (the scenario and seed come per run).
+
+    Load with :meth:`from_toml` / :meth:`from_dict`; every section is optional and every
+    missing key takes its default.  Unknown sections or keys are errors, so a typo is caught
+    instead of silently ignored.
+    """
+
+    net: NetConfig = field(default_factory=NetConfig)
+    tether: TetherConfig = field(default_factory=TetherConfig)
+    chaser: ChaserConfig = field(default_factory=ChaserConfig)
+    target: TargetConfig = field(default_factory=TargetConfig)
+    closing: ClosingConfig = field(default_factory=ClosingConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    cqi: CQIConfig = field(default_factory=CQIConfig)
+    uncertainty: UncertaintyModel = field(default_factory=UncertaintyModel.seed_table5)
+
+    def __post_init__(self) -> None:
+        # Physical consistency across sections.
+        mesh = self.net.mesh_length_m
+        if self.closing.lock_distance_m >= mesh:
+            raise ConfigError(
+                f"closing.lock_distance_m = {self.closing.lock_distance_m} must be below the "
+                f"mesh length {mesh:.3f} m (net.side_length_m / (net.nodes_per_side - 1))"
+            )
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], base: CaptureConfig | None = None) -> CaptureConfig:
+        """Build from a nested mapping such as a parsed TOML file.
+
+        Keys not given keep their value in ``base`` (default: the seed defaults).
+        """
+        base = base if base is not None else cls()
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"a capture config must be a table, got {type(data).__name__}")
+        allowed = [*_SECTIONS, "uncertainty"]
+        unknown = sorted(set(data) - set(allowed))
+        if unknown:
+            raise ConfigError(
+                f"unknown config section [{unknown[0]}]; allowed sections: " + ", ".join(allowed)
+            )
+        kwargs: dict[str, Any] = {
+            name: _section_from_dict(getattr(base, name), data[name], name)
+            for name in _SECTIONS
+            if name in data
+        }
+        if "uncertainty" in data:
+            try:
+                merged = {**base.uncertainty.to_dict(), **data["uncertainty"]}
+                kwargs["uncertainty"] = UncertaintyModel.from_dict(merged)
+            except (TypeError, ValueError) as err:
+                raise ConfigError(f"[uncertainty]: {err}") from err
+        return dataclasses.replace(base, **kwargs)
+
+    @classmethod
+    def from_toml(cls, path: str | Path, base: CaptureConfig | None = None) -> CaptureConfig:
+        """Load a TOML file over ``base``; an unreadable file or malformed TOML raises
+        :class:`ConfigError`."""
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as err:
+            raise ConfigError(f"cannot read config file {path}: {err.strerror}") from err
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"malformed TOML in {path}: {err}") from err
+        return cls.from_dict(data, base)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dict (TOML/JSON-serialisable) that :meth:`from_dict` reads back."""
+        out: dict[str, Any] = {}
+        for name in _SECTIONS:
+            section = dataclasses.asdict(getattr(self, name))
+            out[name] = {k: list(v) if isinstance(v, tuple) else v for k, v in section.items()}
+        out["uncertainty"] = self.uncertainty.to_dict()
+        return out
+
+    def replace(self, **sections: Any) -> CaptureConfig:
+        """A copy with whole sections replaced, e.g. ``cfg.replace(net=small_net)``."""
+        return dataclasses.replace(self, **sections)
+
+
+def preset(name: str) -> CaptureConfig:
+    """Named configurations.
+
+    - ``"full"``: seed Table 1 net (17x17 nodes), the default.
+    - ``"small"``: a 9x9-node net of the same size and mass, for tests and quick checks; its
+      results are not the full model's and reports label them as reduced.
+    """
+    if name == "full":
+        return CaptureConfig()
+    if name == "small":
+        return CaptureConfig(net=NetConfig(nodes_per_side=9))
+    raise ConfigError(f"unknown preset {name!r}; choose 'full' or 'small'")

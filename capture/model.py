@@ -1,0 +1,414 @@
+"""Build the MuJoCo model of the tether-net system from a :class:`CaptureConfig`.
+
+The model is assembled programmatically with :class:`mujoco.MjSpec` and uses only plain MJCF
+elements (bodies with slide joints, spatial tendons, actuators, equality constraints), so the
+whole physics step runs in MuJoCo's C code and stays portable to MuJoCo Warp.
+
+Elements (world frame: chaser at the origin, launch along +z, zero gravity):
+
+- **Net nodes**: ``n x n`` bodies, each a point mass on three slide joints (3 DoF) with a
+  collision sphere of ``node_contact_radius_m`` that collides with the target only.
+- **Threads**: a spatial tendon between each pair of adjacent nodes, driven by a ``general``
+  actuator with zero gain and affine bias ``k L0 - k L - c dL/dt`` clamped to
+  ``forcerange = [-1e9, 0]``: spring *and* damper pull only (tension-only Kelvin-Voigt).  A
+  slack thread exerts exactly zero force, so a slack net flies undamped.  (Tendon ``damping``
+  would damp slack threads; ``springlength="0 L0"`` would give a tension-only spring but a
+  two-sided damper.)
+- **Chaser**: a free rigid cube at the origin (no contacts).
+- **Main tether**: ``n_segments`` tension-only spring-damper tendons through
+  ``n_segments - 1`` point masses, from the chaser's front face to the net's centre node,
+  stowed in a small coil at the chaser.
+- **Target**: a free rigid cylinder (contacts with the net nodes).
+- **Drawstring**: 12 perimeter nodes; for each adjacent pair a tendon with a ``general``
+  actuator (force ``-force_n * ctrl``; ctrl 1 = pulling) and a ``connect`` equality declared
+  inactive, switched on at runtime with its anchors set to the pair's pose at that moment.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from capture.config import CaptureConfig
+
+__all__ = [
+    "ModelIndex",
+    "add_point_mass",
+    "add_tension_only_thread",
+    "build_model",
+    "drawstring_perimeter_positions",
+]
+
+
+@dataclass(frozen=True)
+class ModelIndex:
+    """Addresses into ``MjModel`` / ``MjData`` of the parts a simulation needs.
+
+    Node arrays are in row-major grid order: node ``(i, j)`` has index ``i * n + j``, where
+    ``i`` runs along x and ``j`` along y.
+    """
+
+    nodes_per_side: int
+    node_body_ids: NDArray[np.int64]  # (N,)
+    node_qpos_adr: NDArray[np.int64]  # (N,) first of the 3 consecutive slide-joint qpos
+    node_dof_adr: NDArray[np.int64]  # (N,) first of the 3 consecutive dofs
+    node_masses_kg: NDArray[np.float64]  # (N,)
+    corner_nodes: NDArray[np.int64]  # (4,) node indices of the corner masses
+    corner_signs: NDArray[np.float64]  # (4, 2) outward x/y signs of each corner
+    centre_node: int
+    drawstring_nodes: NDArray[np.int64]  # (12,) node indices round the perimeter
+    drawstring_pairs: NDArray[np.int64]  # (12, 2) node indices of adjacent pairs
+    pair_equality_ids: NDArray[np.int64]  # (12,)
+    pair_actuator_ids: NDArray[np.int64]  # (12,)
+    thread_tendon_ids: NDArray[np.int64]  # (n_threads,)
+    thread_nodes: NDArray[np.int64]  # (n_threads, 2)
+    thread_rest_length_m: float
+    tether_body_ids: NDArray[np.int64]  # (n_segments - 1,)
+    tether_qpos_adr: NDArray[np.int64]
+    tether_dof_adr: NDArray[np.int64]
+    chaser_body_id: int
+    chaser_qpos_adr: int
+    chaser_dof_adr: int
+    target_body_id: int
+    target_geom_id: int
+    target_qpos_adr: int  # 7 qpos: position (3), quaternion wxyz (4)
+    target_dof_adr: int  # 6 dofs: linear velocity (world), angular velocity (body frame)
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.node_body_ids.size)
+
+    def node_qpos_index(self) -> NDArray[np.int64]:
+        """(N, 3) qpos indices of every node's x, y, z."""
+        return self.node_qpos_adr[:, None] + np.arange(3)[None, :]
+
+    def node_dof_index(self) -> NDArray[np.int64]:
+        """(N, 3) dof (qvel) indices of every node's x, y, z."""
+        return self.node_dof_adr[:, None] + np.arange(3)[None, :]
+
+
+def drawstring_perimeter_positions(nodes_per_side: int) -> list[tuple[int, int]]:
+    """Grid coordinates (i, j) of the 12 drawstring nodes, in order round the perimeter.
+
+    Four corners plus two nodes per side, placed as evenly as the grid allows: at mesh
+    ``round(M/3)`` and ``M - round(M/3)`` of each side of M meshes (for the seed's 16 meshes:
+    nodes 0, 5, 11, 16 on every side, gaps of 5, 6, 5 meshes).
+    """
+    m = nodes_per_side - 1
+    third = max(1, round(m / 3))
+    if m - third <= third:
+        raise ValueError(f"nodes_per_side = {nodes_per_side} is too small for 12 drawstring nodes")
+    stops = [0, third, m - third]
+    # Walk the perimeter counter-clockwise starting at corner (0, 0).
+    path: list[tuple[int, int]] = []
+    path += [(s, 0) for s in stops]  # bottom side, +x
+    path += [(m, s) for s in stops]  # right side, +y
+    path += [(m - s, m) for s in stops]  # top side, -x
+    path += [(0, m - s) for s in stops]  # left side, -y
+    return path
+
+
+def add_point_mass(
+    spec: mujoco.MjSpec,
+    name: str,
+    pos_m: tuple[float, float, float],
+    mass_kg: float,
+    radius_m: float,
+    friction: float = 0.3,
+) -> None:
+    """A point mass on three slide joints (3 DoF), a sphere geom and a site ``{name}_site``.
+
+    The geom has contype = conaffinity = 0: contacts come only from explicit pairs.
+    """
+    body = spec.worldbody.add_body(name=name, pos=list(pos_m))
+    for axis, label in zip(np.eye(3), "xyz", strict=True):
+        body.add_joint(name=f"{name}_{label}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis)
+    # Point mass: explicit mass with a tiny isotropic inertia (no rotational dofs anyway).
+    body.explicitinertial = True
+    body.mass = mass_kg
+    inertia = max(0.4 * mass_kg * radius_m**2, 1e-9)
+    body.inertia = [inertia, inertia, inertia]
+    body.add_geom(
+        name=f"{name}_geom",
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[radius_m, 0, 0],
+        contype=0,
+        conaffinity=0,
+        friction=[friction, 0.005, 0.0001],
+        mass=0.0,
+        density=0.0,
+    )
+    body.add_site(name=f"{name}_site")
+
+
+def add_tension_only_thread(
+    spec: mujoco.MjSpec,
+    name: str,
+    site_a: str,
+    site_b: str,
+    stiffness_n_per_m: float,
+    damping_n_s_per_m: float,
+    rest_length_m: float,
+) -> None:
+    """A tension-only Kelvin-Voigt element between two sites.
+
+    A spatial tendon with a zero-gain ``general`` actuator whose affine bias is
+    ``k L0 - k L - c dL/dt`` (N, positive = pushing apart) clamped to ``[-1e9, 0]``: the
+    element only ever pulls, and both spring and damper are inactive while it is slack.
+    """
+    tendon = spec.add_tendon(name=name)
+    tendon.wrap_site(site_a)
+    tendon.wrap_site(site_b)
+    k, c = stiffness_n_per_m, damping_n_s_per_m
+    spec.add_actuator(
+        name=f"{name}_kv",
+        trntype=mujoco.mjtTrn.mjTRN_TENDON,
+        target=name,
+        gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+        gainprm=[0.0] * 10,
+        biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+        biasprm=[k * rest_length_m, -k, -c] + [0.0] * 7,
+        forcelimited=True,
+        forcerange=[-1e9, 0.0],
+        ctrllimited=False,
+    )
+
+
+def build_model(config: CaptureConfig) -> tuple[mujoco.MjModel, ModelIndex]:
+    """Compile the tether-net model for ``config``; returns the model and its index.
+
+    The initial state (``qpos0``/``qvel`` zero) is the stowed net with all bodies at rest and
+    the target at the nominal 30 m; :class:`capture.sim.CaptureSim` places the target and launches
+    the corner masses per scenario.
+    """
+    net, teth, chaser, target, closing, sim = (
+        config.net,
+        config.tether,
+        config.chaser,
+        config.target,
+        config.closing,
+        config.sim,
+    )
+    spec = mujoco.MjSpec()
+    spec.modelname = "tethernet"
+    opt = spec.option
+    opt.timestep = sim.timestep_s
+    opt.gravity = [0.0, 0.0, 0.0]
+    opt.integrator = {
+        "euler": mujoco.mjtIntegrator.mjINT_EULER,
+        "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+        "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+    }[sim.integrator]
+    world = spec.worldbody
+
+    n = net.nodes_per_side
+    mesh = net.mesh_length_m
+    fold = net.folded_spacing_fraction * mesh
+    half_chaser = chaser.side_m / 2.0
+    # The stowed net: a compact square in front of the chaser, beyond the tether's coil.
+    net_z0 = half_chaser + 0.6
+    centre = (n - 1) / 2.0
+    m_node = net.node_mass_kg
+    corners = {(0, 0), (n - 1, 0), (0, n - 1), (n - 1, n - 1)}
+    sphere_r = net.node_contact_radius_m
+
+    masses = np.empty(n * n)
+    for i in range(n):
+        for j in range(n):
+            is_corner = (i, j) in corners
+            mass = m_node + (net.corner_mass_kg if is_corner else 0.0)
+            masses[i * n + j] = mass
+            pos = ((i - centre) * fold, (j - centre) * fold, net_z0)
+            add_point_mass(spec, f"node_{i}_{j}", pos, mass, sphere_r, target.friction)
+
+    # Chaser: free cube at the origin, no contacts.
+    chaser_body = world.add_body(name="chaser", pos=[0, 0, 0])
+    chaser_body.add_freejoint(name="chaser_free")
+    chaser_body.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[half_chaser] * 3,
+        mass=chaser.mass_kg,
+        contype=0,
+        conaffinity=0,
+        rgba=[0.7, 0.7, 0.75, 1],
+    )
+    chaser_body.add_site(name="chaser_port", pos=[0, 0, half_chaser])
+
+    # Main tether: interior point masses coiled (radius 0.2 m) between chaser and net.
+    n_tether_points = teth.n_segments - 1
+    m_tether_point = teth.mass_kg / max(n_tether_points, 1)
+    for k in range(n_tether_points):
+        angle = 2.0 * math.pi * k / max(n_tether_points, 1) * 3.0
+        z = half_chaser + 0.1 + 0.4 * (k + 1) / (n_tether_points + 1)
+        add_point_mass(
+            spec,
+            f"tether_{k}",
+            (0.2 * math.cos(angle), 0.2 * math.sin(angle), z),
+            m_tether_point,
+            0.02,
+        )
+
+    # Target: free cylinder (axis along its local z); placed per scenario at reset.  Its
+    # default pose (qpos0) is the nominal scenario, clear of the stowed net.
+    target_body = world.add_body(name="target", pos=[0, 0, 30.0])
+    target_body.add_freejoint(name="target_free")
+    target_body.add_geom(
+        name="target_geom",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[target.radius_m, target.length_m / 2.0, 0],
+        mass=target.mass_kg,
+        contype=0,
+        conaffinity=0,
+        friction=[target.friction, 0.005, 0.0001],
+        rgba=[0.8, 0.5, 0.2, 1],
+    )
+
+    # Net-target contact through explicit pairs: with every geom's contype/conaffinity at 0 the
+    # broad phase has nothing to sort (it cost ~115 us a step for 290 geoms), and each pair
+    # costs one bounding-sphere test until the node is near the target.
+    for i in range(n):
+        for j in range(n):
+            spec.add_pair(
+                name=f"contact_{i}_{j}",
+                geomname1=f"node_{i}_{j}_geom",
+                geomname2="target_geom",
+                condim=3,
+                friction=[target.friction, target.friction, 0.005, 0.0001, 0.0001],
+            )
+
+    k_thread = net.thread_stiffness_n_per_m
+    c_thread = net.thread_damping_n_s_per_m
+    thread_nodes: list[tuple[int, int]] = []
+    for i in range(n):
+        for j in range(n):
+            for di, dj in ((1, 0), (0, 1)):
+                ii, jj = i + di, j + dj
+                if ii < n and jj < n:
+                    add_tension_only_thread(
+                        spec,
+                        f"thread_{i}_{j}_{ii}_{jj}",
+                        f"node_{i}_{j}_site",
+                        f"node_{ii}_{jj}_site",
+                        k_thread,
+                        c_thread,
+                        mesh,
+                    )
+                    thread_nodes.append((i * n + j, ii * n + jj))
+
+    seg_len = teth.length_m / teth.n_segments
+    k_seg = teth.segment_stiffness_n_per_m
+    c_seg = 2.0 * teth.damping_ratio * math.sqrt(k_seg * max(m_tether_point, 1e-6) / 2.0)
+    centre_i = n // 2
+    chain = [
+        "chaser_port",
+        *[f"tether_{k}_site" for k in range(n_tether_points)],
+        f"node_{centre_i}_{centre_i}_site",
+    ]
+    for k in range(teth.n_segments):
+        add_tension_only_thread(
+            spec, f"tether_seg_{k}", chain[k], chain[k + 1], k_seg, c_seg, seg_len
+        )
+
+    # Drawstring: pulling actuators and lock constraints for the 12 adjacent pairs.
+    ring = drawstring_perimeter_positions(n)
+    pairs = [(ring[p], ring[(p + 1) % len(ring)]) for p in range(len(ring))]
+    for p, ((ia, ja), (ib, jb)) in enumerate(pairs):
+        name = f"draw_{p}"
+        tendon = spec.add_tendon(name=name)
+        tendon.wrap_site(f"node_{ia}_{ja}_site")
+        tendon.wrap_site(f"node_{ib}_{jb}_site")
+        spec.add_actuator(
+            name=f"{name}_pull",
+            trntype=mujoco.mjtTrn.mjTRN_TENDON,
+            target=name,
+            gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+            gainprm=[-closing.force_n] + [0.0] * 9,
+            biastype=mujoco.mjtBias.mjBIAS_NONE,
+            ctrllimited=True,
+            ctrlrange=[0.0, 1.0],
+        )
+        spec.add_equality(
+            name=f"lock_{p}",
+            type=mujoco.mjtEq.mjEQ_CONNECT,
+            objtype=mujoco.mjtObj.mjOBJ_BODY,
+            name1=f"node_{ia}_{ja}",
+            name2=f"node_{ib}_{jb}",
+            active=False,
+            data=[0.0] * 12,
+            # Stiffer than MuJoCo's default 0.02 s time constant so a locked pair holds
+            # under the net's tension; 5 steps of the default 1 ms timestep.
+            solref=[max(0.005, 5 * sim.timestep_s), 1.0],
+        )
+
+    model = spec.compile()
+
+    def body(name: str) -> int:
+        return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name))
+
+    def jnt_qpos(name: str) -> int:
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        return int(model.jnt_qposadr[jid])
+
+    def jnt_dof(name: str) -> int:
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        return int(model.jnt_dofadr[jid])
+
+    node_names = [f"node_{i}_{j}" for i in range(n) for j in range(n)]
+    tether_names = [f"tether_{k}" for k in range(n_tether_points)]
+    corner_grid = [(0, 0), (n - 1, 0), (0, n - 1), (n - 1, n - 1)]
+    index = ModelIndex(
+        nodes_per_side=n,
+        node_body_ids=np.array([body(s) for s in node_names], dtype=np.int64),
+        node_qpos_adr=np.array([jnt_qpos(f"{s}_x") for s in node_names], dtype=np.int64),
+        node_dof_adr=np.array([jnt_dof(f"{s}_x") for s in node_names], dtype=np.int64),
+        node_masses_kg=masses,
+        corner_nodes=np.array([i * n + j for i, j in corner_grid], dtype=np.int64),
+        corner_signs=np.array(
+            [[1.0 if i > centre else -1.0, 1.0 if j > centre else -1.0] for i, j in corner_grid]
+        ),
+        centre_node=centre_i * n + centre_i,
+        drawstring_nodes=np.array([i * n + j for i, j in ring], dtype=np.int64),
+        drawstring_pairs=np.array(
+            [[ia * n + ja, ib * n + jb] for (ia, ja), (ib, jb) in pairs], dtype=np.int64
+        ),
+        pair_equality_ids=np.array(
+            [
+                mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, f"lock_{p}")
+                for p in range(len(pairs))
+            ],
+            dtype=np.int64,
+        ),
+        pair_actuator_ids=np.array(
+            [
+                mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"draw_{p}_pull")
+                for p in range(len(pairs))
+            ],
+            dtype=np.int64,
+        ),
+        thread_tendon_ids=np.array(
+            [
+                mujoco.mj_name2id(
+                    model, mujoco.mjtObj.mjOBJ_TENDON, f"thread_{a // n}_{a % n}_{b // n}_{b % n}"
+                )
+                for a, b in thread_nodes
+            ],
+            dtype=np.int64,
+        ),
+        thread_nodes=np.array(thread_nodes, dtype=np.int64),
+        thread_rest_length_m=mesh,
+        tether_body_ids=np.array([body(s) for s in tether_names], dtype=np.int64),
+        tether_qpos_adr=np.array([jnt_qpos(f"{s}_x") for s in tether_names], dtype=np.int64),
+        tether_dof_adr=np.array([jnt_dof(f"{s}_x") for s in tether_names], dtype=np.int64),
+        chaser_body_id=body("chaser"),
+        chaser_qpos_adr=jnt_qpos("chaser_free"),
+        chaser_dof_adr=jnt_dof("chaser_free"),
+        target_body_id=body("target"),
+        target_geom_id=int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "target_geom")),
+        target_qpos_adr=jnt_qpos("target_free"),
+        target_dof_adr=jnt_dof("target_free"),
+    )
+    return model, index

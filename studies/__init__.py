@@ -1,0 +1,1 @@
+"""studies: the tethernet command line and the studies that compose the other packages."""
