@@ -100,6 +100,16 @@ def _validate(obj: Any, section: str) -> None:
         object.__setattr__(obj, f.name, checked)
 
 
+def _require_whole_steps(name: str, interval_s: float, timestep_s: float) -> None:
+    """Events fall on whole steps: an interval must be a positive multiple of the timestep."""
+    steps = interval_s / timestep_s
+    if round(steps) < 1 or abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        raise ConfigError(
+            f"{name} = {interval_s:g} s must be a whole multiple (>= 1) of sim.timestep_s = "
+            f"{timestep_s:g} s"
+        )
+
+
 @dataclass(frozen=True)
 class NetConfig:
     """The square net, its threads and the corner masses (seed Table 1).
@@ -115,7 +125,7 @@ class NetConfig:
     :param net_mass_kg: total net mass, seed m_n = 100 kg, shared equally by the nodes.
     :param corner_mass_kg: mass of each of the 4 corner masses, seed m_c = 10 kg.
     :param thread_stiffness_n_per_m: axial stiffness k of one mesh-length thread.  The default
-        8e4 N/m is softer than Kevlar's EA/L ~ 5.8e6 N/m so that a 1 ms step is stable; the
+        8e4 N/m is softer than Kevlar's EA/L ~ 5.8e6 N/m so that a 1/600 s step is stable; the
         fidelity study (docs/fidelity.md) measures what this costs in CQI and success rate.
     :param thread_damping_ratio: damping ratio zeta of one thread between two nodes,
         c = 2 zeta sqrt(k m_node / 2).  It acts only while the thread is taut.
@@ -178,7 +188,7 @@ class TetherConfig:
     :param n_segments: number of segments (``n_segments - 1`` interior point masses).
     :param mass_kg: total tether mass (kg), shared by the interior points.
     :param segment_stiffness_n_per_m: axial stiffness of one segment (N/m); kept soft enough
-        for the default 1 ms step with light tether points.
+        for the default 1/600 s step with light tether points (omega_max dt = 1.45).
     :param damping_ratio: damping ratio of one segment, as for the net threads.
     """
 
@@ -261,8 +271,14 @@ class ClosingConfig:
 class SimConfig:
     """Integration settings.
 
-    :param timestep_s: physics step (s).  Thread stiffness sets the stable step,
-        roughly dt < 0.5 sqrt(m_node / k); 1 ms suits the default 8e4 N/m.
+    :param timestep_s: physics step (s).  Thread stiffness sets the stable step: semi-implicit
+        Euler needs omega_max dt < 2 with omega_max = 2 sqrt(k / m_node) for a chain of nodes,
+        i.e. dt < sqrt(m_node / k) = 2.1 ms for the default 8e4 N/m and 0.35 kg nodes (less
+        with damping).  The default 1/600 s (omega_max dt = 1.60) runs at about 3x real time
+        on one core and makes the 10 ms lock checks and 0.1 s decisions whole numbers of steps
+        (6 and 60); the fidelity study (docs/fidelity.md) compares it with 1 ms and with
+        stiffer threads.  ``control_interval_s`` and ``closing.check_interval_s`` must be whole
+        multiples of it.
     :param integrator: MuJoCo integrator; semi-implicit Euler is the cheapest and, since
         thread stiffness and damping enter as actuator forces, the implicit ones gain nothing.
     :param control_interval_s: default interval between observations / closing decisions (s).
@@ -270,7 +286,7 @@ class SimConfig:
     :param divergence_speed_m_s: a body faster than this counts as diverged (m/s).
     """
 
-    timestep_s: float = _num(1.0e-3, 0.0, 0.01, "s", lo_open=True)
+    timestep_s: float = _num(1.0 / 600.0, 0.0, 0.01, "s", lo_open=True)
     integrator: Literal["euler", "implicitfast", "rk4"] = "euler"
     control_interval_s: float = _num(0.1, 0.0, 10.0, "s", lo_open=True)
     max_time_s: float = _num(120.0, 0.0, 120.0, "s", lo_open=True)
@@ -283,11 +299,7 @@ class SimConfig:
                 f"sim.integrator = {self.integrator!r} must be one of 'euler', "
                 "'implicitfast', 'rk4'"
             )
-        if self.control_interval_s < self.timestep_s:
-            raise ConfigError(
-                f"sim.control_interval_s = {self.control_interval_s} must be at least "
-                f"sim.timestep_s = {self.timestep_s}"
-            )
+        _require_whole_steps("sim.control_interval_s", self.control_interval_s, self.timestep_s)
 
 
 @dataclass(frozen=True)
@@ -355,6 +367,9 @@ class CaptureConfig:
     uncertainty: UncertaintyModel = field(default_factory=UncertaintyModel.seed_table5)
 
     def __post_init__(self) -> None:
+        _require_whole_steps(
+            "closing.check_interval_s", self.closing.check_interval_s, self.sim.timestep_s
+        )
         # Physical consistency across sections.
         mesh = self.net.mesh_length_m
         if self.closing.lock_distance_m >= mesh:

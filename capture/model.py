@@ -340,8 +340,8 @@ def build_model(config: CaptureConfig) -> tuple[mujoco.MjModel, ModelIndex]:
             active=False,
             data=[0.0] * 12,
             # Stiffer than MuJoCo's default 0.02 s time constant so a locked pair holds
-            # under the net's tension; 5 steps of the default 1 ms timestep.
-            solref=[max(0.005, 5 * sim.timestep_s), 1.0],
+            # under the net's tension (at least 3 timesteps: MuJoCo needs >= 2).
+            solref=[max(0.005, 3 * sim.timestep_s), 1.0],
         )
 
     model = spec.compile()

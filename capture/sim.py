@@ -723,8 +723,8 @@ class CaptureSim:
 
 
 def simulate(
-    scenario: Scenario | None = None,
-    closing_rule: ClosingRule = 20.0,
+    scenario: Scenario | None,
+    closing_rule: ClosingRule,
     seed: int = 0,
     sample_index: int = 0,
     *,
@@ -734,7 +734,7 @@ def simulate(
 ) -> CaptureOutcome:
     """Run one capture from launch to the end and return its outcome.
 
-    :param scenario: target distance, orientation, spin (default: nominal 30 m, no spin).
+    :param scenario: target distance, orientation, spin (None: nominal 30 m, no spin).
     :param closing_rule: close time in seconds (commanded exactly then), a callable of the
         :class:`Observation` asked every ``config.sim.control_interval_s``, or None (never
         close, a failure).
@@ -758,8 +758,8 @@ def simulate(
 
 
 def simulate_recorded(
-    scenario: Scenario | None = None,
-    closing_rule: ClosingRule = 20.0,
+    scenario: Scenario | None,
+    closing_rule: ClosingRule,
     seed: int = 0,
     sample_index: int = 0,
     *,

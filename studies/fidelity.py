@@ -34,10 +34,12 @@ from capture.sim import simulate
 
 #: (label, thread stiffness N/m, timestep s).  The first is the default.
 MODELS: tuple[tuple[str, float, float], ...] = (
-    ("default", 8.0e4, 1.0e-3),
+    ("default", 8.0e4, 1.0 / 600.0),
+    ("soft-1ms", 8.0e4, 1.0e-3),
     ("stiff", 1.0e6, 2.5e-4),
     ("kevlar", 5.8e6, 1.0e-4),
 )
+_LABELS = {(k, dt): label for label, k, dt in MODELS}
 
 DEFAULT_RESULTS = Path("docs/fidelity_runs.jsonl")
 DEFAULT_REPORT = Path("docs/fidelity.md")
@@ -59,20 +61,25 @@ def _one(label: str, k: float, dt: float, close_time_s: float, seed: int) -> dic
     return row
 
 
-def _key(label: str, close_time_s: float, seed: int) -> str:
-    return f"{label}|{close_time_s:g}|{seed}"
+def _key(k: float, dt: float, close_time_s: float, seed: int) -> str:
+    return f"{k:g}|{dt:g}|{close_time_s:g}|{seed}"
 
 
 def load_runs(path: Path) -> list[dict[str, Any]]:
+    """Stored runs, labelled by their (stiffness, timestep) in :data:`MODELS`."""
     if not path.exists():
         return []
     rows = []
     for line in path.read_text().splitlines():
         if line.strip():
             try:
-                rows.append(json.loads(line))
+                row = json.loads(line)
             except json.JSONDecodeError:
                 continue  # a line cut by an interruption; the run is redone
+            label = _LABELS.get((row["stiffness_n_per_m"], row["timestep_s"]))
+            if label is not None:
+                row["model"] = label
+                rows.append(row)
     return rows
 
 
@@ -93,8 +100,11 @@ def plan(
 def run(
     results: Path, close_times_s: list[float], seeds: list[int], models: list[str], workers: int
 ) -> None:
-    done = {_key(r["model"], r["close_time_s"], r["seed"]) for r in load_runs(results)}
-    jobs = [j for j in plan(close_times_s, seeds, models) if _key(j[0], j[3], j[4]) not in done]
+    done = {
+        _key(r["stiffness_n_per_m"], r["timestep_s"], r["close_time_s"], r["seed"])
+        for r in load_runs(results)
+    }
+    jobs = [j for j in plan(close_times_s, seeds, models) if _key(*j[1:]) not in done]
     print(f"{len(jobs)} runs to do ({len(done)} already in {results})", flush=True)
     results.parent.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(max_workers=workers) as pool, results.open("a") as fh:
@@ -125,9 +135,7 @@ def _mean_ci(x: np.ndarray) -> tuple[float, float, float]:
 
 
 def report(results: Path, out: Path) -> str:
-    rows = [r for r in load_runs(results) if not r.get("diverged")] + [
-        r for r in load_runs(results) if r.get("diverged")
-    ]
+    rows = load_runs(results)
     by: dict[tuple[str, float], dict[int, dict[str, Any]]] = {}
     for r in rows:
         by.setdefault((r["model"], float(r["close_time_s"])), {})[int(r["seed"])] = r
