@@ -134,7 +134,18 @@ def _mean_ci(x: np.ndarray) -> tuple[float, float, float]:
     return m, m - half, m + half
 
 
-def report(results: Path, out: Path) -> str:
+_DISCUSSION_MARK = "<!-- discussion: kept when the table is regenerated -->"
+
+
+def _discussion(out: Path) -> str:
+    """The hand-written discussion below the marker in an existing report, kept verbatim."""
+    if out.exists() and _DISCUSSION_MARK in out.read_text():
+        return "\n" + _DISCUSSION_MARK + out.read_text().split(_DISCUSSION_MARK, 1)[1]
+    return "\n" + _DISCUSSION_MARK + "\n"
+
+
+def report(results: Path) -> str:
+    """The summary table (markdown) of the runs stored in ``results``."""
     rows = load_runs(results)
     by: dict[tuple[str, float], dict[int, dict[str, Any]]] = {}
     for r in rows:
@@ -218,13 +229,16 @@ def main(argv: list[str] | None = None) -> int:
         "--models", nargs="+", default=[m[0] for m in MODELS], choices=[m[0] for m in MODELS]
     )
     r.add_argument("--workers", type=int, default=2, help="worker processes")
-    g = sub.add_parser("report", help="print the summary table from the stored runs")
+    g = sub.add_parser("report", help="write the summary (docs/fidelity.md) from stored runs")
     g.add_argument("--results", type=Path, default=DEFAULT_RESULTS)
+    g.add_argument("--out", type=Path, default=DEFAULT_REPORT, help="markdown file to write")
     args = p.parse_args(argv)
     if args.cmd == "run":
         run(args.results, args.close_times_s, list(range(args.seeds)), args.models, args.workers)
     else:
-        sys.stdout.write(report(args.results, DEFAULT_REPORT))
+        text = report(args.results)
+        args.out.write_text(text + _discussion(args.out))
+        sys.stdout.write(text)
     return 0
 
 

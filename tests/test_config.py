@@ -85,3 +85,10 @@ def test_damping_coefficient_from_ratio() -> None:
     assert net.thread_damping_n_s_per_m == pytest.approx(
         2 * 0.2 * math.sqrt(1e4 * net.node_mass_kg / 2)
     )
+
+
+def test_example_config_in_docs_is_the_default() -> None:
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "example_config.toml"
+    assert CaptureConfig.from_toml(path) == CaptureConfig()
