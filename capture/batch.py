@@ -34,12 +34,17 @@ __all__ = ["RunSpec", "simulate_batch"]
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One run of a batch: what :func:`capture.sim.simulate` takes per run."""
+    """One run of a batch: what :func:`capture.sim.simulate` takes per run.
+
+    ``uncertainty`` overrides the batch's noise model for this run (e.g. sensitivity studies
+    that scale the margins per run); the physics model is shared by the whole batch.
+    """
 
     scenario: Scenario
     closing_rule: ClosingRule
     seed: int
     sample_index: int
+    uncertainty: UncertaintyModel | None = None
 
 
 class _BatchRow:
@@ -81,7 +86,7 @@ def simulate_batch(
 
     :param runs: the runs (scenario, closing rule, seed, sample index each).
     :param config: model configuration shared by all runs (default seed Table 1).
-    :param uncertainty: noise model (default ``config.uncertainty``).
+    :param uncertainty: noise model of runs without their own (default ``config.uncertainty``).
     :param nthread: threads for ``mujoco.batch`` (1 = all in the calling thread).
     :return: one :class:`~capture.sim.CaptureOutcome` per run; each run's ``wall_time_s`` is
         the batch's wall time divided by the number of runs.
@@ -111,7 +116,7 @@ def simulate_batch(
             spec.scenario,
             spec.seed,
             spec.sample_index,
-            uncertainty,
+            spec.uncertainty if spec.uncertainty is not None else uncertainty,
             closing_rule=spec.closing_rule,
         )
         for i, spec in enumerate(runs)

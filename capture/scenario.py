@@ -441,6 +441,38 @@ class DoESampler:
             self.sample_vectors(n)[int(index)], allow_extrapolation=self._extrapolate
         )
 
+    def scenario_for_run(self, seed: int, sample_index: int) -> Scenario:
+        """Scenario of run ``(seed, sample_index)`` of a study, drawn by index.
+
+        Uniform over the free dimensions of :attr:`bounds` (fixed dimensions take their bound
+        value), from ``default_rng(SeedSequence(seed, spawn_key=(sample_index, 2)))``: child 2
+        of the run's :func:`capture.uncertainty.run_seed_sequence`, independent of the noise
+        streams (children 0 and 1).  Unlike :meth:`sample` the draw needs no design size, so
+        run ``i`` of a study has the same scenario for any number of runs, any closing rule and
+        any order of evaluation (common random numbers).
+
+        The study ``seed`` decides the draw: this sampler's own ``seed`` and ``method`` are not
+        used (a Latin hypercube cannot be drawn point by point).
+
+        :param seed: study seed (non-negative int).
+        :param sample_index: run index in the study (non-negative int).
+        :return: the run's :class:`Scenario`.
+        """
+        seed = _check_seed(seed)
+        if (
+            isinstance(sample_index, bool)
+            or not isinstance(sample_index, int | np.integer)
+            or int(sample_index) < 0
+        ):
+            raise ValueError(f"sample_index must be a non-negative int, got {sample_index!r}")
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(int(sample_index), 2)))
+        lower, upper = self.bounds.lower_vector(), self.bounds.upper_vector()
+        mask = self.free_mask
+        v = lower.copy()
+        if np.any(mask):
+            v[mask] = np.clip(rng.uniform(lower[mask], upper[mask]), lower[mask], upper[mask])
+        return Scenario.from_vector(v, allow_extrapolation=self._extrapolate)
+
     def __repr__(self) -> str:
         bounds = "DOE_BOUNDS" if self.bounds == DOE_BOUNDS else repr(self.bounds)
         return (

@@ -185,8 +185,11 @@ class CaptureOutcome:
     wall_time_s: float
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain, JSON-serialisable dict of every field."""
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+        """Plain dict of every field, strict-JSON-serialisable: NaN (diverged runs) -> None."""
+        out = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        return {
+            k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in out.items()
+        }
 
     def physics_fields(self) -> dict[str, Any]:
         """Every field except wall time: what must be identical for the same seed."""

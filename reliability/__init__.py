@@ -1,4 +1,57 @@
-"""reliability: Monte Carlo success probability, runners, result store, sensitivity.
+"""reliability: Monte Carlo success probability, paired comparison, runners, result store,
+sensitivity.
 
-Built by issue 3; empty so far.
+- :func:`estimate` -> :class:`SuccessEstimate`: P[success] of a closing rule with exact
+  (Clopper–Pearson) and Wilson intervals, CQI statistics with bootstrap intervals, N_L
+  histogram, diverged runs; fixed budget or sequential to a target interval half-width;
+  resumable through a :class:`ResultStore` (SQLite).
+- :func:`compare` -> :class:`Comparison`: paired difference of two rules on the same runs
+  (exact McNemar, paired bootstrap).
+- Runners (:mod:`reliability.runners`): serial, ``mujoco.batch`` threads, joblib/loky
+  processes, Dask cluster; identical outcomes for the same tasks.
+- :func:`sensitivity` -> :class:`SensitivityResult`: Sobol / Morris indices (SALib) of CQI and
+  success to seed Table 5 noise margins and Table 4 scenario variables.
+
+Run ``i`` of a study always has the same scenario and noise for any closing rule (common
+random numbers; DESIGN.md §6).  Imports only :mod:`capture` from tethernet.
 """
+
+from reliability.compare import Comparison, compare, mcnemar_exact
+from reliability.estimate import Statistic, SuccessEstimate, estimate
+from reliability.runners import (
+    BACKENDS,
+    BatchRunner,
+    DaskRunner,
+    LokyRunner,
+    Runner,
+    SchedulerUnreachableError,
+    SerialRunner,
+    Task,
+    make_runner,
+)
+from reliability.sensitivity import Factor, SensitivityResult, default_factors, sensitivity
+from reliability.store import ResultStore, StudyMismatchError
+
+__all__ = [
+    "BACKENDS",
+    "BatchRunner",
+    "Comparison",
+    "DaskRunner",
+    "Factor",
+    "LokyRunner",
+    "ResultStore",
+    "Runner",
+    "SchedulerUnreachableError",
+    "SensitivityResult",
+    "SerialRunner",
+    "Statistic",
+    "StudyMismatchError",
+    "SuccessEstimate",
+    "Task",
+    "compare",
+    "default_factors",
+    "estimate",
+    "make_runner",
+    "mcnemar_exact",
+    "sensitivity",
+]

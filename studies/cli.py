@@ -119,6 +119,239 @@ def _add_simulate(sub: Any) -> None:
     p.set_defaults(func=_cmd_simulate)
 
 
+class _StudyHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows defaults, except None ("not given"; the help text says what that means)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def _add_runner_options(p: Any, default_backend: str | None = "batch") -> None:
+    """--backend, --workers, --scheduler, --scheduler-timeout-s (shared by study commands)."""
+    default_help = (
+        ""
+        if default_backend is not None
+        else " (default: 'serial' with 1 worker, else 'loky': every run has its own noise "
+        "model, which mujoco.batch threads cannot share)"
+    )
+    p.add_argument(
+        "--backend",
+        default=default_backend,
+        metavar="NAME",
+        help="where runs execute: 'batch' (mujoco.batch threads in this process), 'loky' "
+        "(worker processes), 'dask' (a dask.distributed cluster; a local one without "
+        "--scheduler) or 'serial'" + default_help,
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="threads (batch), processes (loky) or local Dask workers; 1 for serial",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (backend dask only)",
+    )
+    p.add_argument(
+        "--scheduler-timeout-s",
+        type=float,
+        default=10.0,
+        help="how long to try to reach the Dask scheduler, in s",
+    )
+
+
+def _add_model_options(p: Any) -> None:
+    """--config, --preset, --no-noise (as in `simulate`)."""
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="TOML file overriding the model configuration (sections net, tether, chaser, "
+        "target, closing, sim, cqi, uncertainty)",
+    )
+    p.add_argument(
+        "--preset",
+        choices=("full", "small"),
+        default="full",
+        help="model preset the config file starts from: 'full' = seed Table 1 17x17 net, "
+        "'small' = 9x9 net for quick checks (not the paper's model)",
+    )
+    p.add_argument(
+        "--no-noise",
+        action="store_true",
+        help="switch off the seed Table 5 sensing/actuation noise and the closing delay",
+    )
+
+
+def _add_scenario_options(p: Any, doe: bool) -> None:
+    p.add_argument(
+        "--distance-m",
+        type=float,
+        default=None,
+        help="chaser-to-target centre-of-mass distance in m (seed Table 4: 25-35; default 30)",
+    )
+    p.add_argument(
+        "--orientation-rad",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        default=None,
+        help="target Euler angles in rad, scipy 'xyz' (seed Table 4: [0,0,0]-[pi/2,0,0]; "
+        "default 0 0 0)",
+    )
+    p.add_argument(
+        "--angular-velocity-rad-s",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        default=None,
+        help="target world-frame angular velocity in rad/s "
+        "(seed Table 4: [0,-pi/18,-pi/18]-[0,pi/18,pi/18]; default 0 0 0)",
+    )
+    if doe:
+        p.add_argument(
+            "--doe",
+            action="store_true",
+            help="draw run i's scenario uniformly from seed Table 4's ranges by (seed, i) "
+            "instead of one fixed scenario (the scenario options above are then not allowed)",
+        )
+
+
+def _add_reliability(sub: Any) -> None:
+    p = sub.add_parser(
+        "reliability",
+        help="estimate the capture success probability of a fixed close time",
+        description=(
+            "Monte Carlo estimate of P[success] (CQI < 2 with the target enclosed) of closing "
+            "at a fixed time, with 95% Clopper-Pearson and Wilson intervals, the CQI-only "
+            "rate, CQI statistics with bootstrap intervals and the locked-pair histogram. Run i "
+            "uses sample index i: its noise (and with --doe its scenario) is fixed by (seed, i), "
+            "so two close times with the same seed are evaluated on the same draws. With "
+            "--store, finished runs are saved as they complete and a re-run resumes."
+        ),
+        formatter_class=_StudyHelpFormatter,
+    )
+    p.add_argument(
+        "--close-time-s",
+        type=float,
+        default=DEFAULT_CLOSE_TIME_S,
+        help="time at which closing is commanded, in s after launch (0-60)",
+    )
+    _add_scenario_options(p, doe=True)
+    p.add_argument(
+        "--n",
+        type=int,
+        default=100,
+        help="number of runs (first checkpoint with --target-halfwidth)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="study seed (non-negative integer)")
+    _add_runner_options(p)
+    p.add_argument(
+        "--store",
+        type=Path,
+        default=None,
+        metavar="FILE.sqlite",
+        help="SQLite result store: skip runs already stored, save each finished batch",
+    )
+    p.add_argument(
+        "--study",
+        default="default",
+        help="study name in the store (a name stored with another configuration is refused)",
+    )
+    p.add_argument(
+        "--target-halfwidth",
+        type=float,
+        default=None,
+        help="sequential: add batches until the 95%% Wilson half-width is at most this",
+    )
+    p.add_argument(
+        "--max-n",
+        type=int,
+        default=None,
+        help="most runs of a sequential study (default: enough for the target at any p)",
+    )
+    p.add_argument(
+        "--batch-size",
+        type=int,
+        default=None,
+        help="runs per batch (one store transaction each; sequential checkpoint step); default 20",
+    )
+    _add_model_options(p)
+    p.add_argument("--json", action="store_true", help="print the estimate as JSON")
+    p.add_argument(
+        "--records", action="store_true", help="with --json, include every run's outcome"
+    )
+    p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar (one is drawn on stderr when it is a terminal)",
+    )
+    p.set_defaults(func=_cmd_reliability)
+
+
+def _add_sensitivity(sub: Any) -> None:
+    p = sub.add_parser(
+        "sensitivity",
+        help="Sobol / Morris sensitivity of CQI and success to noise and scenario",
+        description=(
+            "Global sensitivity (SALib) of the CQI and of success, for a fixed close time, to "
+            "the seed Table 4 scenario variables (over their ranges) and the seed Table 5 noise "
+            "margins (scale factors on each margin group). Sobol gives first- and total-order "
+            "indices with 95% intervals; Morris is the cheap screen. The design's run count "
+            "is checked against --max-runs before anything runs."
+        ),
+        formatter_class=_StudyHelpFormatter,
+    )
+    p.add_argument(
+        "--close-time-s",
+        type=float,
+        default=DEFAULT_CLOSE_TIME_S,
+        help="time at which closing is commanded, in s after launch (0-60)",
+    )
+    p.add_argument("--method", choices=("sobol", "morris"), default="sobol", help="SALib method")
+    p.add_argument(
+        "--n-base",
+        type=int,
+        default=64,
+        help="Sobol base samples N (a power of two; runs N*(D+2), N*(2D+2) with "
+        "--second-order) or Morris trajectories (runs N*(D+1))",
+    )
+    p.add_argument(
+        "--max-runs", type=int, default=5000, help="refuse a design that needs more runs"
+    )
+    p.add_argument(
+        "--factors",
+        default=None,
+        metavar="NAMES",
+        help="comma-separated factors (default all): distance_m, orientation_rad[0], "
+        "angular_velocity_rad_s[1], angular_velocity_rad_s[2], noise.target_orientation, "
+        "noise.target_angular_velocity, noise.corner_position, noise.target_position, "
+        "noise.launch_velocity, noise.close_delay",
+    )
+    p.add_argument(
+        "--noise-scale-max",
+        type=float,
+        default=2.0,
+        help="noise factors range over 0 to this times the seed Table 5 margin",
+    )
+    p.add_argument("--second-order", action="store_true", help="also second-order Sobol indices")
+    _add_scenario_options(p, doe=False)
+    p.add_argument("--seed", type=int, default=0, help="study seed (non-negative integer)")
+    _add_runner_options(p, default_backend=None)
+    _add_model_options(p)
+    p.add_argument("--json", action="store_true", help="print the indices as JSON")
+    p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar (one is drawn on stderr when it is a terminal)",
+    )
+    p.set_defaults(func=_cmd_sensitivity)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tethernet",
@@ -129,6 +362,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     _add_simulate(sub)
+    _add_reliability(sub)
+    _add_sensitivity(sub)
     return parser
 
 
@@ -218,6 +453,179 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         print(_summary(outcome))
         if args.save_trajectory is not None:
             print(f"  trajectory       : {args.save_trajectory}")
+    return 0
+
+
+def _make_runner(args: argparse.Namespace) -> Any:
+    """The runner the options ask for; connection and missing-extra errors become UserErrors."""
+    from reliability.runners import make_runner
+
+    if not (math.isfinite(args.scheduler_timeout_s) and args.scheduler_timeout_s > 0):
+        raise UserError(f"--scheduler-timeout-s = {args.scheduler_timeout_s} must be > 0")
+    backend = args.backend
+    if backend is None:
+        backend = "serial" if args.workers == 1 else "loky"
+    try:
+        return make_runner(
+            backend,
+            args.workers,
+            args.scheduler,
+            timeout_s=args.scheduler_timeout_s,
+        )
+    except ValueError as err:
+        raise UserError(
+            str(err)
+            .replace("backend = ", "--backend = ", 1)
+            .replace("workers = ", "--workers = ", 1)
+            .replace("scheduler = ", "--scheduler = ", 1)
+        ) from err
+    except (ConnectionError, ImportError) as err:
+        raise UserError(str(err)) from err
+
+
+def _fixed_scenario(args: argparse.Namespace) -> Any:
+    from capture.scenario import Scenario
+
+    return Scenario(
+        distance_m=30.0 if args.distance_m is None else args.distance_m,
+        orientation_rad=tuple(args.orientation_rad or (0.0, 0.0, 0.0)),
+        angular_velocity_rad_s=tuple(args.angular_velocity_rad_s or (0.0, 0.0, 0.0)),
+    )
+
+
+def _check_close_time(rule: float, config: Any) -> None:
+    deadline = config.closing.close_deadline_s
+    if not (math.isfinite(rule) and 0.0 <= rule <= deadline):
+        raise UserError(f"--close-time-s = {rule} is outside the allowed range [0, {deadline:g}] s")
+
+
+def _show_progress(args: argparse.Namespace) -> bool:
+    return not args.no_progress and not args.json and sys.stderr.isatty()
+
+
+def _cmd_reliability(args: argparse.Namespace) -> int:
+    from capture.scenario import DoESampler
+    from capture.uncertainty import UncertaintyModel
+    from reliability.estimate import estimate
+
+    for opt, value, lo in (("--n", args.n, 1), ("--seed", args.seed, 0)):
+        if value < lo:
+            raise UserError(f"{opt} = {value} must be >= {lo}")
+    if args.max_n is not None and args.target_halfwidth is None:
+        raise UserError(
+            f"--max-n = {args.max_n} only applies with --target-halfwidth (sequential estimation)"
+        )
+    if args.target_halfwidth is not None and not 0.0 < args.target_halfwidth < 0.5:
+        raise UserError(f"--target-halfwidth = {args.target_halfwidth} must be in (0, 0.5)")
+    if args.max_n is not None and args.max_n < args.n:
+        raise UserError(f"--max-n = {args.max_n} must be >= --n = {args.n}")
+    if args.batch_size is not None and args.batch_size < 1:
+        raise UserError(f"--batch-size = {args.batch_size} must be >= 1")
+    if args.records and not args.json:
+        raise UserError("--records only applies with --json")
+    if args.doe:
+        given = [
+            opt
+            for opt, v in (
+                ("--distance-m", args.distance_m),
+                ("--orientation-rad", args.orientation_rad),
+                ("--angular-velocity-rad-s", args.angular_velocity_rad_s),
+            )
+            if v is not None
+        ]
+        if given:
+            raise UserError(f"--doe draws the scenarios; do not also give {', '.join(given)}")
+    config = _load_config(args.config, args.preset)
+    _check_close_time(args.close_time_s, config)
+    scenarios = DoESampler() if args.doe else _fixed_scenario(args)
+    if args.store is not None and not args.store.parent.is_dir():
+        raise UserError(f"--store: directory {args.store.parent} does not exist")
+    uncertainty = UncertaintyModel.none() if args.no_noise else config.uncertainty
+    with _make_runner(args) as runner:
+        est = estimate(
+            args.close_time_s,
+            scenarios,
+            args.n,
+            args.seed,
+            config=config,
+            uncertainty=uncertainty,
+            runner=runner,
+            store=args.store,
+            study=args.study,
+            target_halfwidth=args.target_halfwidth,
+            max_n=args.max_n,
+            batch_size=args.batch_size,
+            progress=_show_progress(args),
+        )
+    if args.json:
+        print(json.dumps(est.to_dict(include_records=args.records), allow_nan=True))
+    else:
+        print(est)
+        if args.preset == "small":
+            print("  (small 9x9 preset: a reduced model, not the paper's)")
+    return 0
+
+
+def _cmd_sensitivity(args: argparse.Namespace) -> int:
+    import importlib.util
+
+    from capture.uncertainty import UncertaintyModel
+    from reliability.sensitivity import default_factors, sensitivity
+
+    if importlib.util.find_spec("SALib") is None:
+        raise UserError("tethernet sensitivity needs SALib: pip install 'tethernet[sensitivity]'")
+    if args.seed < 0:
+        raise UserError(f"--seed = {args.seed} must be >= 0")
+    if not (math.isfinite(args.noise_scale_max) and args.noise_scale_max > 0):
+        raise UserError(f"--noise-scale-max = {args.noise_scale_max} must be > 0")
+    config = _load_config(args.config, args.preset)
+    _check_close_time(args.close_time_s, config)
+    defaults = {f.name: f for f in default_factors(noise_scale=(0.0, args.noise_scale_max))}
+    if args.factors is None:
+        factors = tuple(defaults.values())
+    else:
+        names = [n.strip() for n in args.factors.split(",") if n.strip()]
+        unknown = [n for n in names if n not in defaults]
+        if unknown or not names:
+            raise UserError(
+                f"--factors: unknown factor(s) {unknown}; allowed: {', '.join(defaults)}"
+            )
+        factors = tuple(defaults[n] for n in names)
+    noise_factors = [f.name for f in factors if f.is_noise]
+    if args.no_noise and noise_factors:
+        raise UserError(
+            f"--no-noise makes the noise factors {noise_factors} inert; leave it out or give "
+            "scenario --factors only"
+        )
+    scenario_factors = {f.name for f in factors if not f.is_noise}
+    fixed = {
+        "distance_m": args.distance_m,
+        "orientation_rad[0]": args.orientation_rad,
+        "angular_velocity_rad_s[1]": args.angular_velocity_rad_s,
+        "angular_velocity_rad_s[2]": args.angular_velocity_rad_s,
+    }
+    clash = sorted(n for n in scenario_factors if fixed[n] is not None)
+    if clash:
+        raise UserError(f"factor(s) {clash} vary over seed Table 4; do not also fix them")
+    with _make_runner(args) as runner:
+        res = sensitivity(
+            args.close_time_s,
+            factors,
+            method=args.method,
+            n_base=args.n_base,
+            max_runs=args.max_runs,
+            seed=args.seed,
+            config=config,
+            uncertainty=UncertaintyModel.none() if args.no_noise else config.uncertainty,
+            base_scenario=_fixed_scenario(args),
+            runner=runner,
+            calc_second_order=args.second_order,
+            progress=_show_progress(args),
+        )
+    if args.json:
+        print(json.dumps(res.to_dict(), allow_nan=True))
+    else:
+        print(res)
     return 0
 
 

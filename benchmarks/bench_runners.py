@@ -1,0 +1,189 @@
+"""Throughput of the reliability runners, and the cost of the runner and store over bare runs.
+
+Prints and writes JSON (``benchmarks/results/runners.json`` by default) with, for the same
+``--runs`` capture runs (DoE scenarios, fixed close time, noise on):
+
+- ``direct``: a plain loop of :func:`capture.simulate` (the baseline), runs/hour;
+- ``runners``: runs/hour of each local runner (serial, batch threads, loky processes) on 1
+  and 2 workers, its speed-up over ``direct`` and its parallel efficiency
+  ``runs/h(2 workers) / (2 x runs/h(1 worker))``; the loky pool is started before timing (its
+  start-up, ~1-2 s, is reported separately);
+- ``overhead``: :func:`reliability.estimate` with a :class:`SerialRunner` and a SQLite
+  :class:`ResultStore` against the direct loop over the same runs, as a fraction per run;
+- ``identical``: whether every runner gave the same outcomes as the direct loop.
+
+Run it on an otherwise idle machine (the full model takes ~20 s a run on one core):
+
+    python benchmarks/bench_runners.py [--quick] [--runs N] [--out FILE]
+
+``--quick`` uses the small 9x9 net and a 2 s capture window: a smoke test of the benchmark,
+not numbers to quote.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import mujoco
+
+from capture.config import CaptureConfig, ClosingConfig, preset
+from capture.scenario import DoESampler
+from capture.sim import simulate
+from reliability.estimate import estimate
+from reliability.runners import BatchRunner, LokyRunner, Runner, SerialRunner, Task
+from studies.cli import DEFAULT_CLOSE_TIME_S
+
+
+def machine() -> dict[str, object]:
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpu": cpu,
+        "logical_cpus": os.cpu_count(),
+        "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+        "python": platform.python_version(),
+        "mujoco": mujoco.__version__,
+        "platform": platform.platform(),
+    }
+
+
+def _tasks(config: CaptureConfig, close_s: float, runs: int, seed: int = 0) -> list[Task]:
+    sampler = DoESampler()
+    return [Task(sampler.scenario_for_run(seed, i), close_s, seed, i, config) for i in range(runs)]
+
+
+def _time_runner(runner: Runner, tasks: list[Task]) -> tuple[float, list[dict[str, Any]]]:
+    t0 = time.perf_counter()
+    outs = runner.run(tasks)
+    wall = time.perf_counter() - t0
+    return wall, [o.physics_fields() for o in outs]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="small net, 2 s window (smoke test)")
+    ap.add_argument("--runs", type=int, default=None, help="runs per measurement (default 8/6)")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path(__file__).parent / "results" / "runners.json",
+        help="JSON output file",
+    )
+    args = ap.parse_args(argv)
+    if args.quick:
+        config = dataclasses.replace(preset("small"), closing=ClosingConfig(capture_window_s=2.0))
+        close_s, runs = 1.0, args.runs or 8
+        label = "quick: small 9x9 net, close at 1 s, 2 s capture window"
+    else:
+        config, close_s, runs = CaptureConfig(), DEFAULT_CLOSE_TIME_S, args.runs or 6
+        label = f"full net, DoE scenarios, close at {DEFAULT_CLOSE_TIME_S} s"
+    if runs < 2:
+        ap.error(f"--runs = {runs} must be >= 2")
+    tasks = _tasks(config, close_s, runs)
+    simulate(tasks[0].scenario, close_s, 0, 0, config=config)  # compile the model once
+
+    t0 = time.perf_counter()
+    direct = [
+        simulate(t.scenario, t.closing_rule, t.seed, t.sample_index, config=config).physics_fields()
+        for t in tasks
+    ]
+    direct_wall = time.perf_counter() - t0
+    per_hour = {"direct": runs / direct_wall * 3600.0}
+    print(f"{label}; {runs} runs each")
+    print(f"  direct simulate loop : {direct_wall:7.2f} s  {per_hour['direct']:9.0f} runs/h")
+
+    results: dict[str, Any] = {}
+    identical = True
+    loky_startup: dict[int, float] = {}
+    for name, workers in (("serial", 1), ("batch", 1), ("batch", 2), ("loky", 1), ("loky", 2)):
+        runner: Runner
+        if name == "serial":
+            runner = SerialRunner()
+        elif name == "batch":
+            runner = BatchRunner(workers)
+        else:
+            runner = LokyRunner(workers)
+            t_start = time.perf_counter()
+            # Start the pool and compile the model in every worker (not timed below).
+            runner.run(_tasks(config, close_s, workers, seed=99))
+            loky_startup[workers] = time.perf_counter() - t_start
+        wall, outs = _time_runner(runner, tasks)
+        identical &= outs == direct
+        key = f"{name}_{workers}"
+        rate = runs / wall * 3600.0
+        results[key] = {
+            "workers": workers,
+            "wall_s": wall,
+            "runs_per_hour": rate,
+            "speedup_vs_direct": direct_wall / wall,
+        }
+        print(f"  {key:20} : {wall:7.2f} s  {rate:9.0f} runs/h  x{direct_wall / wall:.2f}")
+    efficiency = {
+        name: results[f"{name}_2"]["runs_per_hour"] / (2.0 * results[f"{name}_1"]["runs_per_hour"])
+        for name in ("batch", "loky")
+    }
+    for name, eff in efficiency.items():
+        print(f"  parallel efficiency {name:5}: {eff:.2f}")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        est = estimate(
+            close_s,
+            DoESampler(),
+            runs,
+            0,
+            config=config,
+            runner=SerialRunner(),
+            store=Path(tmp) / "bench.sqlite",
+            n_bootstrap=2000,
+            batch_size=max(1, runs // 2),
+        )
+        est_wall = time.perf_counter() - t0
+    identical &= [
+        {k: v for k, v in r.items() if k != "wall_time_s"} for r in est.records
+    ] == json.loads(json.dumps(direct, allow_nan=True))
+    overhead = (est_wall - direct_wall) / direct_wall
+    print(
+        f"  estimate + store     : {est_wall:7.2f} s  overhead vs direct {100 * overhead:+.1f}% "
+        f"({(est_wall - direct_wall) / runs * 1e3:+.1f} ms/run)"
+    )
+    print(f"  identical outcomes   : {identical}")
+
+    report = {
+        "machine": machine(),
+        "preset": label,
+        "runs": runs,
+        "direct": {"wall_s": direct_wall, "runs_per_hour": per_hour["direct"]},
+        "runners": results,
+        "parallel_efficiency_2_workers": efficiency,
+        "loky_pool_startup_s": loky_startup,
+        "overhead": {
+            "estimate_with_store_wall_s": est_wall,
+            "fraction_per_run": overhead,
+            "ms_per_run": (est_wall - direct_wall) / runs * 1e3,
+        },
+        "identical": identical,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=1))
+    print(f"wrote {args.out}")
+    return 0 if identical else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

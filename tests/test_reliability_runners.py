@@ -1,0 +1,140 @@
+"""reliability.runners: every runner gives the same outcomes; bad backends and unreachable
+schedulers fail with clear one-line errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import pytest
+
+from capture.config import CaptureConfig, ClosingConfig
+from capture.scenario import DoESampler, Scenario
+from capture.uncertainty import UncertaintyModel
+from reliability import estimate
+from reliability.runners import (
+    BatchRunner,
+    DaskRunner,
+    LokyRunner,
+    SchedulerUnreachableError,
+    SerialRunner,
+    Task,
+    make_runner,
+    simulator_id,
+)
+from reliability.synthetic import BernoulliSimulator
+
+
+@pytest.fixture(scope="module")
+def tiny_config(small_config: CaptureConfig) -> CaptureConfig:
+    return dataclasses.replace(small_config, closing=ClosingConfig(capture_window_s=0.5))
+
+
+def _tasks(config: CaptureConfig) -> list[Task]:
+    sampler = DoESampler()
+    tasks = [
+        Task(sampler.scenario_for_run(11, i), 0.3 + 0.1 * (i % 2), 11, i, config) for i in range(3)
+    ]
+    # A task with its own uncertainty model (as in a noise sensitivity study).
+    tasks.append(Task(sampler.scenario_for_run(11, 3), 0.4, 11, 3, config, UncertaintyModel.none()))
+    return tasks
+
+
+def test_all_runners_give_identical_outcomes(tiny_config: CaptureConfig) -> None:
+    distributed = pytest.importorskip("distributed")
+    tasks = _tasks(tiny_config)
+    reference = [o.physics_fields() for o in SerialRunner().run(tasks)]
+    assert [r["sample_index"] for r in reference] == [0, 1, 2, 3]
+    assert reference[3]["noise"]["close_delay_s"] == 0.0  # the per-task model was used
+    assert reference[0]["noise"]["close_delay_s"] > 0.0
+
+    for nthread in (1, 2):
+        batch = BatchRunner(nthread).run(tasks)
+        assert [o.physics_fields() for o in batch] == reference, f"batch nthread={nthread}"
+    with LokyRunner(2) as loky:
+        assert [o.physics_fields() for o in loky.run(tasks)] == reference, "loky"
+    cluster = distributed.LocalCluster(
+        n_workers=2,
+        processes=True,
+        threads_per_worker=1,
+        host="127.0.0.1",
+        dashboard_address=None,
+    )
+    try:
+        with make_runner("dask", workers=2, scheduler=cluster.scheduler_address) as dask_runner:
+            assert dask_runner.n_workers == 2
+            done: list[int] = []
+            outs = dask_runner.run(tasks, on_done=done.append)
+            assert [o.physics_fields() for o in outs] == reference, "dask"
+            assert sum(done) == len(tasks)
+        with distributed.Client(cluster) as client:
+            via_client = DaskRunner(client=client).run(tasks[:2])
+            assert [o.physics_fields() for o in via_client] == reference[:2], "dask client"
+    finally:
+        cluster.close()
+
+
+def test_runner_choice_does_not_change_an_estimate(tiny_config: CaptureConfig) -> None:
+    serial = estimate(0.3, DoESampler(), 3, seed=2, config=tiny_config, n_bootstrap=0)
+    batch = estimate(
+        0.3, DoESampler(), 3, seed=2, config=tiny_config, runner=BatchRunner(2), batch_size=2
+    )
+    strip = [{k: v for k, v in r.items() if k != "wall_time_s"} for r in serial.records]
+    assert [{k: v for k, v in r.items() if k != "wall_time_s"} for r in batch.records] == strip
+    assert (serial.k, serial.cqi["mean"].value) == (batch.k, batch.cqi["mean"].value)
+
+
+def test_loky_runs_a_synthetic_simulator_in_order_with_progress(capsys) -> None:
+    sim = BernoulliSimulator(0.4)
+    tasks = [Task(Scenario(), 16.0, 3, i) for i in range(12)]
+    serial = SerialRunner().run(tasks, simulator=sim)
+    with LokyRunner(2, progress=True) as runner:
+        counted: list[int] = []
+        outs = runner.run(tasks, simulator=sim, on_done=counted.append)
+    assert [o.to_dict() for o in outs] == [o.to_dict() for o in serial]
+    assert sum(counted) == 12
+    assert "12/12" in capsys.readouterr().err  # the progress bar ran to the end
+
+
+def test_batch_runner_refuses_a_custom_simulator() -> None:
+    with pytest.raises(ValueError, match="cannot run a custom simulator"):
+        BatchRunner(2).run([Task(Scenario(), 16.0, 0, 0)], simulator=BernoulliSimulator(0.5))
+    assert BatchRunner(2).run([]) == []
+
+
+def test_simulator_id_is_stable() -> None:
+    from capture import simulate
+
+    assert simulator_id(simulate) == "capture.sim.simulate"
+    assert simulator_id(BernoulliSimulator(0.25)) == simulator_id(BernoulliSimulator(0.25))
+    assert simulator_id(BernoulliSimulator(0.25)) != simulator_id(BernoulliSimulator(0.5))
+
+
+@pytest.mark.parametrize(
+    ("args", "kwargs", "match"),
+    [
+        (
+            ("spark",),
+            {},
+            "backend = 'spark' is not a known runner; allowed backends: 'serial', "
+            "'batch', 'loky', 'dask'",
+        ),
+        (("loky", 0), {}, "workers = 0 must be an int >= 1"),
+        (("batch", 2, "tcp://x:1"), {}, "scheduler = 'tcp://x:1' is only used with backend 'dask'"),
+        (("serial", 2), {}, "workers = 2 but backend 'serial' runs one at a time"),
+    ],
+)
+def test_make_runner_validates(args: tuple, kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match.replace("(", r"\(").replace(")", r"\)")):
+        make_runner(*args, **kwargs)
+
+
+def test_unreachable_scheduler_is_a_clear_error() -> None:
+    pytest.importorskip("distributed")
+    t0 = time.perf_counter()
+    with pytest.raises(SchedulerUnreachableError) as info:
+        make_runner("dask", workers=1, scheduler="tcp://127.0.0.1:1", timeout_s=1.0)
+    message = str(info.value)
+    assert "cannot reach the Dask scheduler at 'tcp://127.0.0.1:1' within 1 s" in message
+    assert "\n" not in message
+    assert time.perf_counter() - t0 < 30.0
