@@ -29,7 +29,7 @@ from capture.sim import (
 )
 from capture.uncertainty import UncertaintyModel
 
-__all__ = ["RunSpec", "simulate_batch"]
+__all__ = ["BatchRow", "RunSpec", "simulate_batch"]
 
 
 @dataclass(frozen=True)
@@ -47,26 +47,34 @@ class RunSpec:
     uncertainty: UncertaintyModel | None = None
 
 
-class _BatchRow:
-    """The :class:`~capture.sim.PhysicsRow` of simulation ``i`` in a batch (live views)."""
+class BatchRow:
+    """The :class:`~capture.sim.PhysicsRow` of simulation ``i`` in a ``mujoco.batch`` (live views).
 
-    def __init__(
-        self,
-        i: int,
-        qpos: NDArray[np.float64],
-        qvel: NDArray[np.float64],
-        ctrl: NDArray[np.float64],
-        eq_active: NDArray[np.float64],
-        eq_data: NDArray[np.float64],
-        sim_time: NDArray[np.float64],
-        dt: float,
-    ) -> None:
+    :param i: the simulation's index in the batch.
+    :param arrays: the batch's bound ``qpos``, ``qvel``, ``ctrl``, ``eq_active``, ``time`` and
+        expanded ``eq_data`` arrays, each ``(nsim, ...)``.
+    :param dt: the timestep (s).
+
+    The driver sets ``expected_step`` before each :meth:`CaptureRun.handle_events` so that a
+    simulation MuJoCo reset (its clock disagrees) is reported as diverged.
+    """
+
+    FIELDS = ("qpos", "qvel", "ctrl", "eq_active", "eq_data", "time")
+
+    def __init__(self, i: int, arrays: dict[str, NDArray[np.float64]], dt: float) -> None:
         self.i = i
-        self.qpos, self.qvel, self.ctrl = qpos[i], qvel[i], ctrl[i]
-        self.eq_active, self.eq_data = eq_active[i], eq_data[i]
-        self._time = sim_time
+        self.qpos, self.qvel, self.ctrl = arrays["qpos"][i], arrays["qvel"][i], arrays["ctrl"][i]
+        self.eq_active, self.eq_data = arrays["eq_active"][i], arrays["eq_data"][i]
+        self._time = arrays["time"]
         self._dt = dt
         self.expected_step = 0
+
+    @staticmethod
+    def bind(batch: mujoco.batch.Batch) -> dict[str, NDArray[np.float64]]:
+        """The arrays a row needs, bound (and ``eq_data`` expanded) on ``batch``."""
+        arrays = {name: batch.bind(name) for name in ("qpos", "qvel", "ctrl", "eq_active", "time")}
+        arrays["eq_data"] = batch.expand("eq_data")
+        return arrays
 
     def unstable(self) -> str:
         # MuJoCo resets a simulation whose accelerations blow up; its clock then disagrees.
@@ -101,12 +109,9 @@ def simulate_batch(
     nsim = len(runs)
     wall0 = time.perf_counter()
     batch = mujoco.batch.Batch(model, nsim=nsim, nthread=nthread)
-    qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
-    ctrl, eq_active = batch.bind("ctrl"), batch.bind("eq_active")
-    sim_time = batch.bind("time")
-    eq_data = batch.expand("eq_data")
+    arrays = BatchRow.bind(batch)
     dt = float(model.opt.timestep)
-    rows = [_BatchRow(i, qpos, qvel, ctrl, eq_active, eq_data, sim_time, dt) for i in range(nsim)]
+    rows = [BatchRow(i, arrays, dt) for i in range(nsim)]
     controllers = [
         CaptureRun(
             model,

@@ -1,0 +1,239 @@
+"""Policy-training configuration: ``[env]``, ``[ppo]``, ``[train]`` tables of a TOML file.
+
+Defaults (``policy/default.toml``) are seed Table 6 with the SB2 → SB3 mapping of DESIGN.md
+§5.  Every key is optional; an unknown section or key, a wrong type or a value outside its
+range raises :class:`PolicyConfigError` naming the field, the value and the allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "DEFAULT_TOML",
+    "EnvSettings",
+    "PPOSettings",
+    "PolicyConfig",
+    "PolicyConfigError",
+    "TrainSettings",
+]
+
+#: The default configuration file shipped with the package.
+DEFAULT_TOML = Path(__file__).with_name("default.toml")
+
+
+class PolicyConfigError(ValueError):
+    """A policy configuration key or value is invalid; the message names the field."""
+
+
+def _number(
+    name: str, value: Any, lo: float, hi: float, *, integer: bool = False, lo_open: bool = False
+) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise PolicyConfigError(f"{name} = {value!r} must be a number")
+    if integer and not float(value).is_integer():
+        raise PolicyConfigError(f"{name} = {value!r} must be an integer")
+    v = float(value)
+    ok = (v > lo if lo_open else v >= lo) and v <= hi and math.isfinite(v)
+    if not ok:
+        bracket = "(" if lo_open else "["
+        raise PolicyConfigError(
+            f"{name} = {value!r} is outside the allowed range {bracket}{lo:g}, {hi:g}]"
+        )
+    return v
+
+
+def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise PolicyConfigError(f"{name} = {value!r} must be one of {list(allowed)}")
+
+
+@dataclass(frozen=True)
+class EnvSettings:
+    """The environment.
+
+    :param preset: capture preset, ``"full"`` or ``"small"``.
+    :param capture_config: path of a capture TOML applied over the preset ("" = none).
+    :param position_mode: reading of the position term (see :mod:`policy.reward`).
+    :param normalize_observations: wrap in :class:`policy.env.ScaledObservation`.
+    """
+
+    preset: str = "full"
+    capture_config: str = ""
+    position_mode: str = "distance_over_length"
+    normalize_observations: bool = True
+
+    def __post_init__(self) -> None:
+        _choice("env.preset", self.preset, ("full", "small"))
+        _choice(
+            "env.position_mode", self.position_mode, ("distance_over_length", "magnitude_ratio")
+        )
+        if not isinstance(self.capture_config, str):
+            raise PolicyConfigError(f"env.capture_config = {self.capture_config!r} must be a path")
+        if not isinstance(self.normalize_observations, bool):
+            raise PolicyConfigError(
+                f"env.normalize_observations = {self.normalize_observations!r} must be a bool"
+            )
+
+
+@dataclass(frozen=True)
+class PPOSettings:
+    """PPO hyper-parameters (seed Table 6; SB2 nminibatches/noptepochs mapped).
+
+    :param learning_rate: Adam step size.
+    :param gamma: discount factor.
+    :param n_steps: rollout length per environment.
+    :param ent_coef: entropy bonus coefficient.
+    :param clip_range: policy ratio clip.
+    :param clip_range_vf: value-function clip (SB2 PPO2 behaviour).
+    :param vf_coef: value loss coefficient.
+    :param max_grad_norm: gradient clipping norm.
+    :param gae_lambda: GAE λ.
+    :param n_minibatches: minibatches per epoch; ``batch_size = n_steps·n_envs/n_minibatches``.
+    :param n_epochs: optimisation epochs per rollout.
+    :param net_arch: hidden layer sizes of the policy and value MLPs.
+    """
+
+    learning_rate: float = 2.5e-4
+    gamma: float = 0.999
+    n_steps: int = 128
+    ent_coef: float = 0.01
+    clip_range: float = 0.2
+    clip_range_vf: float = 0.2
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    gae_lambda: float = 0.95
+    n_minibatches: int = 4
+    n_epochs: int = 4
+    net_arch: tuple[int, ...] = (64, 64)
+
+    def __post_init__(self) -> None:
+        _number("ppo.learning_rate", self.learning_rate, 0.0, 1.0, lo_open=True)
+        _number("ppo.gamma", self.gamma, 0.0, 1.0)
+        _number("ppo.n_steps", self.n_steps, 1, 1e7, integer=True)
+        _number("ppo.ent_coef", self.ent_coef, 0.0, 10.0)
+        _number("ppo.clip_range", self.clip_range, 0.0, 10.0, lo_open=True)
+        _number("ppo.clip_range_vf", self.clip_range_vf, 0.0, 10.0, lo_open=True)
+        _number("ppo.vf_coef", self.vf_coef, 0.0, 100.0)
+        _number("ppo.max_grad_norm", self.max_grad_norm, 0.0, 1e6, lo_open=True)
+        _number("ppo.gae_lambda", self.gae_lambda, 0.0, 1.0)
+        _number("ppo.n_minibatches", self.n_minibatches, 1, 1e6, integer=True)
+        _number("ppo.n_epochs", self.n_epochs, 1, 1e4, integer=True)
+        arch = self.net_arch
+        if isinstance(arch, str) or not hasattr(arch, "__iter__") or len(tuple(arch)) == 0:
+            raise PolicyConfigError(f"ppo.net_arch = {arch!r} must be a list of layer sizes")
+        for i, n in enumerate(arch):
+            _number(f"ppo.net_arch[{i}]", n, 1, 1e5, integer=True)
+        object.__setattr__(self, "net_arch", tuple(int(n) for n in arch))
+        object.__setattr__(self, "n_steps", int(self.n_steps))
+        object.__setattr__(self, "n_minibatches", int(self.n_minibatches))
+        object.__setattr__(self, "n_epochs", int(self.n_epochs))
+
+    def batch_size(self, n_envs: int) -> int:
+        """``n_steps·n_envs/n_minibatches``; it must divide evenly."""
+        total = self.n_steps * n_envs
+        if total % self.n_minibatches:
+            raise PolicyConfigError(
+                f"ppo.n_steps·train.n_envs = {total} is not divisible by ppo.n_minibatches = "
+                f"{self.n_minibatches}"
+            )
+        return total // self.n_minibatches
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """The training run.
+
+    :param total_steps: environment steps to train for (seed 1.5M).
+    :param n_envs: parallel environments.
+    :param seed: base seed (environment ``i`` gets reset seed ``seed + i``).
+    :param vec_env: ``"subproc"``, ``"dummy"`` or ``"batch"``.
+    :param nthread: ``mujoco.batch`` threads for ``vec_env = "batch"``.
+    :param checkpoint_interval: steps between periodic checkpoints (stage boundaries are
+        always checkpointed).
+    """
+
+    total_steps: int = 1_500_000
+    n_envs: int = 2
+    seed: int = 0
+    vec_env: str = "subproc"
+    nthread: int = 2
+    checkpoint_interval: int = 20_000
+
+    def __post_init__(self) -> None:
+        _number("train.total_steps", self.total_steps, 0, 1e12, integer=True)
+        _number("train.n_envs", self.n_envs, 1, 4096, integer=True)
+        _number("train.seed", self.seed, 0, 2**63 - 1, integer=True)
+        _choice("train.vec_env", self.vec_env, ("subproc", "dummy", "batch"))
+        _number("train.nthread", self.nthread, 1, 1024, integer=True)
+        _number("train.checkpoint_interval", self.checkpoint_interval, 1, 1e12, integer=True)
+        for name in ("total_steps", "n_envs", "seed", "nthread", "checkpoint_interval"):
+            object.__setattr__(self, name, int(getattr(self, name)))
+
+
+_SECTIONS: dict[str, type] = {"env": EnvSettings, "ppo": PPOSettings, "train": TrainSettings}
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """The whole training configuration."""
+
+    env: EnvSettings = field(default_factory=EnvSettings)
+    ppo: PPOSettings = field(default_factory=PPOSettings)
+    train: TrainSettings = field(default_factory=TrainSettings)
+
+    def __post_init__(self) -> None:
+        self.ppo.batch_size(self.train.n_envs)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], base: PolicyConfig | None = None) -> PolicyConfig:
+        """Build from a nested mapping (parsed TOML) over ``base`` (default: the defaults)."""
+        base = base if base is not None else cls()
+        if not isinstance(data, Mapping):
+            raise PolicyConfigError(f"a policy config must be a table, got {type(data).__name__}")
+        unknown = sorted(set(data) - set(_SECTIONS))
+        if unknown:
+            raise PolicyConfigError(
+                f"unknown section [{unknown[0]}]; allowed sections: {', '.join(_SECTIONS)}"
+            )
+        kwargs: dict[str, Any] = {}
+        for name, table in data.items():
+            if not isinstance(table, Mapping):
+                raise PolicyConfigError(f"[{name}] must be a table, got {table!r}")
+            current = getattr(base, name)
+            allowed = {f.name for f in dataclasses.fields(current)}
+            bad = sorted(set(table) - allowed)
+            if bad:
+                raise PolicyConfigError(
+                    f"unknown key {name}.{bad[0]}; allowed keys in [{name}]: "
+                    + ", ".join(sorted(allowed))
+                )
+            values = {k: tuple(v) if isinstance(v, list) else v for k, v in table.items()}
+            kwargs[name] = dataclasses.replace(current, **values)
+        return dataclasses.replace(base, **kwargs)
+
+    @classmethod
+    def from_toml(cls, path: str | Path | None = None) -> PolicyConfig:
+        """Load a TOML file (default :data:`DEFAULT_TOML`) over the built-in defaults."""
+        path = Path(path) if path is not None else DEFAULT_TOML
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except OSError as err:
+            raise PolicyConfigError(f"cannot read policy config {path}: {err.strerror}") from err
+        except tomllib.TOMLDecodeError as err:
+            raise PolicyConfigError(f"malformed TOML in {path}: {err}") from err
+        return cls.from_dict(data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dict that :meth:`from_dict` reads back."""
+        out: dict[str, Any] = {}
+        for name in _SECTIONS:
+            d = dataclasses.asdict(getattr(self, name))
+            out[name] = {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+        return out

@@ -1,0 +1,228 @@
+"""CaptureEnv: env checkers, observations vs true state + noise, exact reset seeds, reward
+stages in every worker, bad input (small net, short episodes)."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from capture.config import CaptureConfig, ClosingConfig
+from capture.scenario import DoESampler, Scenario
+from capture.uncertainty import UncertaintyModel
+from policy import ENV_ID, CaptureEnv, ScaledObservation
+from policy.config import DEFAULT_TOML, PolicyConfig, PolicyConfigError
+from policy.env import OBS_HIGH, OBS_LOW
+
+
+@pytest.fixture(scope="module")
+def short_config(small_config: CaptureConfig) -> CaptureConfig:
+    """Small net, closing deadline 2 s (20 decisions), 1 s capture window."""
+    return dataclasses.replace(
+        small_config, closing=ClosingConfig(capture_window_s=1.0, close_deadline_s=2.0)
+    )
+
+
+def true_vector(env: CaptureEnv) -> np.ndarray:
+    """The noise-free observation vector from the simulator's true state."""
+    st = env.sim.true_state()
+    euler = Rotation.from_quat(st.target_quaternion_wxyz[[1, 2, 3, 0]]).as_euler("xyz")
+    return np.concatenate(
+        [
+            [st.time_s],
+            st.target_position_m,
+            euler,
+            st.target_angular_velocity_rad_s,
+            st.corner_positions_m.ravel(),
+            [float(st.closure_flag)],
+            env.config.net.launch_velocity_m_s,
+        ]
+    )
+
+
+def test_env_checkers(short_config: CaptureConfig) -> None:
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    check_env(CaptureEnv(short_config), skip_render_check=True)
+    sb3_check_env(CaptureEnv(short_config), warn=False)
+    sb3_check_env(ScaledObservation(CaptureEnv(short_config)), warn=False)
+
+
+def test_registered_and_spaces(short_config: CaptureConfig) -> None:
+    env = gym.make(ENV_ID, config=short_config)
+    assert env.action_space == gym.spaces.Discrete(2)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (26,) and obs.dtype == np.float32
+    assert env.observation_space.contains(obs)
+    np.testing.assert_array_equal(env.observation_space.low, OBS_LOW.astype(np.float32))
+    scaled = ScaledObservation(CaptureEnv(short_config))
+    sobs, _ = scaled.reset(seed=0)
+    raw, _ = CaptureEnv(short_config).reset(seed=0)
+    np.testing.assert_allclose(sobs, 2 * (raw - OBS_LOW) / (OBS_HIGH - OBS_LOW) - 1, atol=1e-6)
+    assert np.all(np.abs(sobs) <= 1)
+
+
+def test_noise_off_observation_is_true_state(short_config: CaptureConfig) -> None:
+    env = CaptureEnv(short_config, uncertainty=UncertaintyModel.none())
+    obs, _ = env.reset(seed=5)
+    for _ in range(6):
+        np.testing.assert_allclose(obs, true_vector(env), rtol=1e-6, atol=1e-6)
+        obs, *_ = env.step(0)
+    np.testing.assert_allclose(obs, true_vector(env), rtol=1e-6, atol=1e-6)
+
+
+def test_noise_is_the_configured_noise(short_config: CaptureConfig) -> None:
+    env = CaptureEnv(short_config)
+    obs, info = env.reset(seed=11)
+    model = short_config.uncertainty
+    noise = model.draw(11, 0)  # the same run's noise, drawn independently
+    offset = np.asarray(noise.one_shot.target_position_offset_m)
+    np.testing.assert_allclose(info["noise"]["target_position_offset_m"], offset)
+    corner_errors = []
+    for k in range(8):
+        err = obs.astype(np.float64) - true_vector(env)
+        step = noise.observation_noise()
+        np.testing.assert_allclose(err[1:4], offset, atol=2e-5)  # one-shot: constant
+        np.testing.assert_allclose(err[4:7], step.orientation_rad, atol=2e-5)
+        np.testing.assert_allclose(err[7:10], step.angular_velocity_rad_s, atol=2e-6)
+        np.testing.assert_allclose(err[10:22], step.corner_positions_m.ravel(), atol=2e-5)
+        assert abs(err[0]) < 1e-6 and err[22] == 0
+        np.testing.assert_allclose(err[23:], 0.0, atol=1e-6)  # commanded launch velocity
+        corner_errors.append(err[10:22])
+        if k < 7:
+            obs, *_ = env.step(0)
+    diffs = np.diff(np.asarray(corner_errors), axis=0)
+    assert np.all(np.abs(diffs).max(axis=1) > 0)  # step-wise: changes every step
+    assert np.abs(offset).max() > 0
+
+
+def _episode(env: CaptureEnv, seed: int | None, actions: list[int]) -> list[Any]:
+    obs, info = env.reset(seed=seed)
+    out: list[Any] = [obs, info["scenario"], info["sample_index"]]
+    for a in actions:
+        obs, r, term, _trunc, info = env.step(a)
+        out += [obs, r, term, info.get("outcome")]
+        if term:
+            break
+    return out
+
+
+def _same(a: list[Any], b: list[Any]) -> bool:
+    return len(a) == len(b) and all(
+        np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y
+        for x, y in zip(a, b, strict=True)
+    )
+
+
+def test_same_reset_seed_same_episode(short_config: CaptureConfig) -> None:
+    actions = [0, 0, 0, 0, 1]
+    first = _episode(CaptureEnv(short_config), 21, actions)
+    env = CaptureEnv(short_config)
+    _episode(env, 3, [0, 1])  # a different episode in between must not matter
+    again = _episode(env, 21, actions)
+    assert _same(first, again)
+    other = _episode(CaptureEnv(short_config), 22, actions)
+    assert not _same(first, other)
+    # later resets without a seed are runs (21, 1), (21, 2) of the DoE
+    env.reset(seed=21)
+    _, info = env.reset()
+    assert info["sample_index"] == 1
+    assert Scenario.from_dict(info["scenario"]) == DoESampler("uniform").scenario_for_run(21, 1)
+
+
+def test_premature_close_and_stage(short_config: CaptureConfig) -> None:
+    env = CaptureEnv(short_config, scenario=Scenario(30.0))
+    env.reset(seed=0)
+    _, r, term, _, info = env.step(1)  # close at t = 0: net 30 m short of the target
+    assert term and info["premature"] and env.sim.run.premature
+    assert info["r_t"] == pytest.approx(-(15.0**2))
+    assert r == pytest.approx(-225.0 + info["r_end"])
+    assert info["outcome"]["close_time_s"] == 0.0
+    assert info["episode_mean_reward"] == pytest.approx(r)
+
+
+def test_never_closing_gets_c6(short_config: CaptureConfig) -> None:
+    env = CaptureEnv(short_config, reward_stage=2)
+    env.reset(seed=1)
+    rewards, info, term, n = [], {}, False, 0
+    while not term:
+        _, r, term, trunc, info = env.step(0)
+        rewards.append(r)
+        n += 1
+        assert not trunc
+    assert n == 20  # decisions at 0, 0.1, ..., 1.9 s; deadline 2 s
+    assert info["r_end"] == -50.0 and info["r_t"] + info["r_end"] == pytest.approx(rewards[-1])
+    assert info["outcome"]["close_time_s"] is None and not info["outcome"]["success"]
+    assert info["episode_mean_reward"] == pytest.approx(sum(rewards) / 20)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(0)
+
+
+def test_bad_input(short_config: CaptureConfig) -> None:
+    env = CaptureEnv(short_config)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(0)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action"):
+        env.step(2)
+    with pytest.raises(ValueError, match="global_step"):
+        env.set_global_step(-5)
+    with pytest.raises(ValueError, match=r"reward stage = 4 is outside .*\[0, 3\]"):
+        env.set_reward_stage(4)
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(options={"distance": 30})
+    with pytest.raises(ValueError, match="position mode"):
+        CaptureEnv(short_config, position_mode="bogus")  # type: ignore[arg-type]
+    assert env.set_global_step(300_000) == 2 and env.reward_stage == 2
+
+
+def test_policy_config(tmp_path: Path) -> None:
+    cfg = PolicyConfig.from_toml(DEFAULT_TOML)
+    assert cfg == PolicyConfig()
+    assert cfg.ppo.batch_size(cfg.train.n_envs) == 64 and cfg.ppo.net_arch == (64, 64)
+    with pytest.raises(PolicyConfigError, match=r"unknown key ppo\.lerning_rate"):
+        PolicyConfig.from_dict({"ppo": {"lerning_rate": 1e-3}})
+    with pytest.raises(PolicyConfigError, match=r"unknown section \[model\]"):
+        PolicyConfig.from_dict({"model": {}})
+    with pytest.raises(PolicyConfigError, match=r"train\.total_steps = -5 is outside"):
+        PolicyConfig.from_dict({"train": {"total_steps": -5}})
+    with pytest.raises(PolicyConfigError, match=r"ppo\.n_steps = 0 is outside"):
+        PolicyConfig.from_dict({"ppo": {"n_steps": 0}})
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[train]\nvec_env = 'threads'\n")
+    with pytest.raises(PolicyConfigError, match=r"train\.vec_env"):
+        PolicyConfig.from_toml(bad)
+    assert PolicyConfig.from_dict(cfg.to_dict()) == cfg
+
+
+@pytest.mark.parametrize("kind", ["dummy", "subproc"])
+def test_stage_callback_switches_every_worker(short_config: CaptureConfig, kind: str) -> None:
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    from policy.callbacks import RewardStageCallback
+
+    fns = [functools.partial(CaptureEnv, short_config) for _ in range(2)]
+    venv = DummyVecEnv(fns) if kind == "dummy" else SubprocVecEnv(fns)
+    try:
+        venv.seed(0)
+        model = PPO("MlpPolicy", venv, n_steps=4, batch_size=8, n_epochs=1, seed=0, device="cpu")
+        cb = RewardStageCallback()
+        seen = []
+        for start in (65_996, 299_996, 799_996):
+            model.num_timesteps = start
+            model.learn(total_timesteps=8, callback=cb, reset_num_timesteps=False)
+            seen.append(venv.env_method("get_reward_stage"))
+        assert seen == [[1, 1], [2, 2], [3, 3]]
+        switched = {stage: step for step, stage in cb.switches}
+        assert switched[1] == 66_000 and switched[2] == 300_000 and switched[3] == 800_000
+        assert (65_996, 0) in cb.switches  # stage 0 up to and including step 66,000
+    finally:
+        venv.close()

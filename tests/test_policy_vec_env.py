@@ -1,0 +1,51 @@
+"""BatchVecEnv (mujoco.batch) against DummyVecEnv of CaptureEnv: identical trajectories."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+
+from capture.config import CaptureConfig, ClosingConfig
+from policy.env import CaptureEnv
+from policy.vec_env import BatchVecEnv
+
+
+@pytest.mark.parametrize("nthread", [1, 2])
+def test_batch_vec_env_matches_dummy(small_config: CaptureConfig, nthread: int) -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    cfg = dataclasses.replace(
+        small_config, closing=ClosingConfig(capture_window_s=1.0, close_deadline_s=1.5)
+    )
+    n = 3
+    dummy = DummyVecEnv([functools.partial(CaptureEnv, cfg) for _ in range(n)])
+    batch = BatchVecEnv(n, cfg, nthread=nthread)
+    rng = np.random.default_rng(0)
+    # env 0 closes early, env 1 never closes (deadline), env 2 closes at random
+    for venv in (dummy, batch):
+        venv.seed(40)
+    o_d, o_b = dummy.reset(), batch.reset()
+    np.testing.assert_array_equal(o_d, o_b)
+    n_done = 0
+    for k in range(40):
+        actions = np.array([int(k % 6 == 5), 0, int(rng.random() < 0.1)])
+        o_d, r_d, d_d, i_d = dummy.step(actions)
+        o_b, r_b, d_b, i_b = batch.step(actions)
+        np.testing.assert_array_equal(o_d, o_b)
+        np.testing.assert_array_equal(r_d, r_b)
+        np.testing.assert_array_equal(d_d, d_b)
+        for a, b in zip(i_d, i_b, strict=True):
+            assert a.get("outcome") == b.get("outcome")
+            assert a.get("r_end") == b.get("r_end")
+            if "terminal_observation" in a:
+                np.testing.assert_array_equal(a["terminal_observation"], b["terminal_observation"])
+        n_done += int(d_d.sum())
+    assert n_done >= 3
+    assert batch.env_method("set_global_step", 300_000) == [2, 2, 2]
+    assert dummy.env_method("set_global_step", 300_000) == [2, 2, 2]
+    o_d, r_d, *_ = dummy.step(np.ones(n, dtype=int))
+    o_b, r_b, *_ = batch.step(np.ones(n, dtype=int))
+    np.testing.assert_array_equal(r_d, r_b)
