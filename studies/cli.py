@@ -364,6 +364,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simulate(sub)
     _add_reliability(sub)
     _add_sensitivity(sub)
+    from studies import baseline  # imports torch/BoTorch only when the command runs
+
+    baseline.add_parser(sub)
     return parser
 
 

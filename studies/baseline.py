@@ -1,0 +1,405 @@
+"""``tethernet baseline``: the fixed-close-time baseline study (issue 4).
+
+Optimises the close time for one scenario by reliability-based Bayesian optimisation
+(:func:`surrogates.optimise_close_time`), confirms it on fresh runs, runs the ground-truth grid
+(:func:`surrogates.grid_search`, same common random numbers, shared flight reused), evaluates
+the optimised time over the whole DoE (seed Table 4), and writes a report directory:
+
+- ``history.json``: every evaluated close time (k, n, p-hat, mean CQI) and the incumbent per
+  iteration;
+- ``grid.json``: the grid estimates;
+- ``summary.json``: best close time, confirmation P[success] with 95% intervals and mean CQI
+  next to the seed's 96% / 1.010, grid optimum and whether it lies in the confirmation
+  interval, runs used by BO versus the grid, the DoE-wide estimate, settings, wall times;
+- ``gp.png``: GP mean and 95% interval of P[success] versus close time with the evaluated
+  points, the grid and the incumbent per iteration.
+
+``--quick`` replaces the settings with the ``[quick]`` section (a 9x9 net, few runs): every
+output then says ``"reduced": true`` and the plot title says REDUCED.
+
+The console wiring lives in :mod:`studies.cli`; this module only provides :func:`add_parser`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+import tomllib
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+__all__ = ["BaselineSettings", "add_parser", "load_settings", "run_baseline"]
+
+#: The seed paper's fixed-close-time result for one scenario (seed §IV): P[success], mean CQI.
+SEED_P_SUCCESS = 0.96
+SEED_MEAN_CQI = 1.010
+
+_DEFAULT_CONFIG = Path(__file__).with_name("baseline.toml")
+
+
+@dataclass(frozen=True)
+class BaselineSettings:
+    """Settings of the baseline study (see ``studies/baseline.toml`` for each key's meaning)."""
+
+    preset: str = "full"
+    model_config: str | None = None
+    distance_m: float = 30.0
+    orientation_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    angular_velocity_rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    bounds_s: tuple[float, float] = (10.0, 25.0)
+    budget_runs: int = 400
+    runs_per_point: int = 40
+    batch_size: int = 2
+    seed: int = 0
+    tolerance: float = 0.01
+    confirm_n: int = 100
+    rng_seed: int = 0
+    grid_step_s: float = 1.0
+    grid_n: int = 100
+    doe_n: int = 100
+    backend: str = "batch"
+    workers: int = 2
+    reduced: bool = False
+    quick: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out.pop("quick")
+        return out
+
+
+#: TOML (section, key) -> BaselineSettings field.
+_KEYS: dict[tuple[str, str], str] = {
+    ("model", "preset"): "preset",
+    ("model", "config"): "model_config",
+    ("scenario", "distance_m"): "distance_m",
+    ("scenario", "orientation_rad"): "orientation_rad",
+    ("scenario", "angular_velocity_rad_s"): "angular_velocity_rad_s",
+    ("optimiser", "bounds_s"): "bounds_s",
+    ("optimiser", "budget_runs"): "budget_runs",
+    ("optimiser", "runs_per_point"): "runs_per_point",
+    ("optimiser", "batch_size"): "batch_size",
+    ("optimiser", "seed"): "seed",
+    ("optimiser", "tolerance"): "tolerance",
+    ("optimiser", "confirm_n"): "confirm_n",
+    ("optimiser", "rng_seed"): "rng_seed",
+    ("grid", "step_s"): "grid_step_s",
+    ("grid", "n"): "grid_n",
+    ("doe", "n"): "doe_n",
+    ("runner", "backend"): "backend",
+    ("runner", "workers"): "workers",
+}
+
+
+def load_settings(path: Path | None = None, *, quick: bool = False) -> BaselineSettings:
+    """Read a baseline TOML file (default ``studies/baseline.toml``); ``quick`` applies its
+    ``[quick]`` section and marks the settings reduced.
+
+    :raises ValueError: on an unreadable file, malformed TOML or an unknown section/key.
+    """
+    path = _DEFAULT_CONFIG if path is None else Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise ValueError(f"cannot read baseline config {path}: {err.strerror}") from err
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"malformed TOML in {path}: {err}") from err
+    names = {f.name for f in fields(BaselineSettings)}
+    values: dict[str, Any] = {}
+    sections = {s for s, _ in _KEYS} | {"quick"}
+    for section, table in data.items():
+        if section not in sections or not isinstance(table, dict):
+            raise ValueError(
+                f"{path}: unknown section [{section}]; allowed: {', '.join(sorted(sections))}"
+            )
+        if section == "quick":
+            for key in table:
+                if key not in names:
+                    raise ValueError(f"{path}: unknown key {key!r} in [quick]")
+            values["quick"] = dict(table)
+            continue
+        for key, value in table.items():
+            if (section, key) not in _KEYS:
+                allowed = ", ".join(k for s, k in _KEYS if s == section)
+                raise ValueError(f"{path}: unknown key {key!r} in [{section}]; allowed: {allowed}")
+            values[_KEYS[(section, key)]] = tuple(value) if isinstance(value, list) else value
+    settings = BaselineSettings(**values)
+    if quick:
+        over: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in settings.quick.items()
+        }
+        over["reduced"] = True
+        settings = replace(settings, **over)
+    return settings
+
+
+def _plot(result: Any, grid: Any, settings: BaselineSettings, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    lo, hi = settings.bounds_s
+    xs = np.linspace(lo, hi, 301)
+    mean, lower, upper = result.model.predict(xs)
+    fig, (ax, ax_it) = plt.subplots(1, 2, figsize=(11, 4), width_ratios=(3, 2))
+    ax.fill_between(xs, lower, upper, color="C0", alpha=0.2, label="GP 95% interval")
+    ax.plot(xs, mean, color="C0", label="GP mean")
+    if grid is not None:
+        ax.plot(
+            grid.close_times_s,
+            [e.p_hat for e in grid.estimates],
+            "s",
+            color="0.5",
+            ms=4,
+            label=f"grid p-hat (n = {settings.grid_n})",
+        )
+    pts = result.points
+    ax.scatter(
+        [p.close_time_s for p in pts],
+        [p.p_hat for p in pts],
+        c=[p.iteration for p in pts],
+        cmap="viridis",
+        zorder=3,
+        label=f"BO points (n = {settings.runs_per_point}; colour = iteration)",
+    )
+    ax.axvline(result.best_close_time_s, color="C3", ls="--", label="best close time")
+    ax.set_xlabel("close time (s)")
+    ax.set_ylabel("P[success]")
+    ax.set_ylim(-0.02, 1.02)
+    ax.legend(fontsize="small", loc="lower right")
+    tag = "REDUCED (--quick) " if settings.reduced else ""
+    ax.set_title(f"{tag}P[success] vs close time, {settings.preset} net", fontsize="medium")
+    its = result.iterations
+    ax_it.errorbar(
+        [it.runs_used for it in its],
+        [it.incumbent_mean for it in its],
+        yerr=[
+            [it.incumbent_mean - it.incumbent_lower for it in its],
+            [it.incumbent_upper - it.incumbent_mean for it in its],
+        ],
+        fmt="o-",
+        capsize=3,
+    )
+    for it in its:
+        ax_it.annotate(
+            f"{it.incumbent_close_time_s:.2f} s",
+            (it.runs_used, it.incumbent_mean),
+            fontsize="x-small",
+            xytext=(3, 3),
+            textcoords="offset points",
+        )
+    ax_it.set_xlabel("runs used")
+    ax_it.set_ylabel("incumbent posterior P[success]")
+    ax_it.set_title("incumbent per iteration", fontsize="medium")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run_baseline(
+    settings: BaselineSettings,
+    out_dir: Path,
+    *,
+    simulator: Any = None,
+    store: Any = None,
+    verbose: bool = True,
+) -> dict[str, Any]:
+    """Run the study and write the report to ``out_dir``; returns the summary dict.
+
+    :param simulator: stand-in simulator (tests: a synthetic closing model); default physics.
+    :param store: result store (or path); default ``out_dir / "runs.sqlite"`` (resumable).
+    """
+    import numpy as np
+
+    from capture.config import CaptureConfig, preset
+    from capture.scenario import DoESampler, Scenario
+    from reliability import estimate, make_runner
+    from surrogates.grid import grid_search
+    from surrogates.optimise import optimise_close_time
+
+    def say(msg: str) -> None:
+        if verbose:
+            print(msg, flush=True)
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    base = preset(settings.preset)
+    config = (
+        base
+        if settings.model_config is None
+        else CaptureConfig.from_toml(settings.model_config, base)
+    )
+    scenario = Scenario(
+        distance_m=settings.distance_m,
+        orientation_rad=settings.orientation_rad,
+        angular_velocity_rad_s=settings.angular_velocity_rad_s,
+    )
+    db = store if store is not None else out_dir / "runs.sqlite"
+    lo, hi = settings.bounds_s
+    if not (math.isfinite(settings.grid_step_s) and settings.grid_step_s > 0):
+        raise ValueError(f"grid step_s = {settings.grid_step_s!r} must be > 0 s")
+    grid_times = [float(t) for t in np.arange(lo, hi + 1e-9, settings.grid_step_s)]
+    wall: dict[str, float] = {}
+    label = "REDUCED (--quick) " if settings.reduced else ""
+    with make_runner(settings.backend, settings.workers) as runner:
+        say(f"{label}baseline: optimising the close time over [{lo:g}, {hi:g}] s")
+        t0 = time.perf_counter()
+        result = optimise_close_time(
+            scenario,
+            bounds_s=(lo, hi),
+            budget_runs=settings.budget_runs,
+            runs_per_point=settings.runs_per_point,
+            batch_size=settings.batch_size,
+            seed=settings.seed,
+            config=config,
+            runner=runner,
+            store=db,
+            study="baseline",
+            simulator=simulator,
+            tolerance=settings.tolerance,
+            confirm_n=settings.confirm_n,
+            rng_seed=settings.rng_seed,
+            on_iteration=lambda it: say(
+                f"  iteration {it.iteration}: incumbent {it.incumbent_close_time_s:.2f} s, "
+                f"P = {it.incumbent_mean:.3f}, max gain {it.max_gain:.3f}, "
+                f"{it.runs_used} runs"
+            ),
+        )
+        wall["optimise_s"] = time.perf_counter() - t0
+        say(f"  best close time {result.best_close_time_s:.2f} s ({result.stop_reason})")
+        t0 = time.perf_counter()
+        grid = grid_search(
+            scenario,
+            grid_times,
+            settings.grid_n,
+            settings.seed,
+            config=config,
+            runner=runner,
+            store=db,
+            study="baseline",
+            simulator=simulator,
+        )
+        wall["grid_s"] = time.perf_counter() - t0
+        say(f"  grid optimum {grid.best_close_time_s:.2f} s, p-hat {grid.best.p_hat:.3f}")
+        t0 = time.perf_counter()
+        doe = estimate(
+            result.best_close_time_s,
+            DoESampler(),
+            n=settings.doe_n,
+            seed=settings.seed,
+            config=config,
+            runner=runner,
+            store=db,
+            study="baseline:doe",
+            simulator=simulator,
+        )
+        wall["doe_s"] = time.perf_counter() - t0
+    conf = result.confirmation
+    grid_in_ci = bool(conf.ci_exact[0] <= grid.best.p_hat <= conf.ci_exact[1]) if conf else None
+    summary: dict[str, Any] = {
+        "reduced": settings.reduced,
+        "note": (
+            "REDUCED settings (--quick): small net and few runs; not comparable with the seed"
+            if settings.reduced
+            else "full settings"
+        ),
+        "best_close_time_s": result.best_close_time_s,
+        "stop_reason": result.stop_reason,
+        "posterior_at_best": dict(
+            zip(("mean", "lower", "upper"), result.best_posterior, strict=True)
+        ),
+        "confirmation": conf.to_dict(include_records=False) if conf else None,
+        "seed_reference": {"p_success": SEED_P_SUCCESS, "mean_cqi": SEED_MEAN_CQI},
+        "grid": {
+            "best_close_time_s": grid.best_close_time_s,
+            "best_p_hat": grid.best.p_hat,
+            "best_ci_exact": list(grid.best.ci_exact),
+            "grid_optimum_in_confirmation_ci": grid_in_ci,
+            "runs": grid.runs,
+            "branching": grid.branching,
+        },
+        "runs": {
+            "bo": result.runs_used,
+            "grid": grid.runs,
+            "bo_over_grid": result.runs_used / grid.runs,
+        },
+        "doe": doe.to_dict(include_records=False),
+        "wall_time_s": wall,
+        "settings": settings.to_dict(),
+        "optimiser_settings": result.settings,
+    }
+    (out_dir / "history.json").write_text(
+        json.dumps(
+            {
+                "reduced": settings.reduced,
+                "points": [p.to_dict() for p in result.points],
+                "iterations": [it.to_dict() for it in result.iterations],
+            },
+            indent=2,
+        )
+        + "\n"
+    )
+    (out_dir / "grid.json").write_text(
+        json.dumps({"reduced": settings.reduced, **grid.to_dict()}, indent=2) + "\n"
+    )
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    _plot(result, grid, settings, out_dir / "gp.png")
+    if conf is not None:
+        say(
+            f"{label}confirmation at {result.best_close_time_s:.2f} s: P[success] = "
+            f"{conf.p_hat:.3f} [{conf.ci_exact[0]:.3f}, {conf.ci_exact[1]:.3f}] (n = {conf.n}), "
+            f"mean CQI {conf.cqi['mean'].value:.3f}; seed: {SEED_P_SUCCESS:.2f} / "
+            f"{SEED_MEAN_CQI:.3f}"
+        )
+    say(f"{label}report written to {out_dir}")
+    return summary
+
+
+def _cmd_baseline(args: argparse.Namespace) -> int:
+    settings = load_settings(args.config, quick=args.quick)
+    out = (
+        args.out
+        if args.out is not None
+        else Path("baseline-quick" if settings.reduced else "baseline")
+    )
+    run_baseline(settings, out)
+    return 0
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``tethernet baseline`` on an ``argparse`` subparsers object."""
+    p: argparse.ArgumentParser = subparsers.add_parser(
+        "baseline",
+        help="optimise the fixed close time by Bayesian optimisation and write a report",
+        description=(
+            "Reliability-based Bayesian optimisation of a fixed closing time for one scenario "
+            "(GP surrogate of P[success], qLogNoisyExpectedImprovement), a fresh confirmation "
+            "estimate, a ground-truth grid on the same runs, the optimised time over the DoE, "
+            "and a report directory (history.json, grid.json, summary.json, gp.png). Runs are "
+            "stored in OUT/runs.sqlite, so an interrupted study resumes."
+        ),
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="baseline TOML file (default: studies/baseline.toml)",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="reduced settings from the [quick] section (small net, few runs); outputs are "
+        "labelled REDUCED",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="report directory (default: ./baseline, or ./baseline-quick with --quick)",
+    )
+    p.set_defaults(func=_cmd_baseline)
+    return p

@@ -1,0 +1,212 @@
+"""Ground truth for the optimiser: every close time of a grid on the same runs.
+
+:func:`grid_search` estimates P[success] at each close time of a grid with sample indices
+``0 .. n-1`` of one seed (common random numbers, as :func:`~surrogates.optimise.optimise_close_time`
+uses), so the two can be compared run for run: where BO lands relative to the grid optimum
+and at what cost.
+
+With capture's own simulator (``simulator=None``) and ``branching=True`` each sample flies
+once and branches into every close time (:func:`capture.branching.simulate_close_times`,
+bit-identical outcomes); those runs are serial in this process (the runner is not used).
+Otherwise each close time is one :func:`reliability.estimate` on the runner.  Either way the
+runs go to the store under the same (study, rule id ``fixed:<t>``) keys ``estimate`` uses, so
+a grid and an optimisation with the same study name and seed share runs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from capture.branching import simulate_close_times
+from capture.config import CaptureConfig
+from capture.scenario import Scenario
+from capture.sim import simulate as capture_simulate
+from capture.uncertainty import UncertaintyModel
+from reliability.estimate import SuccessEstimate, estimate, rule_id_for, scenario_source
+from reliability.runners import Runner, Simulator, simulator_id
+from reliability.store import ResultStore
+
+__all__ = ["GridResult", "grid_search"]
+
+
+@dataclass(frozen=True, eq=False)
+class GridResult:
+    """Estimates at every grid close time (same runs, by sample index).
+
+    :ivar close_times_s: the grid (s), ascending.
+    :ivar estimates: one :class:`SuccessEstimate` per close time.
+    :ivar best_close_time_s: close time of the largest p-hat (the earliest on ties).
+    :ivar runs: total runs (``len(grid) * n``).
+    :ivar branching: whether shared flight was reused.
+    """
+
+    close_times_s: tuple[float, ...]
+    estimates: tuple[SuccessEstimate, ...] = field(repr=False)
+    best_close_time_s: float
+    runs: int
+    branching: bool
+
+    @property
+    def best(self) -> SuccessEstimate:
+        return self.estimates[self.close_times_s.index(self.best_close_time_s)]
+
+    def to_dict(self) -> dict[str, Any]:
+        def nan_none(v: float) -> float | None:
+            return v if math.isfinite(v) else None
+
+        return {
+            "close_times_s": list(self.close_times_s),
+            "best_close_time_s": self.best_close_time_s,
+            "runs": self.runs,
+            "branching": self.branching,
+            "points": [
+                {
+                    "close_time_s": t,
+                    "k": e.k,
+                    "n": e.n,
+                    "p_hat": e.p_hat,
+                    "ci_exact": list(e.ci_exact),
+                    "mean_cqi": nan_none(e.cqi["mean"].value),
+                }
+                for t, e in zip(self.close_times_s, self.estimates, strict=True)
+            ],
+        }
+
+
+def grid_search(
+    scenario: Scenario | None,
+    close_times_s: Sequence[float],
+    n: int,
+    seed: int = 0,
+    *,
+    config: CaptureConfig | None = None,
+    uncertainty: UncertaintyModel | None = None,
+    runner: Runner | None = None,
+    store: ResultStore | str | Path | None = None,
+    study: str = "bo",
+    simulator: Simulator | None = None,
+    branching: bool = True,
+) -> GridResult:
+    """Estimate P[success] at each close time with runs ``0 .. n-1`` of ``seed``.
+
+    :param scenario: the scenario of every run (None: nominal).
+    :param close_times_s: grid of close times (s), each in [0, close deadline]; sorted and
+        de-duplicated.
+    :param n: runs per close time (>= 1).
+    :param seed: study seed.
+    :param config: model configuration (default seed Table 1).
+    :param uncertainty: noise model (default ``config.uncertainty``).
+    :param runner: runner for the non-branching path.
+    :param store: result store (or path) shared with :func:`reliability.estimate`.
+    :param study: study name in the store.
+    :param simulator: what a run is (None: capture's own, which allows branching).
+    :param branching: reuse shared flight when the simulator is capture's own.
+    :raises ValueError: on an empty grid or a close time out of range.
+    """
+    config = config if config is not None else CaptureConfig()
+    uncertainty = uncertainty if uncertainty is not None else config.uncertainty
+    scenario = scenario if scenario is not None else Scenario()
+    times = sorted({float(t) for t in close_times_s})
+    if not times:
+        raise ValueError("close_times_s is empty: give at least one close time (s)")
+    deadline = config.closing.close_deadline_s
+    for t in times:
+        if not (math.isfinite(t) and 0.0 <= t <= deadline):
+            raise ValueError(
+                f"close_times_s entry {t!r} is outside the allowed range [0, {deadline:g}] s"
+            )
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n = {n!r} must be an int >= 1")
+    use_branching = branching and simulator is None
+    db: ResultStore | None
+    if store is None or isinstance(store, ResultStore):
+        db, own = store, False
+    else:
+        db, own = ResultStore(store), True
+    try:
+        branched: dict[float, SuccessEstimate] = {}
+        if use_branching:
+            branched = _branch_runs(scenario, times, n, seed, config, uncertainty, db, study)
+        ests = []
+        for t in times:
+            if t in branched:
+                ests.append(branched[t])
+                continue
+            ests.append(
+                estimate(
+                    t,
+                    scenario,
+                    n=n,
+                    seed=seed,
+                    config=config,
+                    uncertainty=uncertainty,
+                    runner=runner,
+                    store=db,
+                    study=study,
+                    simulator=simulator,
+                )
+            )
+        p = np.array([e.p_hat for e in ests])
+        best = times[int(np.argmax(p))]
+        return GridResult(tuple(times), tuple(ests), best, len(times) * n, use_branching)
+    finally:
+        if own and db is not None:
+            db.close()
+
+
+def _branch_runs(
+    scenario: Scenario,
+    times: list[float],
+    n: int,
+    seed: int,
+    config: CaptureConfig,
+    uncertainty: UncertaintyModel,
+    db: ResultStore | None,
+    study: str,
+) -> dict[float, SuccessEstimate]:
+    """Run the missing samples by branching and store them; without a store, return the
+    estimates directly (with one, return {} and let :func:`estimate` load them)."""
+    rids = [rule_id_for(t, None, required=True) for t in times]
+    done: dict[str, set[int]] = {rid: set() for rid in rids}
+    study_id = ""
+    if db is not None:
+        study_id = db.open_study(
+            config=config,
+            uncertainty=uncertainty,
+            seed=seed,
+            scenario_source=scenario_source(scenario),
+            simulator=simulator_id(capture_simulate),
+            name=study,
+        )
+        done = {rid: db.completed(study_id, rid) for rid in rids}
+    outcomes: dict[str, list[Any]] = {rid: [] for rid in rids}
+    for i in range(n):
+        todo = [j for j, rid in enumerate(rids) if i not in done[rid]]
+        if not todo:
+            continue
+        outs = simulate_close_times(
+            scenario, [times[j] for j in todo], seed, i, config=config, uncertainty=uncertainty
+        )
+        for j, out in zip(todo, outs, strict=True):
+            if db is not None:
+                db.add(study_id, rids[j], [out])
+            else:
+                outcomes[rids[j]].append(out)
+    if db is not None:
+        return {}
+    return {
+        t: SuccessEstimate.from_outcomes(
+            outcomes[rid],
+            rid,
+            cqi_threshold=config.cqi.threshold,
+            bootstrap_seed=seed,
+            stop_reason="fixed budget",
+        )
+        for t, rid in zip(times, rids, strict=True)
+    }

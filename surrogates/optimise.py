@@ -1,0 +1,566 @@
+"""Reliability-based Bayesian optimisation of a fixed closing time (BoTorch).
+
+:func:`optimise_close_time` maximises P[success] of a fixed close time for one scenario:
+
+1. an initial space-filling design of ``n_initial`` close times (1-D Latin hypercube,
+   ``scipy.stats.qmc.LatinHypercube``: one point per equal-width stratum of the bounds);
+2. batches of ``batch_size`` candidates maximising ``qLogNoisyExpectedImprovement`` on a
+   :class:`~surrogates.models.SuccessGP` (``optimize_acqf`` over the bounds; the GP's
+   ``Normalize`` maps them to [0, 1]) — a batch is evaluated by the runner, so a
+   multi-worker runner uses every core;
+3. every candidate is evaluated by :func:`reliability.estimate` with ``n = runs_per_point``
+   runs and the *same seed*, so every close time sees the same scenarios and noise draws,
+   run by run (common random numbers): differences between candidates are not blurred by
+   different noise;
+4. it stops when the budget of runs is spent or when the posterior says no close time can
+   beat the incumbent by more than ``tolerance``: ``max_t upper(t) - mean(t*) < tolerance``
+   over a dense grid, with ``t*`` the incumbent (largest posterior mean among the evaluated
+   close times) and ``upper`` the GP's upper 95% bound;
+5. the incumbent is confirmed by a *fresh* estimate of ``confirm_n`` runs (default 100) with
+   seed ``confirm_seed`` (default ``seed + 1``): new noise draws, none of the runs used to
+   select it, so the confirmation is not biased upwards by the selection (winner's curse).
+
+**Persistence and resumption.**  With ``store=``, each candidate's runs go to the reliability
+:class:`~reliability.store.ResultStore` in study ``study`` under rule id ``fixed:<t>``
+(confirmation runs in study ``<study>:confirm``).  The optimisation is deterministic given its
+data (torch seeded per iteration from ``rng_seed``, seeded QMC sampler and restarts), so
+rerunning an interrupted optimisation with the same arguments replays the same candidates,
+finds their runs in the store instead of simulating them, and ends with the same answer.
+
+Close times are rounded to ``resolution_s`` (default 10 ms) so rule ids are readable and a
+candidate already evaluated is never rerun (with common random numbers it would repeat the
+same runs); if the acquisition proposes only evaluated close times the search stops.
+
+Example::
+
+    from capture import Scenario
+    from surrogates import optimise_close_time
+
+    res = optimise_close_time(Scenario(distance_m=30.0), bounds_s=(10.0, 25.0),
+                              budget_runs=400, runs_per_point=40, store="bo.sqlite")
+    print(res.best_close_time_s, res.confirmation)
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from capture.config import CaptureConfig
+from capture.scenario import Scenario
+from capture.uncertainty import UncertaintyModel
+from reliability.estimate import SuccessEstimate, estimate
+from reliability.runners import Runner, Simulator
+from reliability.store import ResultStore
+from surrogates.models import CQIGP, DTYPE, SuccessGP, torch_threads
+
+__all__ = [
+    "EvaluatedPoint",
+    "IterationRecord",
+    "OptimisationResult",
+    "evaluate_point",
+    "optimise_close_time",
+    "validate_bounds",
+]
+
+log = logging.getLogger(__name__)
+
+#: Points of the dense grid on which the stopping rule and reports evaluate the posterior.
+GRID_POINTS = 201
+
+
+@dataclass(frozen=True)
+class EvaluatedPoint:
+    """One evaluated close time.
+
+    :ivar iteration: 0 for the initial design, then the BO iteration that proposed it.
+    :ivar close_time_s: the close time (s).
+    :ivar k: successes in ``n`` runs.
+    :ivar n: runs (sample indices ``0 .. n-1`` of the study seed).
+    :ivar p_hat: ``k / n``.
+    :ivar mean_cqi: mean CQI over the non-diverged runs (NaN if fewer than 2).
+    :ivar var_mean_cqi: variance of that mean, ``s^2 / n_cqi`` (NaN if fewer than 2).
+    :ivar rule_id: the rule id its runs are stored under.
+    """
+
+    iteration: int
+    close_time_s: float
+    k: int
+    n: int
+    p_hat: float
+    mean_cqi: float
+    var_mean_cqi: float
+    rule_id: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in self.__dict__.items()
+        }
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """The state of the search after fitting the GP to the points of one iteration.
+
+    :ivar iteration: 0 after the initial design, then 1, 2, ...
+    :ivar n_points: close times evaluated so far.
+    :ivar runs_used: Monte Carlo runs so far (confirmation excluded).
+    :ivar incumbent_close_time_s: evaluated close time of largest posterior mean (s).
+    :ivar incumbent_mean: its posterior mean P[success].
+    :ivar incumbent_lower: lower end of its 95% posterior interval.
+    :ivar incumbent_upper: upper end.
+    :ivar max_gain: ``max_t upper(t) - incumbent_mean`` over a dense grid: the most any close
+        time could plausibly improve on the incumbent (the stopping statistic).
+    :ivar proposed_s: close times proposed by the acquisition after this fit (empty at the
+        end).
+    """
+
+    iteration: int
+    n_points: int
+    runs_used: int
+    incumbent_close_time_s: float
+    incumbent_mean: float
+    incumbent_lower: float
+    incumbent_upper: float
+    max_gain: float
+    proposed_s: tuple[float, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dict(self.__dict__)
+        out["proposed_s"] = list(self.proposed_s)
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class OptimisationResult:
+    """What :func:`optimise_close_time` found.
+
+    :ivar best_close_time_s: the incumbent at the end (s).
+    :ivar best_posterior: its ``(mean, lower, upper)`` posterior P[success].
+    :ivar confirmation: fresh estimate of ``confirm_n`` runs at the best close time, seed
+        ``confirm_seed`` (None when ``confirm_n = 0``).
+    :ivar points: every evaluated close time, in evaluation order.
+    :ivar iterations: the search state after each fit (incumbent per iteration).
+    :ivar runs_used: Monte Carlo runs used for the search (confirmation excluded).
+    :ivar stop_reason: ``"budget"``, ``"converged"`` or ``"no new candidates"``.
+    :ivar settings: the arguments that fix the search (JSON-able).
+    :ivar model: the :class:`SuccessGP` fitted to every point.
+    :ivar cqi_model: a :class:`CQIGP` of the mean CQI (None if it could not be fitted).
+    """
+
+    best_close_time_s: float
+    best_posterior: tuple[float, float, float]
+    confirmation: SuccessEstimate | None
+    points: tuple[EvaluatedPoint, ...]
+    iterations: tuple[IterationRecord, ...]
+    runs_used: int
+    stop_reason: str
+    settings: dict[str, Any]
+    model: SuccessGP = field(repr=False)
+    cqi_model: CQIGP | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able summary (models excluded; the confirmation without its records)."""
+        return {
+            "best_close_time_s": self.best_close_time_s,
+            "best_posterior": {
+                "mean": self.best_posterior[0],
+                "lower": self.best_posterior[1],
+                "upper": self.best_posterior[2],
+            },
+            "confirmation": (
+                self.confirmation.to_dict(include_records=False)
+                if self.confirmation is not None
+                else None
+            ),
+            "points": [p.to_dict() for p in self.points],
+            "iterations": [it.to_dict() for it in self.iterations],
+            "runs_used": self.runs_used,
+            "stop_reason": self.stop_reason,
+            "settings": self.settings,
+        }
+
+
+# ------------------------------------------------------------------------------ validation
+def validate_bounds(bounds_s: Any, deadline_s: float) -> tuple[float, float]:
+    """``(t_lo, t_hi)`` as floats, with ``0 <= t_lo < t_hi <= deadline_s``.
+
+    :raises ValueError: naming the bounds and the allowed range.
+    """
+    try:
+        lo, hi = (float(b) for b in bounds_s)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"bounds_s = {bounds_s!r} must be two numbers (t_lo, t_hi) in s") from err
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"bounds_s = {bounds_s!r} must be finite")
+    if not lo < hi:
+        raise ValueError(f"bounds_s = ({lo:g}, {hi:g}) is empty or inverted: need t_lo < t_hi (s)")
+    if lo < 0.0 or hi > deadline_s:
+        raise ValueError(
+            f"bounds_s = ({lo:g}, {hi:g}) must lie within [0, {deadline_s:g}] s "
+            "(closing must be commanded by closing.close_deadline_s)"
+        )
+    return lo, hi
+
+
+def _check_int(name: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or int(value) < minimum:
+        raise ValueError(f"{name} = {value!r} must be an int >= {minimum}")
+    return int(value)
+
+
+def _check_positive(name: str, value: Any, upper: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{name} = {value!r} must be a number in (0, {upper:g})")
+    v = float(value)
+    if not (math.isfinite(v) and 0.0 < v < upper):
+        raise ValueError(f"{name} = {value!r} must be in (0, {upper:g})")
+    return v
+
+
+# ------------------------------------------------------------------------------ evaluation
+def evaluate_point(
+    close_time_s: float,
+    scenario: Scenario,
+    n: int,
+    seed: int,
+    *,
+    iteration: int = 0,
+    config: CaptureConfig | None = None,
+    uncertainty: UncertaintyModel | None = None,
+    runner: Runner | None = None,
+    store: ResultStore | None = None,
+    study: str = "bo",
+    simulator: Simulator | None = None,
+) -> EvaluatedPoint:
+    """Estimate P[success] and mean CQI of one fixed close time (sample indices 0..n-1)."""
+    est = estimate(
+        float(close_time_s),
+        scenario,
+        n=n,
+        seed=seed,
+        config=config,
+        uncertainty=uncertainty,
+        runner=runner,
+        store=store,
+        study=study,
+        simulator=simulator,
+        n_bootstrap=0,
+    )
+    mean, var = CQIGP.mean_and_variance(est.cqi_values())
+    return EvaluatedPoint(
+        iteration=iteration,
+        close_time_s=float(close_time_s),
+        k=est.k,
+        n=est.n,
+        p_hat=est.p_hat,
+        mean_cqi=mean,
+        var_mean_cqi=var,
+        rule_id=est.rule_id,
+    )
+
+
+def _fit(points: Sequence[EvaluatedPoint], bounds: tuple[float, float]) -> SuccessGP:
+    return SuccessGP(bounds).fit(
+        [p.close_time_s for p in points], [p.k for p in points], [p.n for p in points]
+    )
+
+
+def _fit_cqi(points: Sequence[EvaluatedPoint], bounds: tuple[float, float]) -> CQIGP | None:
+    ok = [p for p in points if math.isfinite(p.mean_cqi) and math.isfinite(p.var_mean_cqi)]
+    if len(ok) < 2:
+        return None
+    return CQIGP(bounds).fit(
+        [p.close_time_s for p in ok], [p.mean_cqi for p in ok], [p.var_mean_cqi for p in ok]
+    )
+
+
+def _incumbent(
+    gp: SuccessGP, points: Sequence[EvaluatedPoint], grid: np.ndarray
+) -> tuple[float, tuple[float, float, float], float]:
+    """(incumbent close time, its (mean, lower, upper), max gain over the grid)."""
+    xs = np.array([p.close_time_s for p in points])
+    mean, lower, upper = gp.predict(xs)
+    i = int(np.argmax(mean))
+    _, _, grid_upper = gp.predict(grid)
+    gain = float(np.max(grid_upper) - mean[i])
+    return float(xs[i]), (float(mean[i]), float(lower[i]), float(upper[i])), gain
+
+
+def _propose(
+    gp: SuccessGP,
+    bounds: tuple[float, float],
+    q: int,
+    seed: int,
+    num_restarts: int,
+    raw_samples: int,
+    mc_samples: int,
+) -> list[float]:
+    """``q`` candidates maximising qLogNEI (``q x 1`` tensor from ``optimize_acqf``)."""
+    from botorch.acquisition.logei import qLogNoisyExpectedImprovement
+    from botorch.optim import optimize_acqf
+    from botorch.sampling.normal import SobolQMCNormalSampler
+
+    x_base = torch.tensor(gp.train_x_, dtype=DTYPE).unsqueeze(-1)  # m x 1
+    acqf = qLogNoisyExpectedImprovement(
+        gp.model_,
+        X_baseline=x_base,
+        sampler=SobolQMCNormalSampler(sample_shape=torch.Size([mc_samples]), seed=seed),
+        prune_baseline=True,
+    )
+    cand, _ = optimize_acqf(
+        acqf,
+        bounds=torch.tensor([[bounds[0]], [bounds[1]]], dtype=DTYPE),  # 2 x d
+        q=q,
+        num_restarts=num_restarts,
+        raw_samples=raw_samples,
+        options={"seed": seed},
+    )
+    return [float(c) for c in cand.detach().reshape(-1).tolist()]  # q x 1 -> (q,)
+
+
+# ------------------------------------------------------------------------------ optimiser
+def optimise_close_time(
+    scenario: Scenario | None,
+    bounds_s: tuple[float, float] = (10.0, 25.0),
+    budget_runs: int = 1000,
+    runs_per_point: int = 50,
+    batch_size: int = 2,
+    seed: int = 0,
+    *,
+    config: CaptureConfig | None = None,
+    uncertainty: UncertaintyModel | None = None,
+    runner: Runner | None = None,
+    store: ResultStore | str | Path | None = None,
+    study: str = "bo",
+    simulator: Simulator | None = None,
+    n_initial: int | None = None,
+    tolerance: float = 0.01,
+    confirm_n: int = 100,
+    confirm_seed: int | None = None,
+    rng_seed: int = 0,
+    resolution_s: float = 0.01,
+    num_restarts: int = 8,
+    raw_samples: int = 128,
+    mc_samples: int = 256,
+    on_iteration: Callable[[IterationRecord], None] | None = None,
+    torch_num_threads: int | None = 1,
+) -> OptimisationResult:
+    """Maximise P[success] of a fixed close time for one scenario by Bayesian optimisation.
+
+    See the module docstring for the algorithm, the stopping rule and resumption.
+
+    :param scenario: the scenario every run uses (None: nominal).
+    :param bounds_s: ``(t_lo, t_hi)`` close-time search bounds (s), ``0 <= t_lo < t_hi <=
+        config.closing.close_deadline_s`` (60 s).
+    :param budget_runs: most Monte Carlo runs for the search, confirmation excluded; at least
+        the initial design's ``n_initial * runs_per_point``.
+    :param runs_per_point: runs per evaluated close time (sample indices ``0 ..
+        runs_per_point - 1`` of ``seed``: common random numbers).
+    :param batch_size: candidates proposed per BO iteration (q of qLogNEI).
+    :param seed: study seed of the search runs.
+    :param config: model configuration (default seed Table 1).
+    :param uncertainty: noise model (default ``config.uncertainty``).
+    :param runner: where runs execute (default serial); a 2-worker runner uses both cores.
+    :param store: a :class:`ResultStore` or path: runs persist there, and a rerun resumes.
+    :param study: study name in the store (confirmation: ``"<study>:confirm"``).
+    :param simulator: what a run is (default :func:`capture.simulate`).
+    :param n_initial: close times of the initial design (default ``max(4, 2 * batch_size)``).
+    :param tolerance: stop when no close time's upper 95% bound beats the incumbent's
+        posterior mean by this much (probability, in (0, 1)).
+    :param confirm_n: runs of the confirmation estimate (0: none).
+    :param confirm_seed: its seed (default ``seed + 1``: runs disjoint from the search's).
+    :param rng_seed: seeds the design, the QMC sampler, the restarts and torch.
+    :param resolution_s: close times are rounded to this (s).
+    :param num_restarts: ``optimize_acqf`` restarts.
+    :param raw_samples: ``optimize_acqf`` raw samples for the initial conditions.
+    :param mc_samples: QMC samples of qLogNEI.
+    :param on_iteration: called with each :class:`IterationRecord` (progress reporting).
+    :param torch_num_threads: torch intra-op threads during the search (default 1: the GP is
+        tiny and extra threads only compete with the simulation workers; None: unchanged).
+    :raises ValueError: on empty/inverted bounds, bounds outside [0, deadline], a budget below
+        the initial design, or other invalid values (the message names them).
+    """
+    from scipy.stats import qmc
+
+    config = config if config is not None else CaptureConfig()
+    scenario = scenario if scenario is not None else Scenario()
+    deadline = config.closing.close_deadline_s
+    bounds = validate_bounds(bounds_s, deadline)
+    runs_per_point = _check_int("runs_per_point", runs_per_point, 1)
+    batch_size = _check_int("batch_size", batch_size, 1)
+    seed = _check_int("seed", seed, 0)
+    rng_seed = _check_int("rng_seed", rng_seed, 0)
+    confirm_n = _check_int("confirm_n", confirm_n, 0)
+    c_seed = seed + 1 if confirm_seed is None else _check_int("confirm_seed", confirm_seed, 0)
+    n_init = max(4, 2 * batch_size) if n_initial is None else _check_int("n_initial", n_initial, 2)
+    budget_runs = _check_int("budget_runs", budget_runs, 1)
+    if budget_runs < n_init * runs_per_point:
+        raise ValueError(
+            f"budget_runs = {budget_runs} is smaller than the initial design: n_initial * "
+            f"runs_per_point = {n_init} * {runs_per_point} = {n_init * runs_per_point}"
+        )
+    tolerance = _check_positive("tolerance", tolerance, 1.0)
+    resolution_s = _check_positive("resolution_s", resolution_s, bounds[1] - bounds[0])
+    for name, v in (
+        ("num_restarts", num_restarts),
+        ("raw_samples", raw_samples),
+        ("mc_samples", mc_samples),
+    ):
+        _check_int(name, v, 1)
+    settings: dict[str, Any] = {
+        "scenario": scenario.to_dict(),
+        "bounds_s": list(bounds),
+        "budget_runs": budget_runs,
+        "runs_per_point": runs_per_point,
+        "batch_size": batch_size,
+        "seed": seed,
+        "n_initial": n_init,
+        "tolerance": tolerance,
+        "confirm_n": confirm_n,
+        "confirm_seed": c_seed,
+        "rng_seed": rng_seed,
+        "resolution_s": resolution_s,
+        "acquisition": "qLogNoisyExpectedImprovement",
+        "num_restarts": num_restarts,
+        "raw_samples": raw_samples,
+        "mc_samples": mc_samples,
+        "study": study,
+    }
+
+    def snap(t: float) -> float:
+        steps = round((t - bounds[0]) / resolution_s)
+        return float(min(bounds[1], max(bounds[0], round(bounds[0] + steps * resolution_s, 9))))
+
+    db: ResultStore | None
+    if store is None or isinstance(store, ResultStore):
+        db, own_store = store, False
+    else:
+        db, own_store = ResultStore(store), True
+    points: list[EvaluatedPoint] = []
+    iterations: list[IterationRecord] = []
+    evaluated: set[float] = set()
+
+    def evaluate(times: Sequence[float], iteration: int) -> None:
+        for t in times:
+            pt = evaluate_point(
+                t,
+                scenario,
+                runs_per_point,
+                seed,
+                iteration=iteration,
+                config=config,
+                uncertainty=uncertainty,
+                runner=runner,
+                store=db,
+                study=study,
+                simulator=simulator,
+            )
+            points.append(pt)
+            evaluated.add(t)
+            log.info("bo/eval iteration=%d close_time_s=%g k=%d n=%d", iteration, t, pt.k, pt.n)
+
+    try:
+        with torch.random.fork_rng(), torch_threads(torch_num_threads):
+            # Initial design: 1-D Latin hypercube, one point per stratum of the bounds.
+            unit = qmc.LatinHypercube(d=1, seed=rng_seed).random(n_init)[:, 0]
+            design: list[float] = []
+            for u in sorted(unit):
+                t = snap(bounds[0] + float(u) * (bounds[1] - bounds[0]))
+                if t not in design:
+                    design.append(t)
+            evaluate(design, 0)
+            iteration = 0
+            stop_reason = ""
+            while True:
+                torch.manual_seed(rng_seed * 100_003 + iteration)
+                gp = _fit(points, bounds)
+                grid = np.linspace(bounds[0], bounds[1], GRID_POINTS)
+                inc_t, inc_post, gain = _incumbent(gp, points, grid)
+                runs_used = sum(p.n for p in points)
+                remaining = budget_runs - runs_used
+                q = min(batch_size, remaining // runs_per_point)
+                proposed: list[float] = []
+                if gain < tolerance:
+                    stop_reason = "converged"
+                elif q < 1:
+                    stop_reason = "budget"
+                else:
+                    raw = _propose(
+                        gp,
+                        bounds,
+                        q,
+                        rng_seed * 100_003 + iteration,
+                        num_restarts,
+                        raw_samples,
+                        mc_samples,
+                    )
+                    for t in (snap(c) for c in raw):
+                        if t not in evaluated and t not in proposed:
+                            proposed.append(t)
+                    if not proposed:
+                        stop_reason = "no new candidates"
+                record = IterationRecord(
+                    iteration=iteration,
+                    n_points=len(points),
+                    runs_used=runs_used,
+                    incumbent_close_time_s=inc_t,
+                    incumbent_mean=inc_post[0],
+                    incumbent_lower=inc_post[1],
+                    incumbent_upper=inc_post[2],
+                    max_gain=gain,
+                    proposed_s=tuple(proposed),
+                )
+                iterations.append(record)
+                log.info(
+                    "bo/iteration=%d incumbent_s=%g mean=%.4f max_gain=%.4f runs_used=%d",
+                    iteration,
+                    inc_t,
+                    inc_post[0],
+                    gain,
+                    runs_used,
+                )
+                if on_iteration is not None:
+                    on_iteration(record)
+                if stop_reason:
+                    break
+                iteration += 1
+                evaluate(proposed, iteration)
+        cqi_gp = _fit_cqi(points, bounds)
+        confirmation = None
+        if confirm_n > 0:
+            confirmation = estimate(
+                inc_t,
+                scenario,
+                n=confirm_n,
+                seed=c_seed,
+                config=config,
+                uncertainty=uncertainty,
+                runner=runner,
+                store=db,
+                study=f"{study}:confirm",
+                simulator=simulator,
+            )
+        return OptimisationResult(
+            best_close_time_s=inc_t,
+            best_posterior=inc_post,
+            confirmation=confirmation,
+            points=tuple(points),
+            iterations=tuple(iterations),
+            runs_used=sum(p.n for p in points),
+            stop_reason=stop_reason,
+            settings=settings,
+            model=gp,
+            cqi_model=cqi_gp,
+        )
+    finally:
+        if own_store and db is not None:
+            db.close()
