@@ -36,8 +36,9 @@ from typing import Any
 import mujoco
 
 from capture.config import CaptureConfig, ClosingConfig, preset
-from capture.scenario import DoESampler
-from capture.sim import simulate
+from capture.scenario import DoESampler, Scenario
+from capture.sim import CaptureOutcome, ClosingRule, simulate
+from capture.uncertainty import UncertaintyModel
 from reliability.estimate import estimate
 from reliability.runners import BatchRunner, LokyRunner, Runner, SerialRunner, Task
 from studies.cli import DEFAULT_CLOSE_TIME_S
@@ -160,7 +161,47 @@ def main(argv: list[str] | None = None) -> int:
     overhead = (est_wall - direct_wall) / direct_wall
     print(
         f"  estimate + store     : {est_wall:7.2f} s  overhead vs direct {100 * overhead:+.1f}% "
-        f"({(est_wall - direct_wall) / runs * 1e3:+.1f} ms/run)"
+        f"({(est_wall - direct_wall) / runs * 1e3:+.1f} ms/run; end to end, includes machine noise)"
+    )
+    # The machinery alone: replay the direct outcomes through estimate + store, so the physics
+    # costs nothing and all that is timed is tasks, runner, store and the estimate itself.
+    outcomes = {
+        (t.seed, t.sample_index): simulate(
+            t.scenario, t.closing_rule, t.seed, t.sample_index, config=config
+        )
+        for t in tasks
+    }
+
+    def replay(
+        scenario: Scenario | None,
+        closing_rule: ClosingRule,
+        seed: int = 0,
+        sample_index: int = 0,
+        *,
+        config: CaptureConfig | None = None,
+        uncertainty: UncertaintyModel | None = None,
+    ) -> CaptureOutcome:
+        return outcomes[(seed, sample_index)]
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        estimate(
+            close_s,
+            DoESampler(),
+            runs,
+            0,
+            config=config,
+            runner=SerialRunner(),
+            store=Path(tmp) / "replay.sqlite",
+            n_bootstrap=2000,
+            batch_size=max(1, runs // 2),
+            simulator=replay,
+        )
+        machinery_s = time.perf_counter() - t0
+    machinery_fraction = machinery_s / direct_wall
+    print(
+        f"  machinery alone      : {machinery_s * 1e3:7.1f} ms for {runs} runs = "
+        f"{100 * machinery_fraction:.2f}% of the direct loop"
     )
     print(f"  identical outcomes   : {identical}")
 
@@ -172,6 +213,7 @@ def main(argv: list[str] | None = None) -> int:
         "runners": results,
         "parallel_efficiency_2_workers": efficiency,
         "loky_pool_startup_s": loky_startup,
+        "machinery_overhead_fraction": machinery_fraction,
         "overhead": {
             "estimate_with_store_wall_s": est_wall,
             "fraction_per_run": overhead,

@@ -2,12 +2,13 @@
 
 Prints and writes JSON (``benchmarks/results/simulate.json`` by default) with:
 
-- ``simulate``: physics steps/s and real-time factor of a full :func:`capture.sim.simulate`
-  run (nominal scenario, close at the default time, noise on) with the default model;
+- ``simulate``: physics steps/s and real-time factor of a full run through
+  :class:`capture.sim.CaptureSim` (nominal scenario, noise off, close at the default time)
+  with the default model;
 - ``bare_mj_step``: steps/s of a bare Python loop of ``mujoco.mj_step(model, data)`` over the
-  same compiled model, from the same initial state, for the same number of steps, with the
-  drawstring switched on at the same close time (no lock checks, no observations), and the
-  ratio ``simulate / bare`` (>= 1 means our event loop costs nothing over raw MuJoCo);
+  same compiled model and initial state, replaying the same drawstring trigger and pair locks
+  at the same steps (so the physics is identical: ``same_final_state``), without our event
+  logic, and the ratio ``simulate / bare`` (1 = our event loop costs nothing);
 - ``batch``: total steps/s of ``simulate_batch`` on 1 and 2 threads over the same runs, and
   the 2-vs-1 thread scaling.
 
@@ -25,6 +26,7 @@ import platform
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -32,7 +34,7 @@ import numpy as np
 from capture.batch import RunSpec, simulate_batch
 from capture.config import CaptureConfig
 from capture.scenario import Scenario
-from capture.sim import CaptureSim, simulate
+from capture.sim import CaptureSim
 from capture.uncertainty import UncertaintyModel
 from studies.cli import DEFAULT_CLOSE_TIME_S
 
@@ -55,33 +57,58 @@ def machine() -> dict[str, object]:
     }
 
 
-def bench_simulate(config: CaptureConfig, close_time_s: float) -> dict[str, float]:
-    out = simulate(
-        Scenario.nominal(), close_time_s, seed=0, config=config, uncertainty=UncertaintyModel.none()
+def bench_simulate(config: CaptureConfig, close_time_s: float) -> tuple[dict[str, float], Any]:
+    """A full noise-free run through :class:`CaptureSim` (our event loop), timed."""
+    sim = CaptureSim(config, UncertaintyModel.none())
+    sim.reset(Scenario.nominal(), seed=0)
+    t0 = time.perf_counter()
+    sim.advance(close_time_s)
+    sim.trigger_close()
+    while not sim.done:
+        sim.advance(1.0)
+    wall = time.perf_counter() - t0
+    steps = sim.run.step
+    return (
+        {
+            "steps": steps,
+            "wall_s": wall,
+            "steps_per_s": steps / wall,
+            "real_time_factor": sim.time_s / wall,
+        },
+        sim,
     )
-    steps = round(out.end_time_s / config.sim.timestep_s)
-    return {
-        "steps": steps,
-        "wall_s": out.wall_time_s,
-        "steps_per_s": steps / out.wall_time_s,
-        "real_time_factor": out.end_time_s / out.wall_time_s,
-    }
 
 
-def bench_bare(config: CaptureConfig, close_time_s: float, steps: int) -> dict[str, float]:
-    """The same model, initial state and drawstring trigger stepped by a bare mj_step loop."""
+def bench_bare(config: CaptureConfig, close_time_s: float, reference: Any) -> dict[str, Any]:
+    """A bare ``mj_step`` loop over the same model and initial state, replaying the reference
+    run's closing trigger and pair locks at the same steps (so the physics is the same), without
+    any of our per-event Python (observations, lock checks, divergence checks)."""
     sim = CaptureSim(config, UncertaintyModel.none())
     sim.reset(Scenario.nominal(), seed=0)
     model, data = sim._physics.model, sim._physics.data
-    close_step = round(close_time_s / config.sim.timestep_s)
+    dt = config.sim.timestep_s
+    run = reference.run
+    steps = int(run.step)
+    close_step = round(close_time_s / dt)
     pulls = sim.index.pair_actuator_ids
+    locks: dict[int, list[int]] = {}
+    for p in range(len(run.locked)):
+        if run.locked[p]:
+            locks.setdefault(round(run.lock_time_s[p] / dt), []).append(p)
+    eq_ids = sim.index.pair_equality_ids
     t0 = time.perf_counter()
     for i in range(steps):
         if i == close_step:
             data.ctrl[pulls] = 1.0
+        for p in locks.get(i, ()):
+            model.eq_data[eq_ids[p], 0:3] = 0.0
+            model.eq_data[eq_ids[p], 3:6] = run.lock_gap_m[p]
+            data.eq_active[eq_ids[p]] = 1
+            data.ctrl[pulls[p]] = 0.0
         mujoco.mj_step(model, data)
     wall = time.perf_counter() - t0
-    return {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall}
+    same = bool(np.array_equal(data.qpos, reference._physics.data.qpos))
+    return {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall, "same_final_state": same}
 
 
 def bench_batch(config: CaptureConfig, n_runs: int, close_time_s: float) -> dict[str, float]:
@@ -117,8 +144,8 @@ def main(argv: list[str] | None = None) -> int:
 
         config = replace(config, closing=replace(config.closing, capture_window_s=3.0))
         close = 2.0
-    sim = bench_simulate(config, close)
-    bare = bench_bare(config, close, int(sim["steps"]))
+    sim, reference = bench_simulate(config, close)
+    bare = bench_bare(config, close, reference)
     result = {
         "machine": machine(),
         "preset": "quick" if args.quick else "default (full net, nominal, close at default)",
