@@ -208,7 +208,13 @@ def report(results: Path) -> str:
         w = [r["wall_time_s"] / max(r["end_time_s"], 1e-9) for r in rows if r["model"] == label]
         if w:
             walls[label] = float(np.mean(w))
-    lines += ["", "Measured cost (wall seconds per simulated second, one core, this machine):", ""]
+    lines += [
+        "",
+        "Measured cost per run (wall seconds per simulated second, as recorded while the study "
+        "ran with up to five processes sharing 2 cores; idle single-core numbers are in "
+        "`benchmarks/README.md`):",
+        "",
+    ]
     lines += [f"- {label}: {w:.2f} s/s ({1 / w:.2f}x real time)" for label, w in walls.items()]
     text = "\n".join(lines) + "\n"
     return text
