@@ -75,6 +75,35 @@ def _time_runner(runner: Runner, tasks: list[Task]) -> tuple[float, list[dict[st
     return wall, [o.physics_fields() for o in outs]
 
 
+def _bare_steps_per_s(config: CaptureConfig, nstep: int = 6000) -> float:
+    """Bare ``mj_step`` throughput of one process (the net in free flight)."""
+    from capture.scenario import Scenario as _Scenario
+    from capture.sim import CaptureSim
+
+    sim = CaptureSim(config, UncertaintyModel.none())
+    sim.reset(_Scenario())
+    model, data = sim._physics.model, sim._physics.data
+    t0 = time.perf_counter()
+    mujoco.mj_step(model, data, nstep=nstep)
+    return nstep / (time.perf_counter() - t0)
+
+
+def machine_scaling(config: CaptureConfig) -> dict[str, float]:
+    """How well this machine runs two CPU-bound MuJoCo processes at once: the ceiling for any
+    2-worker runner (2 vCPUs that are hyperthreads or share a host give well under 2x)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(2) as pool:
+        list(pool.map(_bare_steps_per_s, [config, config], [600, 600]))  # warm up
+        one = pool.submit(_bare_steps_per_s, config).result()
+        two = sum(pool.map(_bare_steps_per_s, [config, config]))
+    return {
+        "one_process_steps_per_s": one,
+        "two_process_steps_per_s": two,
+        "two_process_efficiency": two / (2.0 * one),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="small net, 2 s window (smoke test)")
@@ -138,8 +167,16 @@ def main(argv: list[str] | None = None) -> int:
         name: results[f"{name}_2"]["runs_per_hour"] / (2.0 * results[f"{name}_1"]["runs_per_hour"])
         for name in ("batch", "loky")
     }
+    ceiling = machine_scaling(config)
     for name, eff in efficiency.items():
-        print(f"  parallel efficiency {name:5}: {eff:.2f}")
+        print(
+            f"  parallel efficiency {name:5}: {eff:.2f}  "
+            f"({eff / ceiling['two_process_efficiency']:.2f} of this machine's ceiling)"
+        )
+    print(
+        f"  machine ceiling      : two bare mj_step processes at once run at "
+        f"{ceiling['two_process_efficiency']:.2f} of 2x one"
+    )
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -212,6 +249,7 @@ def main(argv: list[str] | None = None) -> int:
         "direct": {"wall_s": direct_wall, "runs_per_hour": per_hour["direct"]},
         "runners": results,
         "parallel_efficiency_2_workers": efficiency,
+        "machine_two_process_scaling": ceiling,
         "loky_pool_startup_s": loky_startup,
         "machinery_overhead_fraction": machinery_fraction,
         "overhead": {
