@@ -83,25 +83,7 @@ def _add_simulate(sub: Any) -> None:
         default=0,
         help="index of this run in its study; with --seed it fixes every noise draw",
     )
-    p.add_argument(
-        "--no-noise",
-        action="store_true",
-        help="switch off the seed Table 5 sensing/actuation noise and the closing delay",
-    )
-    p.add_argument(
-        "--config",
-        type=Path,
-        default=None,
-        help="TOML file overriding the model configuration (sections net, tether, chaser, "
-        "target, closing, sim, cqi, uncertainty)",
-    )
-    p.add_argument(
-        "--preset",
-        choices=("full", "small"),
-        default="full",
-        help="model preset the config file starts from: 'full' = seed Table 1 17x17 net, "
-        "'small' = 9x9 net for quick checks (not the paper's model)",
-    )
+    _add_model_options(p)
     p.add_argument("--json", action="store_true", help="print the outcome as JSON")
     p.add_argument(
         "--save-trajectory",
