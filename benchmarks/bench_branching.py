@@ -19,28 +19,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 from pathlib import Path
 
-import mujoco
 import numpy as np
+from benchmark_machine import describe_machine  # benchmarks/ is on sys.path as the script's dir
 
 from capture.branching import simulate_close_times
 from capture.config import CaptureConfig, preset
 from capture.scenario import Scenario
 from capture.sim import simulate
-
-
-def machine() -> dict[str, object]:
-    return {
-        "logical_cpus": os.cpu_count(),
-        "load_average_1min": os.getloadavg()[0],
-        "python": platform.python_version(),
-        "mujoco": mujoco.__version__,
-        "platform": platform.platform(),
-    }
 
 
 def bench(config: CaptureConfig, close_times: list[float], seed: int = 0) -> dict[str, object]:
@@ -78,7 +66,7 @@ def main() -> None:
     grid = np.arange(10.0, 20.5, 1.0) if not args.quick else np.array([12.0, 15.0, 18.0])
     result = {
         "preset": args.preset,
-        "machine": machine(),
+        "machine": describe_machine(),
         **bench(config, [float(t) for t in grid]),
     }
     print(json.dumps(result, indent=2))

@@ -25,8 +25,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
-import platform
 import sys
 import tempfile
 import time
@@ -34,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import mujoco
+from benchmark_machine import describe_machine  # benchmarks/ is on sys.path as the script's dir
 
 from capture.config import CaptureConfig, ClosingConfig, preset
 from capture.scenario import DoESampler, Scenario
@@ -42,25 +41,6 @@ from capture.uncertainty import UncertaintyModel
 from reliability.estimate import estimate
 from reliability.runners import BatchRunner, LokyRunner, Runner, SerialRunner, Task
 from studies.cli import DEFAULT_CLOSE_TIME_S
-
-
-def machine() -> dict[str, object]:
-    cpu = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "cpu": cpu,
-        "logical_cpus": os.cpu_count(),
-        "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
-        "python": platform.python_version(),
-        "mujoco": mujoco.__version__,
-        "platform": platform.platform(),
-    }
 
 
 def _tasks(config: CaptureConfig, close_s: float, runs: int, seed: int = 0) -> list[Task]:
@@ -243,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  identical outcomes   : {identical}")
 
     report = {
-        "machine": machine(),
+        "machine": describe_machine(),
         "preset": label,
         "runs": runs,
         "direct": {"wall_s": direct_wall, "runs_per_hour": per_hour["direct"]},

@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -30,6 +28,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from benchmark_machine import describe_machine  # benchmarks/ is on sys.path as the script's dir
 
 from capture.batch import RunSpec, simulate_batch
 from capture.config import CaptureConfig
@@ -37,24 +36,6 @@ from capture.scenario import Scenario
 from capture.sim import CaptureSim
 from capture.uncertainty import UncertaintyModel
 from studies.cli import DEFAULT_CLOSE_TIME_S
-
-
-def machine() -> dict[str, object]:
-    cpu = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "cpu": cpu,
-        "logical_cpus": os.cpu_count(),
-        "python": platform.python_version(),
-        "mujoco": mujoco.__version__,
-        "platform": platform.platform(),
-    }
 
 
 def bench_simulate(config: CaptureConfig, close_time_s: float) -> tuple[dict[str, float], Any]:
@@ -147,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     sim, reference = bench_simulate(config, close)
     bare = bench_bare(config, close, reference)
     result = {
-        "machine": machine(),
+        "machine": describe_machine(),
         "preset": "quick" if args.quick else "default (full net, nominal, close at default)",
         "simulate": sim,
         "bare_mj_step": bare,
