@@ -41,6 +41,7 @@ __all__ = [
     "CaptureRun",
     "CaptureSim",
     "ClosingRule",
+    "EpisodicClosingRule",
     "Observation",
     "Trajectory",
     "TrueState",
@@ -115,9 +116,18 @@ class TrueState:
     n_locked: int
 
 
+class EpisodicClosingRule(Protocol):
+    """A closing rule with per-run state (e.g. one that fixes a close time from the first
+    observation).  Each run calls :meth:`new_episode` once, before its first decision, and
+    asks the returned callable at every decision; so one rule object can serve many runs at
+    once (batch and process runners) without their states mixing."""
+
+    def new_episode(self) -> Callable[[Observation], bool]: ...
+
+
 #: A closing rule: a fixed close time in seconds, a callable deciding from each observation
-#: whether to close now, or None (never close).
-ClosingRule = float | int | Callable[[Observation], bool] | None
+#: whether to close now, an :class:`EpisodicClosingRule`, or None (never close).
+ClosingRule = float | int | Callable[[Observation], bool] | EpisodicClosingRule | None
 
 
 @dataclass
@@ -309,12 +319,16 @@ class CaptureRun:
         self.fixed_close_time_s = _as_close_time(closing_rule, closing.close_deadline_s)
         self.rule: Callable[[Observation], bool] | None = None
         if self.fixed_close_time_s is None and closing_rule is not None:
-            if not callable(closing_rule):
+            new_episode = getattr(closing_rule, "new_episode", None)
+            if callable(new_episode):
+                self.rule = new_episode()
+            elif callable(closing_rule):
+                self.rule = closing_rule
+            else:
                 raise TypeError(
-                    "closing_rule must be a close time (s), a callable or None; "
-                    f"got {closing_rule!r}"
+                    "closing_rule must be a close time (s), a callable, an object with "
+                    f"new_episode() or None; got {closing_rule!r}"
                 )
-            self.rule = closing_rule
         self.record_steps = (
             max(1, self._to_step(record_interval_s)) if record_interval_s is not None else None
         )

@@ -437,9 +437,14 @@ class SuccessEstimate:
 def rule_id_for(closing_rule: ClosingRule, rule_id: str | None, *, required: bool) -> str:
     """The id under which a closing rule's runs are stored and reported.
 
-    ``"fixed:16.0"`` for a close time, ``"never"`` for None; a callable needs an explicit
-    ``rule_id`` when ``required`` (a result store is used), else ``"callable:<qualname>"``.
+    ``"fixed:16.0"`` for a close time, ``"never"`` for None, the rule's own ``rule_id``
+    attribute when it has one (a trained policy, the scenario-aware baseline); any other
+    callable needs an explicit ``rule_id`` when ``required`` (a result store is used), else
+    ``"callable:<qualname>"``.
     """
+    if rule_id is None:
+        own = getattr(closing_rule, "rule_id", None)
+        rule_id = own if isinstance(own, str) and own.strip() else None
     if rule_id is not None:
         if not isinstance(rule_id, str) or not rule_id.strip():
             raise ValueError(f"rule_id = {rule_id!r} must be a non-empty string")
@@ -482,9 +487,14 @@ def _check_rule(closing_rule: ClosingRule, config: CaptureConfig) -> None:
                 f"closing_rule = {closing_rule!r} s is outside the allowed range "
                 f"[0, {deadline:g}] s (closing.close_deadline_s)"
             )
-    elif closing_rule is not None and not callable(closing_rule):
+    elif (
+        closing_rule is not None
+        and not callable(closing_rule)
+        and not callable(getattr(closing_rule, "new_episode", None))
+    ):
         raise TypeError(
-            f"closing_rule must be a close time (s), a callable or None, got {closing_rule!r}"
+            "closing_rule must be a close time (s), a callable, an object with new_episode() "
+            f"or None, got {closing_rule!r}"
         )
 
 

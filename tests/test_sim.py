@@ -175,3 +175,34 @@ def test_outcome_is_json_serialisable_and_trajectory_recomputes_cqi(
     )
     assert q.cqi == pytest.approx(out.cqi, rel=1e-12)
     assert q.target_contained == out.target_contained
+
+
+class _CloseAfterFirstSeen:
+    """Episodic rule: closes 1 s after the first observation's time plus an offset that is
+    its episode number, so mixed states across runs would change the close times."""
+
+    def __init__(self) -> None:
+        self.episodes = 0
+
+    def new_episode(self):  # type: ignore[no-untyped-def]
+        offset_s = 0.5 * self.episodes
+        self.episodes += 1
+        first: list[float] = []
+
+        def decide(obs: Observation) -> bool:
+            if not first:
+                first.append(obs.time_s)
+            return obs.time_s >= first[0] + 1.0 + offset_s
+
+        return decide
+
+
+def test_episodic_rule_gets_a_fresh_state_per_run_also_in_a_batch(
+    small_config: CaptureConfig,
+) -> None:
+    rule = _CloseAfterFirstSeen()
+    specs = [RunSpec(SPIN, rule, seed=0, sample_index=i) for i in range(3)]
+    rows = simulate_batch(specs, config=small_config, nthread=2)
+    close_times = sorted(o.close_time_s for o in rows)
+    assert rule.episodes == 3
+    assert close_times == pytest.approx([1.0, 1.5, 2.0])
