@@ -3,13 +3,23 @@
 Model (:mod:`capture.model`) built from typed configs (:mod:`capture.config`, seed Table 1
 defaults), scenarios and the DoE (:mod:`capture.scenario`, seed Table 4), the uncertainty model
 (:mod:`capture.uncertainty`, seed Table 5), the Capture Quality Index (:mod:`capture.cqi`),
-single runs (:mod:`capture.sim`) and many runs in ``mujoco.batch`` threads
-(:mod:`capture.batch`).  This package imports nothing else from tethernet.
+single runs (:mod:`capture.sim`), many runs in ``mujoco.batch`` threads
+(:mod:`capture.batch`) and frames of a run (:mod:`capture.render`).  This package imports
+nothing else from tethernet.
 """
 
 from capture.batch import simulate_batch
 from capture.config import CaptureConfig, ConfigError, preset
 from capture.cqi import CQIResult, CQIWeights, compute_cqi, is_premature_closing
+from capture.render import (
+    RenderError,
+    RenderResult,
+    available_gl_platform,
+    render_frames,
+    save_animation,
+    save_filmstrip,
+    save_render,
+)
 from capture.scenario import DOE_BOUNDS, DoESampler, Scenario
 from capture.sim import (
     CaptureOutcome,
@@ -33,12 +43,19 @@ __all__ = [
     "ConfigError",
     "DoESampler",
     "Observation",
+    "RenderError",
+    "RenderResult",
     "Scenario",
     "TrueState",
     "UncertaintyModel",
+    "available_gl_platform",
     "compute_cqi",
     "is_premature_closing",
     "preset",
+    "render_frames",
+    "save_animation",
+    "save_filmstrip",
+    "save_render",
     "simulate",
     "simulate_batch",
     "simulate_recorded",

@@ -98,6 +98,44 @@ def _add_simulate(sub: Any) -> None:
         default=0.1,
         help="sampling interval of the saved trajectory in s",
     )
+    p.add_argument(
+        "--render",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="also draw the run: FILE.gif or FILE.mp4 (animation; .mp4 needs imageio and "
+        "imageio-ffmpeg) or FILE.png (filmstrip of frames side by side with time labels)",
+    )
+    p.add_argument(
+        "--render-frames",
+        type=int,
+        default=None,
+        metavar="N",
+        help="number of frames, evenly spaced from launch to the end of the run "
+        "(default: 48 for an animation, 6 for a filmstrip)",
+    )
+    p.add_argument(
+        "--render-backend",
+        choices=("auto", "mujoco", "matplotlib"),
+        default="auto",
+        help="'mujoco' = MuJoCo offscreen OpenGL (EGL/OSMesa), 'matplotlib' = no GL needed, "
+        "'auto' = mujoco if an offscreen GL context can be made, else matplotlib",
+    )
+    p.add_argument(
+        "--render-size",
+        type=int,
+        nargs=2,
+        metavar=("W", "H"),
+        default=(640, 480),
+        help="frame size in pixels",
+    )
+    p.add_argument(
+        "--render-view",
+        choices=("side", "behind"),
+        default="side",
+        help="camera: three-quarter side view of the flight, or from behind the chaser",
+    )
+    p.add_argument("--render-fps", type=float, default=12.0, help="playback rate of an animation")
     p.set_defaults(func=_cmd_simulate)
 
 
@@ -389,8 +427,9 @@ def _summary(outcome: Any) -> str:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from capture.render import RenderError, check_output_path, render_frames, save_render
     from capture.scenario import Scenario
-    from capture.sim import simulate_recorded
+    from capture.sim import compiled_model, simulate_recorded
     from capture.uncertainty import UncertaintyModel
 
     if args.seed < 0 or args.sample_index < 0:
@@ -417,27 +456,80 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         parent = args.save_trajectory.parent
         if not parent.is_dir():
             raise UserError(f"--save-trajectory: directory {parent} does not exist")
+    render_suffix: str | None = None
+    if args.render is None:
+        if args.render_frames is not None:
+            raise UserError("--render-frames only applies with --render")
+    else:
+        try:
+            render_suffix = check_output_path(args.render)
+        except RenderError as err:
+            raise UserError(f"--render: {err}") from err
+        if args.render_frames is not None and not 1 <= args.render_frames <= 10_000:
+            raise UserError(f"--render-frames = {args.render_frames} must be in 1-10000")
+        w, h = args.render_size
+        if not (8 <= w <= 8192 and 8 <= h <= 8192):
+            raise UserError(f"--render-size = {w} {h} must be 8-8192 px each")
+        if not (math.isfinite(args.render_fps) and args.render_fps > 0):
+            raise UserError(f"--render-fps = {args.render_fps} must be > 0")
     uncertainty = UncertaintyModel.none() if args.no_noise else config.uncertainty
-    outcome, trajectory, index = simulate_recorded(
-        scenario,
-        rule,
-        args.seed,
-        args.sample_index,
-        config=config,
-        uncertainty=uncertainty,
-        record_interval_s=args.record_interval_s if args.save_trajectory else None,
-    )
+    record_interval_s = args.record_interval_s if args.save_trajectory else None
+    rendered = None
+    if render_suffix is None:
+        outcome, trajectory, index = simulate_recorded(
+            scenario,
+            rule,
+            args.seed,
+            args.sample_index,
+            config=config,
+            uncertainty=uncertainty,
+            record_interval_s=record_interval_s,
+        )
+    else:
+        default_frames = 6 if render_suffix == ".png" else 48
+        try:
+            # The same run as simulate_recorded (same seed, same outcome), drawn as it goes.
+            rendered = render_frames(
+                scenario,
+                rule,
+                args.seed,
+                args.sample_index,
+                config=config,
+                uncertainty=uncertainty,
+                n_frames=args.render_frames or default_frames,
+                width=args.render_size[0],
+                height=args.render_size[1],
+                backend=args.render_backend,
+                view=args.render_view,
+                record_interval_s=record_interval_s,
+            )
+        except RenderError as err:
+            raise UserError(f"--render: {err}") from err
+        outcome, trajectory = rendered.outcome, rendered.trajectory
+        index = compiled_model(config)[1]
     if args.save_trajectory is not None and trajectory is not None:
         try:
             trajectory.save_npz(args.save_trajectory, index.node_masses_kg, config)
         except OSError as err:
             raise UserError(f"cannot write {args.save_trajectory}: {err.strerror}") from err
+    if rendered is not None:
+        try:
+            save_render(rendered, args.render, fps=args.render_fps)
+        except (RenderError, OSError) as err:
+            raise UserError(f"cannot write {args.render}: {err}") from err
     if args.json:
         print(json.dumps(outcome.to_dict(), allow_nan=True))
     else:
         print(_summary(outcome))
         if args.save_trajectory is not None:
             print(f"  trajectory       : {args.save_trajectory}")
+    if rendered is not None:
+        what = "filmstrip" if render_suffix == ".png" else "animation"
+        note = (
+            f"  render           : {args.render} ({what}, {len(rendered.frames)} frames, "
+            f"{rendered.backend}{' ' + rendered.gl_platform if rendered.gl_platform else ''})"
+        )
+        print(note, file=sys.stderr if args.json else sys.stdout)
     return 0
 
 
