@@ -3,16 +3,28 @@
 Optimises the close time for one scenario by reliability-based Bayesian optimisation
 (:func:`surrogates.optimise_close_time`), confirms it on fresh runs, runs the ground-truth grid
 (:func:`surrogates.grid_search`, same common random numbers, shared flight reused), evaluates
-the optimised time over the whole DoE (seed Table 4), and writes a report directory:
+the optimised time over the whole DoE (seed Table 4), fits the scenario-aware baseline
+(:func:`surrogates.fit_scenario_aware`: BO on a Latin hypercube of DoE scenarios, then a GP map
+from the launch-time scenario estimate to the close time), evaluates the single fixed time and
+the scenario-aware rule over the DoE on the same common-random-number runs with the paired
+test, and writes a report directory:
 
 - ``history.json``: every evaluated close time (k, n, p-hat, mean CQI) and the incumbent per
   iteration;
 - ``grid.json``: the grid estimates;
-- ``summary.json``: best close time, confirmation P[success] with 95% intervals and mean CQI
-  next to the seed's 96% / 1.010, grid optimum and whether it lies in the confirmation
-  interval, runs used by BO versus the grid, the DoE-wide estimate, settings, wall times;
+- ``summary.json``: best close time (and ``best_on_bound``: whether it lies on a search
+  bound, so the true optimum may lie outside), confirmation P[success] with 95% intervals and
+  mean CQI next to the seed's 96% / 1.010, grid optimum and whether it lies in the
+  confirmation interval, runs used by BO versus the grid, the DoE-wide estimate, the
+  ``scenario_aware`` section (training optima, leave-one-out error, fixed vs scenario-aware
+  over the DoE with P[success] + 95% intervals, mean CQI and the exact McNemar test), settings,
+  wall times;
 - ``gp.png``: GP mean and 95% interval of P[success] versus close time with the evaluated
-  points, the grid and the incumbent per iteration.
+  points, the grid and the incumbent per iteration;
+- ``scenario_aware.json``: the fitted scenario-aware rule
+  (:meth:`surrogates.ScenarioAwareCloseTime.load` reads it back, predictions bit for bit);
+- ``scenario_aware.png``: leave-one-out predicted versus optimised close time of the training
+  scenarios, and the optimised close times versus distance with the rule's prediction.
 
 ``--quick`` replaces the settings with the ``[quick]`` section (a 9x9 net, few runs): every
 output then says ``"reduced": true`` and the plot title says REDUCED.
@@ -62,6 +74,13 @@ class BaselineSettings:
     doe_n: int = 100
     backend: str = "batch"
     workers: int = 2
+    sa_enabled: bool = True
+    sa_n_scenarios: int = 12
+    sa_budget_runs: int = 160
+    sa_runs_per_point: int = 20
+    sa_n_initial: int = 4
+    sa_seed: int = 2
+    sa_design_seed: int = 0
     reduced: bool = False
     quick: dict[str, Any] = field(default_factory=dict, repr=False)
 
@@ -89,6 +108,13 @@ _KEYS: dict[tuple[str, str], str] = {
     ("grid", "step_s"): "grid_step_s",
     ("grid", "n"): "grid_n",
     ("doe", "n"): "doe_n",
+    ("scenario_aware", "enabled"): "sa_enabled",
+    ("scenario_aware", "n_scenarios"): "sa_n_scenarios",
+    ("scenario_aware", "budget_runs"): "sa_budget_runs",
+    ("scenario_aware", "runs_per_point"): "sa_runs_per_point",
+    ("scenario_aware", "n_initial"): "sa_n_initial",
+    ("scenario_aware", "seed"): "sa_seed",
+    ("scenario_aware", "design_seed"): "sa_design_seed",
     ("runner", "backend"): "backend",
     ("runner", "workers"): "workers",
 }
@@ -201,6 +227,109 @@ def _plot(result: Any, grid: Any, settings: BaselineSettings, path: Path) -> Non
     plt.close(fig)
 
 
+def _bound_tolerance_s(bounds_s: tuple[float, float], resolution_s: float = 0.01) -> float:
+    """How close to a bound counts as on it (s): 1% of the search range, at least the BO's
+    close-time resolution (the acquisition optimiser stops a step or two short of a bound)."""
+    return max(resolution_s, 0.01 * (bounds_s[1] - bounds_s[0]))
+
+
+def _on_bound(t_s: float, bounds_s: tuple[float, float], resolution_s: float = 0.01) -> bool:
+    """Whether close time ``t_s`` lies on a search bound (within :func:`_bound_tolerance_s`)."""
+    tol = _bound_tolerance_s(bounds_s, resolution_s)
+    return bool(min(abs(t_s - bounds_s[0]), abs(t_s - bounds_s[1])) <= tol + 1e-9)
+
+
+def _headline(est: Any) -> dict[str, Any]:
+    """P[success] with 95% intervals, mean CQI with its bootstrap interval, mean close time."""
+    close = [r["close_time_s"] for r in est.records if r["close_time_s"] is not None]
+    return {
+        "rule_id": est.rule_id,
+        "n": est.n,
+        "k": est.k,
+        "p_success": est.p_hat,
+        "ci_exact": list(est.ci_exact),
+        "ci_wilson": list(est.ci_wilson),
+        "p_cqi_only": est.p_cqi_only,
+        "mean_cqi": est.cqi["mean"].to_dict(),
+        "mean_close_time_s": float(sum(close) / len(close)) if close else None,
+        "n_never_closed": est.n - len(close),
+        "n_diverged": est.n_diverged,
+    }
+
+
+def _plot_scenario_aware(fit: Any, loo: Any, settings: BaselineSettings, path: Path) -> None:
+    """Predicted (LOO and in-sample) vs optimised close time; optimum vs distance."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from capture.scenario import DOE_BOUNDS
+    from surrogates.scenario_aware import scenario_features
+
+    rule = fit.rule
+    lo, hi = rule.bounds_s
+    target = np.asarray(fit.best_close_times_s)
+    loo_pred = np.asarray(loo.predictions_s)
+    feats = np.array([scenario_features(sc, rule.feature_labels) for sc in fit.scenarios])
+    fitted = np.asarray(rule.predict_close_time_s(feats))
+    bound = np.asarray(fit.on_bound())
+    fig, (ax, ax_d) = plt.subplots(1, 2, figsize=(11, 4.2))
+    ax.plot([lo, hi], [lo, hi], color="0.5", lw=1, label="predicted = optimised")
+    ax.scatter(target, fitted, marker="x", color="0.4", label="in-sample fit")
+    ax.scatter(
+        target[~bound], loo_pred[~bound], color="C0", zorder=3, label="leave-one-out prediction"
+    )
+    if bound.any():
+        ax.scatter(
+            target[bound],
+            loo_pred[bound],
+            facecolors="none",
+            edgecolors="C3",
+            zorder=3,
+            label="LOO, optimum on a search bound",
+        )
+    ax.set_xlim(lo - 0.5, hi + 0.5)
+    ax.set_ylim(lo - 0.5, hi + 0.5)
+    ax.set_xlabel("BO-optimised close time of the training scenario (s)")
+    ax.set_ylabel("predicted close time (s)")
+    tag = "REDUCED (--quick) " if settings.reduced else ""
+    ax.set_title(
+        f"{tag}LOO RMSE {loo.rmse_s:.2f} s (predict-the-mean {loo.mean_predictor_rmse_s:.2f} s), "
+        f"m = {loo.n}",
+        fontsize="medium",
+    )
+    ax.legend(fontsize="small", loc="upper left")
+    # Optimum vs distance, with the rule's prediction at the DoE centre of the other features.
+    labels = list(rule.feature_labels)
+    if "distance_m" in labels:
+        j = labels.index("distance_m")
+        centre = (DOE_BOUNDS.lower_vector() + DOE_BOUNDS.upper_vector()) / 2.0
+        from capture.scenario import SCENARIO_VECTOR_LABELS
+
+        base = np.array([centre[SCENARIO_VECTOR_LABELS.index(lab)] for lab in labels])
+        d = np.linspace(DOE_BOUNDS.distance_m[0], DOE_BOUNDS.distance_m[1], 101)
+        grid = np.tile(base, (d.size, 1))
+        grid[:, j] = d
+        mean, std = rule.predict_close_time_s(grid, return_std=True)
+        ax_d.fill_between(d, mean - 2 * std, mean + 2 * std, color="C0", alpha=0.2, label="GP ±2σ")
+        ax_d.plot(d, mean, color="C0", label="rule, other features at DoE centre")
+        ax_d.scatter(feats[:, j], target, color="k", zorder=3, label="BO optimum")
+        ax_d.set_xlabel("distance (m)")
+    else:
+        ax_d.scatter(range(len(target)), target, color="k", label="BO optimum")
+        ax_d.set_xlabel("training scenario")
+    ax_d.axhline(lo, color="0.6", ls=":")
+    ax_d.axhline(hi, color="0.6", ls=":", label="search bounds")
+    ax_d.set_ylabel("close time (s)")
+    ax_d.set_title(f"{tag}optimised close time over the DoE", fontsize="medium")
+    ax_d.legend(fontsize="small", loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def run_baseline(
     settings: BaselineSettings,
     out_dir: Path,
@@ -218,9 +347,10 @@ def run_baseline(
 
     from capture.config import CaptureConfig, preset
     from capture.scenario import DoESampler, Scenario
-    from reliability import estimate, make_runner
+    from reliability import compare, estimate, make_runner
     from surrogates.grid import grid_search
     from surrogates.optimise import optimise_close_time
+    from surrogates.scenario_aware import fit_scenario_aware
 
     def say(msg: str) -> None:
         if verbose:
@@ -298,7 +428,112 @@ def run_baseline(
             simulator=simulator,
         )
         wall["doe_s"] = time.perf_counter() - t0
+        sa: dict[str, Any] | None = None
+        if settings.sa_enabled:
+            say(
+                f"{label}scenario-aware baseline: BO for {settings.sa_n_scenarios} DoE scenarios "
+                f"(Latin hypercube), {settings.sa_budget_runs} runs each, seed {settings.sa_seed}"
+            )
+            t0 = time.perf_counter()
+            fit = fit_scenario_aware(
+                settings.sa_n_scenarios,
+                bounds_s=(lo, hi),
+                budget_runs_per_scenario=settings.sa_budget_runs,
+                runs_per_point=settings.sa_runs_per_point,
+                seed=settings.sa_seed,
+                design_seed=settings.sa_design_seed,
+                config=config,
+                runner=runner,
+                store=db,
+                study="baseline:scenario-aware",
+                simulator=simulator,
+                batch_size=settings.batch_size,
+                n_initial=settings.sa_n_initial,
+                tolerance=settings.tolerance,
+                rng_seed=settings.rng_seed,
+                on_scenario=lambda i, sc, r: say(
+                    f"  scenario {i}: distance {sc.distance_m:.2f} m, tilt "
+                    f"{sc.orientation_rad[0]:.2f} rad, spin "
+                    f"({sc.angular_velocity_rad_s[1]:+.3f}, {sc.angular_velocity_rad_s[2]:+.3f}) "
+                    f"rad/s -> best {r.best_close_time_s:.2f} s"
+                    + (" (on a bound)" if _on_bound(r.best_close_time_s, (lo, hi)) else "")
+                ),
+            )
+            wall["scenario_aware_fit_s"] = time.perf_counter() - t0
+            rule = fit.rule
+            rule.provenance = {
+                "training": fit.settings,
+                "model_preset": settings.preset,
+                "reduced": settings.reduced,
+            }
+            rule.save(out_dir / "scenario_aware.json")
+            loo = rule.cross_validated_error()
+            say(
+                f"  {rule.rule_id}: leave-one-out RMSE {loo.rmse_s:.2f} s, MAE {loo.mae_s:.2f} s "
+                f"(predict-the-mean RMSE {loo.mean_predictor_rmse_s:.2f} s)"
+            )
+            t0 = time.perf_counter()
+            sa_doe = estimate(
+                rule,
+                DoESampler(),
+                n=settings.doe_n,
+                seed=settings.seed,
+                config=config,
+                runner=runner,
+                store=db,
+                study="baseline:doe",
+                simulator=simulator,
+            )
+            wall["scenario_aware_doe_s"] = time.perf_counter() - t0
+            comp = compare(sa_doe, doe, seed=settings.seed)
+            on_bound = fit.on_bound()
+            sa = {
+                "reduced": settings.reduced,
+                "note": (
+                    "REDUCED settings (--quick): few training scenarios with tiny BO budgets; "
+                    "the map and its LOO error are indicative only"
+                    if settings.reduced
+                    else "full settings"
+                )
+                + "; trained on true scenarios, applied to the launch-time (t = 0) estimate with "
+                "seed Table 5 noise",
+                "rule_id": rule.rule_id,
+                "file": "scenario_aware.json",
+                "plot": "scenario_aware.png",
+                "regressor": "sklearn GaussianProcessRegressor, ConstantKernel*RBF(ARD)+"
+                "WhiteKernel, standardised features, normalize_y",
+                "features": list(rule.feature_labels),
+                "kernel": rule.kernel_params_,
+                "training": fit.to_dict(),
+                "n_training_optima_on_bound": int(sum(on_bound)),
+                "loo_cross_validation": loo.to_dict(),
+                "doe_comparison": {
+                    "n": settings.doe_n,
+                    "seed": settings.seed,
+                    "study": "baseline:doe",
+                    "paired": "same sample indices, scenarios and noise draws (common random "
+                    "numbers)",
+                    "fixed": _headline(doe),
+                    "scenario_aware": _headline(sa_doe),
+                    "paired_test": {
+                        "a": "scenario_aware",
+                        "b": "fixed",
+                        **comp.to_dict(),
+                    },
+                },
+                "runs": {"training": fit.runs_used, "doe": sa_doe.n},
+            }
+            _plot_scenario_aware(fit, loo, settings, out_dir / "scenario_aware.png")
+            say(
+                f"{label}over the DoE (n = {settings.doe_n}, same runs): fixed "
+                f"{result.best_close_time_s:.2f} s P = {doe.p_hat:.3f} "
+                f"[{doe.ci_exact[0]:.3f}, {doe.ci_exact[1]:.3f}], scenario-aware P = "
+                f"{sa_doe.p_hat:.3f} [{sa_doe.ci_exact[0]:.3f}, {sa_doe.ci_exact[1]:.3f}]; "
+                f"McNemar p = {comp.mcnemar_pvalue:.3g}"
+            )
     conf = result.confirmation
+    resolution = float(result.settings["resolution_s"])
+    best_on_bound = _on_bound(result.best_close_time_s, (lo, hi), resolution)
     grid_in_ci = bool(conf.ci_exact[0] <= grid.best.p_hat <= conf.ci_exact[1]) if conf else None
     summary: dict[str, Any] = {
         "reduced": settings.reduced,
@@ -308,6 +543,15 @@ def run_baseline(
             else "full settings"
         ),
         "best_close_time_s": result.best_close_time_s,
+        "best_on_bound": best_on_bound,
+        "best_on_bound_tolerance_s": _bound_tolerance_s((lo, hi), resolution),
+        "bounds_s": [lo, hi],
+        "bound_note": (
+            f"the best close time lies on a search bound of [{lo:g}, {hi:g}] s: the true "
+            "optimum may lie outside; widen bounds_s"
+            if best_on_bound
+            else ""
+        ),
         "stop_reason": result.stop_reason,
         "posterior_at_best": dict(
             zip(("mean", "lower", "upper"), result.best_posterior, strict=True)
@@ -328,6 +572,7 @@ def run_baseline(
             "bo_over_grid": result.runs_used / grid.runs,
         },
         "doe": doe.to_dict(include_records=False),
+        "scenario_aware": sa,
         "wall_time_s": wall,
         "settings": settings.to_dict(),
         "optimiser_settings": result.settings,
@@ -355,6 +600,8 @@ def run_baseline(
             f"mean CQI {conf.cqi['mean'].value:.3f}; seed: {SEED_P_SUCCESS:.2f} / "
             f"{SEED_MEAN_CQI:.3f}"
         )
+    if best_on_bound:
+        say(f"{label}NOTE: {summary['bound_note']}")
     say(f"{label}report written to {out_dir}")
     return summary
 
@@ -379,8 +626,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
             "Reliability-based Bayesian optimisation of a fixed closing time for one scenario "
             "(GP surrogate of P[success], qLogNoisyExpectedImprovement), a fresh confirmation "
             "estimate, a ground-truth grid on the same runs, the optimised time over the DoE, "
-            "and a report directory (history.json, grid.json, summary.json, gp.png). Runs are "
-            "stored in OUT/runs.sqlite, so an interrupted study resumes."
+            "the scenario-aware baseline (BO on a Latin hypercube of DoE scenarios, a GP map "
+            "from the launch-time scenario estimate to the close time, compared with the fixed "
+            "time over the DoE on the same runs), and a report directory (history.json, "
+            "grid.json, summary.json, gp.png, scenario_aware.json, scenario_aware.png). Runs "
+            "are stored in OUT/runs.sqlite, so an interrupted study resumes."
         ),
     )
     p.add_argument(

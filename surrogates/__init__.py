@@ -10,8 +10,13 @@
   the reliability store.
 - :func:`grid_search` -> :class:`GridResult` (:mod:`surrogates.grid`): ground-truth grid on the
   same runs, reusing shared flight (:mod:`capture.branching`).
-- :class:`BumpSimulator` (:mod:`surrogates.synthetic`): synthetic closing model with a known
-  success curve, for tests.
+- :class:`ScenarioAwareCloseTime` / :func:`fit_scenario_aware` -> :class:`ScenarioAwareFit`
+  (:mod:`surrogates.scenario_aware`): BO over a Latin hypercube of DoE scenarios, then a
+  scikit-learn GP from the launch-time scenario estimate to the close time, as an episodic
+  closing rule with leave-one-out error and JSON save/load.
+- :class:`BumpSimulator` / :class:`ScenarioBumpSimulator` (:mod:`surrogates.synthetic`):
+  synthetic closing models with a known success curve (the latter's optimum moves with
+  distance), for tests.
 
 Imports :mod:`capture` and :mod:`reliability` only.
 """
@@ -24,7 +29,15 @@ from surrogates.optimise import (
     OptimisationResult,
     optimise_close_time,
 )
-from surrogates.synthetic import BumpSimulator
+from surrogates.scenario_aware import (
+    LeaveOneOutError,
+    ScenarioAwareCloseTime,
+    ScenarioAwareFit,
+    fit_scenario_aware,
+    observation_features,
+    scenario_features,
+)
+from surrogates.synthetic import BumpSimulator, ScenarioBumpSimulator
 
 __all__ = [
     "CQIGP",
@@ -32,9 +45,16 @@ __all__ = [
     "EvaluatedPoint",
     "GridResult",
     "IterationRecord",
+    "LeaveOneOutError",
     "OptimisationResult",
+    "ScenarioAwareCloseTime",
+    "ScenarioAwareFit",
+    "ScenarioBumpSimulator",
     "SuccessGP",
+    "fit_scenario_aware",
     "grid_search",
+    "observation_features",
     "optimise_close_time",
+    "scenario_features",
     "smoothed_proportion",
 ]

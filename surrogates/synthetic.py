@@ -1,7 +1,10 @@
-"""A synthetic closing model with a known success curve (no physics), for optimiser tests.
+"""Synthetic closing models with known success curves (no physics), for optimiser tests.
 
 :class:`BumpSimulator` has :func:`capture.simulate`'s signature; its success probability is a
-Gaussian bump in the close time, so the optimum is known exactly.  Its draws use child 3 of
+Gaussian bump in the close time, so the optimum is known exactly.  :class:`ScenarioBumpSimulator`
+moves the bump's peak with the target distance (a known optimal close time ``t*(distance)``) and
+drives callable / episodic closing rules with synthetic observations, for the scenario-aware
+baseline's tests.  Its draws use child 3 of
 the run's seed sequence (as :mod:`reliability.synthetic`), and one uniform ``u`` per run is
 shared by every close time: success = ``u < p(T)``, so two close times evaluated with the same
 seed are paired (common random numbers) exactly as physics runs are.
@@ -17,10 +20,11 @@ import numpy as np
 
 from capture.config import CaptureConfig
 from capture.scenario import Scenario
-from capture.sim import CaptureOutcome, ClosingRule
+from capture.sim import CaptureOutcome, ClosingRule, Observation
+from capture.uncertainty import UncertaintyModel
 from reliability.synthetic import synthetic_outcome
 
-__all__ = ["BumpSimulator"]
+__all__ = ["BumpSimulator", "ScenarioBumpSimulator"]
 
 
 @dataclass(frozen=True)
@@ -99,3 +103,138 @@ class BumpSimulator:
             capture_window_s=window,
             n_locked=12 if close is not None else 0,
         )
+
+
+@dataclass(frozen=True)
+class ScenarioBumpSimulator:
+    """A :class:`BumpSimulator` whose optimal close time is a known linear function of distance::
+
+        t*(d) = peak_at_30m_s + slope_s_per_m (d - 30 m)
+        p(T; d) = p_min + (p_max - p_min) exp(-((T - t*(d)) / width_s)^2 / 2)
+
+    :param peak_at_30m_s: optimal close time for a target 30 m away (s).
+    :param slope_s_per_m: change of the optimal close time per metre of distance (s/m).
+    :param width_s: standard deviation of the bump (s), > 0.
+    :param p_max: success probability at the peak, in [0, 1].
+    :param p_min: far from the peak, in [0, p_max].
+
+    Closing rules: a number closes then; a callable or an object with ``new_episode()`` (one
+    episode per run) is asked at ``t = 0, dt, 2 dt, ...`` (``dt = config.sim.control_interval_s``,
+    0.1 s by default) up to the closing deadline and closes at its first True; None never
+    closes (a failure).  The observations are synthetic: the target is frozen at its initial
+    state (position ``(0, 0, d)``, the scenario's Euler angles and angular velocity) plus the
+    run's noise from ``uncertainty`` (default ``config.uncertainty``, seed Table 5): the
+    one-shot target-position offset and a fresh step-wise draw per observation, exactly the
+    streams :class:`capture.sim.CaptureRun` uses.  Success draws use child 3 of the run's seed
+    sequence (one uniform per run shared by every close time: common random numbers).
+    """
+
+    peak_at_30m_s: float = 16.0
+    slope_s_per_m: float = 0.6
+    width_s: float = 1.5
+    p_max: float = 0.95
+    p_min: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.p_min <= self.p_max <= 1.0):
+            raise ValueError(
+                "ScenarioBumpSimulator: need 0 <= p_min <= p_max <= 1, got "
+                f"p_min = {self.p_min!r}, p_max = {self.p_max!r}"
+            )
+        if not (math.isfinite(self.width_s) and self.width_s > 0):
+            raise ValueError(f"ScenarioBumpSimulator: width_s = {self.width_s!r} must be > 0 s")
+        for name in ("peak_at_30m_s", "slope_s_per_m"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"ScenarioBumpSimulator: {name} must be finite")
+
+    @property
+    def simulator_id(self) -> str:
+        """Stable identity for result stores."""
+        return (
+            "surrogates.synthetic.ScenarioBumpSimulator("
+            f"peak_at_30m_s={self.peak_at_30m_s!r}, slope_s_per_m={self.slope_s_per_m!r}, "
+            f"width_s={self.width_s!r}, p_max={self.p_max!r}, p_min={self.p_min!r})"
+        )
+
+    def optimal_close_time_s(self, distance_m: float | np.ndarray) -> Any:
+        """The true optimal close time ``t*(distance_m)`` (s); arrays broadcast."""
+        out = self.peak_at_30m_s + self.slope_s_per_m * (np.asarray(distance_m, float) - 30.0)
+        return float(out) if np.ndim(out) == 0 else out
+
+    def p(self, close_time_s: float, distance_m: float) -> float:
+        """True success probability of closing at ``close_time_s`` (s) at ``distance_m`` (m)."""
+        z = (float(close_time_s) - self.optimal_close_time_s(distance_m)) / self.width_s
+        return float(self.p_min + (self.p_max - self.p_min) * math.exp(-0.5 * z * z))
+
+    def __call__(
+        self,
+        scenario: Scenario | None,
+        closing_rule: ClosingRule,
+        seed: int = 0,
+        sample_index: int = 0,
+        *,
+        config: CaptureConfig | None = None,
+        uncertainty: UncertaintyModel | None = None,
+    ) -> CaptureOutcome:
+        scenario = scenario if scenario is not None else Scenario()
+        config = config if config is not None else CaptureConfig()
+        close: float | None = None
+        if isinstance(closing_rule, int | float) and not isinstance(closing_rule, bool):
+            close = float(closing_rule)
+        elif closing_rule is not None:
+            close = self._drive(closing_rule, scenario, seed, sample_index, config, uncertainty)
+        p = self.p(close, scenario.distance_m) if close is not None else 0.0
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sample_index, 3)))
+        u = float(rng.random())
+        success = u < p
+        cqi = 1.0 + u / p if success else 2.0 + (u - p) / max(1e-12, 1.0 - p)
+        return synthetic_outcome(
+            seed,
+            sample_index,
+            success=success,
+            cqi=cqi,
+            scenario=scenario,
+            close_time_s=close,
+            capture_window_s=config.closing.capture_window_s,
+            n_locked=12 if close is not None else 0,
+        )
+
+    @staticmethod
+    def _drive(
+        closing_rule: ClosingRule,
+        scenario: Scenario,
+        seed: int,
+        sample_index: int,
+        config: CaptureConfig,
+        uncertainty: UncertaintyModel | None,
+    ) -> float | None:
+        """Ask the rule at every decision time; the first True's time (s), or None."""
+        new_episode = getattr(closing_rule, "new_episode", None)
+        decide = new_episode() if callable(new_episode) else closing_rule
+        if not callable(decide):
+            raise TypeError(f"closing_rule must be a number, a callable or None: {closing_rule!r}")
+        noise = (uncertainty if uncertainty is not None else config.uncertainty).draw(
+            seed, sample_index
+        )
+        position = scenario.target_position_m() + np.asarray(
+            noise.one_shot.target_position_offset_m
+        )
+        orientation = np.asarray(scenario.orientation_rad, dtype=float)
+        omega = scenario.target_angular_velocity_world()
+        launch = np.asarray(config.net.launch_velocity_m_s, dtype=float)
+        dt = config.sim.control_interval_s
+        n_decisions = round(config.closing.close_deadline_s / dt)
+        for k in range(n_decisions):
+            step = noise.observation_noise()
+            obs = Observation(
+                time_s=k * dt,
+                target_position_m=position.copy(),
+                target_orientation_rad=orientation + step.orientation_rad,
+                target_angular_velocity_rad_s=omega + step.angular_velocity_rad_s,
+                corner_positions_m=step.corner_positions_m.copy(),
+                closure_flag=False,
+                launch_velocity_m_s=launch.copy(),
+            )
+            if bool(decide(obs)):
+                return k * dt
+        return None

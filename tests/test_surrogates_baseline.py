@@ -13,7 +13,8 @@ from capture import Scenario
 from capture.config import CaptureConfig
 from studies.baseline import add_parser, load_settings, run_baseline
 from surrogates.grid import grid_search
-from surrogates.synthetic import BumpSimulator
+from surrogates.scenario_aware import ScenarioAwareCloseTime
+from surrogates.synthetic import ScenarioBumpSimulator
 
 
 def test_grid_branching_matches_plain_estimates(
@@ -54,10 +55,18 @@ def test_baseline_report_on_synthetic_model(tmp_path: Path) -> None:
         backend="serial",
         workers=1,
     )
-    bump = BumpSimulator(peak_s=16.0)
+    # Optimum 16 s at the nominal 30 m, moving 0.6 s per metre over the DoE.
+    bump = ScenarioBumpSimulator(peak_at_30m_s=16.0, slope_s_per_m=0.6, width_s=2.5)
     summary = run_baseline(settings, tmp_path / "rep", simulator=bump, verbose=False)
     rep = tmp_path / "rep"
-    for name in ("history.json", "grid.json", "summary.json", "gp.png"):
+    for name in (
+        "history.json",
+        "grid.json",
+        "summary.json",
+        "gp.png",
+        "scenario_aware.json",
+        "scenario_aware.png",
+    ):
         assert (rep / name).stat().st_size > 0, name
     on_disk = json.loads((rep / "summary.json").read_text())
     assert on_disk["reduced"] is True and "REDUCED" in on_disk["note"]
@@ -66,6 +75,28 @@ def test_baseline_report_on_synthetic_model(tmp_path: Path) -> None:
     assert summary["best_close_time_s"] == on_disk["best_close_time_s"]
     history = json.loads((rep / "history.json").read_text())
     assert len(history["points"]) == on_disk["runs"]["bo"] // 10
+    assert on_disk["best_on_bound"] is False and on_disk["bound_note"] == ""
+    # Scenario-aware baseline: quick settings (4 scenarios x 30 runs), saved rule, LOO error,
+    # and the paired comparison on the same DoE runs as the fixed time's DoE estimate.
+    sa = on_disk["scenario_aware"]
+    assert sa["reduced"] is True and "REDUCED" in sa["note"]
+    rule = ScenarioAwareCloseTime.load(rep / "scenario_aware.json")
+    assert sa["rule_id"] == rule.rule_id
+    assert len(sa["training"]["scenarios"]) == 4 and sa["runs"]["training"] <= 4 * 30
+    assert sa["loo_cross_validation"]["n"] == 4
+    doe = sa["doe_comparison"]
+    fixed, aware, test = doe["fixed"], doe["scenario_aware"], doe["paired_test"]
+    assert fixed["n"] == aware["n"] == test["n"] == 10
+    assert fixed["p_success"] == on_disk["doe"]["p_hat"] == test["p_b"]
+    assert aware["p_success"] == test["p_a"] and aware["rule_id"] == rule.rule_id
+    assert fixed["mean_close_time_s"] == pytest.approx(summary["best_close_time_s"])
+    assert 0.0 <= test["mcnemar_pvalue"] <= 1.0
+    assert aware["ci_exact"][0] <= aware["p_success"] <= aware["ci_exact"][1]
+    # A search interval that ends below the optimum: the summary says the best is on a bound.
+    low = replace(settings, bounds_s=(11.0, 14.0), sa_enabled=False, grid_step_s=3.0)
+    low_summary = run_baseline(low, tmp_path / "low", simulator=bump, verbose=False)
+    assert low_summary["best_close_time_s"] > 13.9 and low_summary["best_on_bound"] is True
+    assert "bound" in low_summary["bound_note"] and low_summary["scenario_aware"] is None
 
 
 def test_cli_parser_and_settings_errors(tmp_path: Path) -> None:
