@@ -33,18 +33,25 @@ class PolicyConfigError(ValueError):
 
 
 def _number(
-    name: str, value: Any, lo: float, hi: float, *, integer: bool = False, lo_open: bool = False
+    name: str,
+    value: Any,
+    lo: float,
+    hi: float,
+    *,
+    integer: bool = False,
+    lo_open: bool = False,
+    hi_open: bool = False,
 ) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise PolicyConfigError(f"{name} = {value!r} must be a number")
     if integer and not float(value).is_integer():
         raise PolicyConfigError(f"{name} = {value!r} must be an integer")
     v = float(value)
-    ok = (v > lo if lo_open else v >= lo) and v <= hi and math.isfinite(v)
-    if not ok:
-        bracket = "(" if lo_open else "["
+    ok = (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
+    if not (ok and math.isfinite(v)):
+        left, right = "(" if lo_open else "[", ")" if hi_open else "]"
         raise PolicyConfigError(
-            f"{name} = {value!r} is outside the allowed range {bracket}{lo:g}, {hi:g}]"
+            f"{name} = {value!r} is outside the allowed range {left}{lo:g}, {hi:g}{right}"
         )
     return v
 
@@ -98,6 +105,11 @@ class PPOSettings:
     :param n_minibatches: minibatches per epoch; ``batch_size = n_steps·n_envs/n_minibatches``.
     :param n_epochs: optimisation epochs per rollout.
     :param net_arch: hidden layer sizes of the policy and value MLPs.
+    :param initial_close_probability: P[close] per decision of the untrained policy (set
+        through the bias of the action head).  Not in the seed, which does not state its
+        initialisation; stable-baselines3's default is 0.5, under which almost every early
+        episode closes within a few decisions and then simulates the 20 s capture window
+        (see :mod:`policy.train`).
     """
 
     learning_rate: float = 2.5e-4
@@ -112,8 +124,17 @@ class PPOSettings:
     n_minibatches: int = 4
     n_epochs: int = 4
     net_arch: tuple[int, ...] = (64, 64)
+    initial_close_probability: float = 0.01
 
     def __post_init__(self) -> None:
+        _number(
+            "ppo.initial_close_probability",
+            self.initial_close_probability,
+            0.0,
+            1.0,
+            lo_open=True,
+            hi_open=True,
+        )
         _number("ppo.learning_rate", self.learning_rate, 0.0, 1.0, lo_open=True)
         _number("ppo.gamma", self.gamma, 0.0, 1.0)
         _number("ppo.n_steps", self.n_steps, 1, 1e7, integer=True)
@@ -157,6 +178,9 @@ class TrainSettings:
     :param nthread: ``mujoco.batch`` threads for ``vec_env = "batch"``.
     :param checkpoint_interval: steps between periodic checkpoints (stage boundaries are
         always checkpointed).
+    :param stage_boundaries: global step counts at which reward stages 1, 2, 3 begin (seed
+        Table 3: 66,000 / 300,000 / 800,000).  A shorter training run may compress them; it is
+        then a reduced version of the seed's schedule and its outputs say so.
     """
 
     total_steps: int = 1_500_000
@@ -165,8 +189,22 @@ class TrainSettings:
     vec_env: str = "subproc"
     nthread: int = 2
     checkpoint_interval: int = 20_000
+    stage_boundaries: tuple[int, ...] = (66_000, 300_000, 800_000)
 
     def __post_init__(self) -> None:
+        b = self.stage_boundaries
+        if isinstance(b, str) or not hasattr(b, "__iter__") or len(tuple(b)) != 3:
+            raise PolicyConfigError(
+                f"train.stage_boundaries = {b!r} must be 3 increasing step counts (stages 1-3)"
+            )
+        for i, n in enumerate(b):
+            _number(f"train.stage_boundaries[{i}]", n, 1, 1e12, integer=True)
+        b = tuple(int(n) for n in b)
+        if not b[0] < b[1] < b[2]:
+            raise PolicyConfigError(
+                f"train.stage_boundaries = {list(b)} must be strictly increasing"
+            )
+        object.__setattr__(self, "stage_boundaries", b)
         _number("train.total_steps", self.total_steps, 0, 1e12, integer=True)
         _number("train.n_envs", self.n_envs, 1, 4096, integer=True)
         _number("train.seed", self.seed, 0, 2**63 - 1, integer=True)

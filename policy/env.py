@@ -414,6 +414,16 @@ class CaptureEnv(gym.Env[NDArray[np.float32], np.int64]):
         return self.set_reward_stage(stage_for_step(global_step, self.stages))
 
     # ---- episodes -----------------------------------------------------------------------
+    def get_episode_counter(self) -> tuple[int | None, int]:
+        """``(study_seed, sample_index)`` of the current episode (for saving a training run)."""
+        return self.study_seed, self.sample_index
+
+    def set_episode_counter(self, study_seed: int | None, sample_index: int) -> None:
+        """Make the next ``reset()`` without a seed start run ``(study_seed, sample_index + 1)``
+        (for resuming a training run without repeating an episode)."""
+        self.study_seed = None if study_seed is None else int(study_seed)
+        self.sample_index = int(sample_index)
+
     def episode_spec(
         self, seed: int | None = None, options: Mapping[str, Any] | None = None
     ) -> tuple[int, int, Scenario]:
@@ -492,8 +502,14 @@ class CaptureEnv(gym.Env[NDArray[np.float32], np.int64]):
         return vec, reward, terminated, False, info
 
 
+#: The box bounds as the float32 ``Box`` space holds them (what :class:`ScaledObservation`
+#: scales with), so every path to a scaled observation gives the same bits.
+_SCALE_LOW: FloatArray = OBS_LOW.astype(np.float32).astype(np.float64)
+_SCALE_HIGH: FloatArray = OBS_HIGH.astype(np.float32).astype(np.float64)
+
+
 def scale_observation(
-    vec: NDArray[np.float32], low: FloatArray = OBS_LOW, high: FloatArray = OBS_HIGH
+    vec: NDArray[np.float32], low: FloatArray = _SCALE_LOW, high: FloatArray = _SCALE_HIGH
 ) -> NDArray[np.float32]:
     """``2·(x − low)/(high − low) − 1``, clipped to [−1, 1], float32."""
     y = 2.0 * (np.asarray(vec, dtype=np.float64) - low) / (high - low) - 1.0

@@ -73,6 +73,7 @@ How we read the ambiguous parts of the seed
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
@@ -432,3 +433,25 @@ def episode_mean_reward(step_rewards: Sequence[float], r_end: float) -> float:
     if len(step_rewards) == 0:
         raise ValueError("episode_mean_reward needs at least one step reward (n_steps >= 1)")
     return (float(np.sum(step_rewards)) + _finite("r_end", r_end)) / len(step_rewards)
+
+
+def stages_with_boundaries(
+    boundaries: Sequence[int], stages: Sequence[RewardStage] = SEED_STAGES
+) -> tuple[RewardStage, ...]:
+    """The stage table with its coefficients unchanged and stage ``k+1`` starting after
+    ``boundaries[k]`` global steps (seed Table 3: 66,000 / 300,000 / 800,000).
+
+    :param boundaries: ``len(stages) - 1`` strictly increasing step counts >= 1.
+    :raises ValueError: for the wrong number of boundaries or non-increasing ones.
+    """
+    b = [int(x) for x in boundaries]
+    if len(b) != len(stages) - 1:
+        raise ValueError(f"boundaries = {b} must have {len(stages) - 1} entries, one per switch")
+    if b[0] < 1 or any(x >= y for x, y in itertools.pairwise(b)):
+        raise ValueError(f"boundaries = {b} must be strictly increasing step counts >= 1")
+    firsts = [1, *(x + 1 for x in b)]
+    lasts: list[int | None] = [*b, None]
+    return tuple(
+        RewardStage(s.index, first, last, s.step, s.end)
+        for s, first, last in zip(stages, firsts, lasts, strict=True)
+    )

@@ -41,7 +41,6 @@ from capture.scenario import DOE_BOUNDS, DoEBounds, Scenario
 from capture.sim import CaptureRun, compiled_model
 from capture.uncertainty import UncertaintyModel
 from policy.env import (
-    OBS_HIGH,
     OBS_LOW,
     CaptureEnv,
     EpisodeCore,
@@ -114,7 +113,7 @@ class BatchVecEnv(VecEnv):
 
     # ---- episodes -----------------------------------------------------------------------
     def _vector(self, vec: NDArray[np.float32]) -> NDArray[np.float32]:
-        return scale_observation(vec, OBS_LOW, OBS_HIGH) if self.scale_observations else vec
+        return scale_observation(vec) if self.scale_observations else vec
 
     def _reset_one(
         self, i: int, seed: int | None = None, options: dict[str, Any] | None = None

@@ -387,6 +387,9 @@ def build_parser() -> argparse.ArgumentParser:
     from studies import baseline  # imports torch/BoTorch only when the command runs
 
     baseline.add_parser(sub)
+    from studies import policy_cli
+
+    policy_cli.add_parsers(sub)
     from studies import compare
 
     compare.add_parser(sub)

@@ -1,0 +1,154 @@
+"""A trained policy as a closing rule of :func:`reliability.estimate` (deterministic actions).
+
+:class:`PolicyClosingRule` is a callable of the :class:`capture.sim.Observation`: it forms
+the observation vector exactly as :class:`policy.env.CaptureEnv` does (clipped to the seed
+Table 2 box, then scaled to [−1, 1] if the policy was trained on scaled observations) and
+returns the policy's most probable action (close = 1).  It is evaluated by the same capture
+code and on the same common-random-number runs as a fixed close time, so the two can be
+compared run by run.
+
+The model is loaded lazily and dropped when pickled, so the rule travels cheaply to process
+workers (loky, Dask), each of which loads it once.  Its ``rule_id`` is
+``"policy:<first 12 hex digits of the model file's SHA-256>"``: stored runs are keyed by the
+exact weights, never by a file name that may be overwritten.
+
+Example::
+
+    from policy import load_rule
+    from reliability import estimate
+    from capture import DoESampler
+
+    rule = load_rule("runs/ppo")            # run dir: its best_model.zip, else last checkpoint
+    est = estimate(rule, DoESampler("uniform"), n=100, seed=1_000, config=rule.capture_config)
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from capture.config import CaptureConfig
+from capture.sim import Observation
+from policy.config import PolicyConfigError
+from policy.env import clip_observation, scale_observation
+
+__all__ = ["PolicyClosingRule", "load_rule", "model_path_of"]
+
+_META_FORMAT = "tethernet-policy/1"
+
+
+def model_path_of(path: str | Path) -> Path:
+    """The model file a path names: a ``.zip``, or a run directory's ``best_model.zip``,
+    else its last checkpoint.
+
+    :raises PolicyConfigError: if there is no model there.
+    """
+    p = Path(path)
+    if p.is_dir():
+        best = p / "best_model.zip"
+        if best.exists():
+            return best
+        checkpoints = sorted((p / "checkpoints").glob("step_*.zip"))
+        if checkpoints:
+            return checkpoints[-1]
+        raise PolicyConfigError(
+            f"{p} holds no policy model (no best_model.zip and no checkpoints/step_*.zip)"
+        )
+    if p.suffix != ".zip" or not p.is_file():
+        raise PolicyConfigError(f"{p} is not a policy model file (.zip) or a training run dir")
+    return p
+
+
+def _read_meta(model_path: Path) -> dict[str, Any]:
+    meta_path = model_path.with_suffix(".json")
+    if not meta_path.exists():
+        raise PolicyConfigError(
+            f"{model_path}: its metadata {meta_path.name} is missing (a model saved by "
+            "tethernet train has one beside it)"
+        )
+    meta: dict[str, Any] = json.loads(meta_path.read_text(encoding="utf-8"))
+    if meta.get("format") != _META_FORMAT:
+        raise PolicyConfigError(f"{meta_path}: unknown format {meta.get('format')!r}")
+    return meta
+
+
+class PolicyClosingRule:
+    """A trained PPO policy deciding, from each observation, whether to close now.
+
+    :param model_path: the stable-baselines3 model file (with its ``.json`` metadata).
+    :ivar rule_id: ``"policy:<sha256[:12]>"`` of the model file.
+    :ivar capture_config: the capture model the policy was trained on.
+    :ivar normalize_observations: whether observations are scaled to [−1, 1].
+    """
+
+    def __init__(self, model_path: str | Path) -> None:
+        self.model_path = Path(model_path)
+        meta = _read_meta(self.model_path)
+        if int(meta.get("observation_size", -1)) != Observation.SIZE:
+            raise PolicyConfigError(
+                f"{self.model_path}: observation size {meta.get('observation_size')} differs "
+                f"from this version's {Observation.SIZE}"
+            )
+        self.meta = meta
+        self.capture_config = CaptureConfig.from_dict(meta["capture_config"])
+        self.normalize_observations = bool(meta["env"]["normalize_observations"])
+        digest = hashlib.sha256(self.model_path.read_bytes()).hexdigest()
+        self.rule_id = f"policy:{digest[:12]}"
+        self._policy: Any = None
+
+    def _load(self) -> Any:
+        if self._policy is None:
+            import torch
+            from stable_baselines3 import PPO
+
+            torch.set_num_threads(1)
+            model = PPO.load(self.model_path, device="cpu")
+            shape = tuple(model.observation_space.shape or ())
+            if shape != (Observation.SIZE,):
+                raise PolicyConfigError(
+                    f"{self.model_path}: the model's observation shape {shape} is not "
+                    f"({Observation.SIZE},) (a model of another environment)"
+                )
+            self._policy = model.policy
+        return self._policy
+
+    def vector(self, obs: Observation) -> np.ndarray:
+        """(26,) float32 observation as the policy saw it in training."""
+        vec, _ = clip_observation(obs)
+        return scale_observation(vec) if self.normalize_observations else vec
+
+    def close_probability(self, obs: Observation) -> float:
+        """The policy's P[close now] for this observation."""
+        import torch
+
+        policy = self._load()
+        with torch.no_grad():
+            x = torch.as_tensor(self.vector(obs)[None, :])
+            probs = policy.get_distribution(x).distribution.probs
+        return float(probs[0, 1])
+
+    def __call__(self, obs: Observation) -> bool:
+        """Deterministic action: close iff P[close] > P[wait]."""
+        policy = self._load()
+        action, _ = policy.predict(self.vector(obs), deterministic=True)
+        return bool(int(np.asarray(action).item()) == 1)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_policy"] = None
+        return state
+
+    def __repr__(self) -> str:
+        return f"PolicyClosingRule({str(self.model_path)!r}, rule_id={self.rule_id!r})"
+
+
+def load_rule(path: str | Path) -> PolicyClosingRule:
+    """The closing rule of a model file or a training run directory (see
+    :func:`model_path_of`); checks the model's observation shape now, not mid-study."""
+    rule = PolicyClosingRule(model_path_of(path))
+    rule._load()
+    return rule

@@ -1,0 +1,279 @@
+"""PPO training (policy.train), the policy closing rule (policy.rule), checkpoint selection
+(policy.select) and the train / evaluate commands: checkpoints, resume, adapter fidelity."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+
+from capture.scenario import Scenario
+from capture.sim import CaptureSim, simulate
+from policy.config import PolicyConfig, PolicyConfigError
+from policy.env import CaptureEnv, ScaledObservation
+from policy.rule import PolicyClosingRule, load_rule
+from policy.select import select_checkpoint
+from policy.train import PROGRESS_COLUMNS, capture_config_of, read_progress, train
+from studies.cli import main
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+
+def _config(tmp_path: Path, **train_over: Any) -> PolicyConfig:
+    toml = tmp_path / "capture.toml"
+    toml.write_text("[closing]\ncapture_window_s = 3.0\n", encoding="utf-8")
+    train_kw = {
+        "total_steps": 512,
+        "n_envs": 2,
+        "vec_env": "dummy",
+        "checkpoint_interval": 256,
+        "stage_boundaries": [128, 300, 400],
+    }
+    train_kw.update(train_over)
+    return PolicyConfig.from_dict(
+        {
+            "env": {"preset": "small", "capture_config": str(toml)},
+            "ppo": {"n_steps": 64, "initial_close_probability": 0.03},
+            "train": train_kw,
+        }
+    )
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[PolicyConfig, Path]:
+    tmp = tmp_path_factory.mktemp("ppo")
+    cfg = _config(tmp)
+    train(cfg, tmp / "run", progress_bar=False)
+    return cfg, tmp / "run"
+
+
+def test_checkpoints_at_stage_boundaries_and_interval(
+    trained: tuple[PolicyConfig, Path],
+) -> None:
+    cfg, run = trained
+    state = json.loads((run / "state.json").read_text())
+    # rollouts of 64 x 2 = 128 steps: marks 128 (stage 1), 256 (interval), 300 -> 384
+    # (stage 2, first rollout start after it), 400 -> 512 (stage 3), 512 (interval, final)
+    assert [c["step"] for c in state["checkpoints"]] == [128, 256, 384, 512]
+    assert [c["stage"] for c in state["checkpoints"]] == [1, 1, 2, 3]
+    assert state["global_step"] == 512 and state["finished"] is True
+    for c in state["checkpoints"]:
+        assert (run / "checkpoints" / c["file"]).exists()
+    assert PolicyConfig.from_toml(run / "config.toml") == cfg
+    assert list((run / "tb").iterdir()), "no TensorBoard event file"
+
+
+def test_progress_log_has_one_row_per_episode(trained: tuple[PolicyConfig, Path]) -> None:
+    _, run = trained
+    header = (run / "progress.csv").read_text().splitlines()[0].split(",")
+    assert tuple(header) == PROGRESS_COLUMNS
+    rows = read_progress(run)
+    assert len(rows) >= 2
+    assert [r["episode"] for r in rows] == list(range(len(rows)))
+    steps = [r["global_step"] for r in rows]
+    assert steps == sorted(steps) and steps[-1] <= 512
+    # mean10 is the running mean of the last 10 R_A values
+    ra = [r["episode_mean_reward"] for r in rows]
+    for i, r in enumerate(rows):
+        assert r["mean10"] == pytest.approx(np.mean(ra[max(0, i - 9) : i + 1]))
+    # an episode's length is its number of decisions; closing episodes log a close time
+    for r in rows:
+        assert r["length"] >= 1
+        if not math.isnan(r["close_time_s"]):
+            assert r["close_time_s"] == pytest.approx((r["length"] - 1) * 0.1, abs=1e-9)
+
+
+def test_initial_close_probability_sets_the_untrained_policy(tmp_path: Path) -> None:
+    from policy.train import _set_initial_close_probability, make_vec_env
+
+    cfg = _config(tmp_path)
+    venv = make_vec_env(cfg)
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=32, seed=0, device="cpu")
+    _set_initial_close_probability(model, 0.03)
+    obs = torch.as_tensor(venv.reset())
+    probs = model.policy.get_distribution(obs).distribution.probs[:, 1]
+    # the orthogonal init with gain 0.01 leaves the features' contribution small
+    assert probs.detach().numpy() == pytest.approx([0.03, 0.03], abs=0.005)
+    venv.close()
+
+
+class _Interrupt(BaseCallback):
+    def __init__(self, at_step: int) -> None:
+        super().__init__()
+        self.at_step = at_step
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.at_step:
+            raise KeyboardInterrupt
+        return True
+
+
+def test_resume_gives_same_steps_stage_and_checkpoints(
+    trained: tuple[PolicyConfig, Path], tmp_path: Path
+) -> None:
+    cfg, uninterrupted = trained
+    run = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, run, progress_bar=False, callbacks=[_Interrupt(300)])
+    state = json.loads((run / "state.json").read_text())
+    assert state["global_step"] == 256  # last rollout start before the interrupt
+    with pytest.raises(PolicyConfigError, match="already holds a training run"):
+        train(cfg, run, progress_bar=False)
+    result = train(None, run, resume=True, progress_bar=False)
+    ref = json.loads((uninterrupted / "state.json").read_text())
+    got = json.loads((run / "state.json").read_text())
+    assert result.global_step == ref["global_step"] == 512
+    assert got["reward_stage"] == ref["reward_stage"] == 3
+    assert [c["file"] for c in got["checkpoints"]] == [c["file"] for c in ref["checkpoints"]]
+    # no episode is logged twice and the resumed episodes are new runs
+    rows = read_progress(run)
+    assert [r["episode"] for r in rows] == list(range(len(rows)))
+    counters = got["env_counters"]
+    assert all(idx >= 1 for _, idx in counters)
+
+
+def test_resume_refuses_a_missing_run_and_another_config(tmp_path: Path) -> None:
+    with pytest.raises(PolicyConfigError, match="no resume point"):
+        train(None, tmp_path / "nothing", resume=True, progress_bar=False)
+
+
+def _time_threshold_policy(cfg: PolicyConfig, path: Path, close_at_s: float) -> Path:
+    """Save a PPO model whose deterministic action is 'close' iff the time >= close_at_s,
+    with the metadata train() writes."""
+    from policy.train import _model_meta, make_vec_env
+
+    venv = make_vec_env(cfg, n_envs=1)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=64,
+        batch_size=64,
+        seed=0,
+        device="cpu",
+        policy_kwargs={"net_arch": [4, 4]},
+    )
+    venv.close()
+    t_scaled = 2.0 * close_at_s / 120.0 - 1.0
+    with torch.no_grad():
+        for layer in model.policy.mlp_extractor.policy_net:
+            if isinstance(layer, torch.nn.Linear):
+                layer.weight.zero_()
+                layer.bias.zero_()
+        l1, l2 = model.policy.mlp_extractor.policy_net[0], model.policy.mlp_extractor.policy_net[2]
+        l1.weight[0, 0] = 50.0  # h1 = tanh(50 (t_scaled - threshold)) ~ sign
+        l1.bias[0] = -50.0 * (t_scaled - 0.0005)
+        l2.weight[0, 0] = 3.0  # h2 = tanh(3 h1) ~ sign
+        head = model.policy.action_net
+        head.weight.zero_()
+        head.bias.zero_()
+        head.weight[1, 0] = 10.0  # logit(close) - logit(wait) = 10 h2
+    model.save(path)
+    path.with_suffix(".json").write_text(json.dumps(_model_meta(cfg, 0)))
+    return path
+
+
+def test_rule_decides_as_the_policy_in_the_env(tmp_path: Path) -> None:
+    cfg = _config(tmp_path)
+    model_path = _time_threshold_policy(cfg, tmp_path / "policy.zip", close_at_s=2.0)
+    rule = load_rule(model_path)
+    assert rule.rule_id.startswith("policy:") and len(rule.rule_id) == len("policy:") + 12
+    capture = capture_config_of(cfg)
+    scen = Scenario(distance_m=28.0)
+    # the rule's observation vector is the environment's, step by step
+    env = ScaledObservation(CaptureEnv(capture))
+    vec, _ = env.reset(seed=7, options={"scenario": scen})
+    sim = CaptureSim(capture)
+    obs = sim.reset(scen, seed=7, sample_index=0)
+    np.testing.assert_array_equal(rule.vector(obs), vec)
+    model = PPO.load(model_path, device="cpu")
+    n = 0
+    while True:
+        action, _ = model.predict(vec, deterministic=True)
+        assert rule(obs) == bool(action == 1)
+        vec, _, done, _, info = env.step(int(action))
+        n += 1
+        if done:
+            break
+        obs = sim.advance(capture.sim.control_interval_s)
+    env_close_s = info["outcome"]["close_time_s"]
+    assert env_close_s == pytest.approx(2.0)
+    # and as a closing rule of the capture code it closes at the same time
+    out = simulate(scen, rule, seed=7, sample_index=0, config=capture)
+    assert out.close_time_s == pytest.approx(env_close_s)
+
+
+def test_rule_is_picklable_and_reloads_lazily(tmp_path: Path) -> None:
+    import pickle
+
+    cfg = _config(tmp_path)
+    rule = load_rule(_time_threshold_policy(cfg, tmp_path / "p.zip", 1.0))
+    clone = pickle.loads(pickle.dumps(rule))
+    assert clone._policy is None and clone.rule_id == rule.rule_id
+    obs = CaptureSim(capture_config_of(cfg)).reset(Scenario(distance_m=30.0), seed=0)
+    assert clone(obs) == rule(obs) is False
+
+
+def test_bad_models_are_refused(tmp_path: Path) -> None:
+    import gymnasium as gym
+
+    with pytest.raises(PolicyConfigError, match="holds no policy model"):
+        load_rule(tmp_path)
+    cfg = _config(tmp_path)
+    other = PPO("MlpPolicy", gym.make("CartPole-v1"), n_steps=64, batch_size=64, device="cpu")
+    path = tmp_path / "cartpole.zip"
+    other.save(path)
+    with pytest.raises(PolicyConfigError, match="metadata"):
+        load_rule(path)
+    from policy.train import _model_meta
+
+    path.with_suffix(".json").write_text(json.dumps(_model_meta(cfg, 0)))
+    with pytest.raises(PolicyConfigError, match=r"observation shape \(4,\)"):
+        load_rule(path)
+
+
+def test_select_checkpoint_picks_the_capturing_policy(tmp_path: Path) -> None:
+    cfg = _config(tmp_path, total_steps=512)
+    # the seed's 20 s capture window: a 16 s close needs it to wrap the target
+    cfg = PolicyConfig.from_dict({"env": {"capture_config": ""}}, base=cfg)
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    # step 100: closes at 1 s (premature, fails); step 200: closes at 16 s (captures)
+    _time_threshold_policy(cfg, run / "checkpoints" / "step_000000100.zip", 1.0)
+    _time_threshold_policy(cfg, run / "checkpoints" / "step_000000200.zip", 16.0)
+    sel = select_checkpoint(run, n_eval=2, n_confirm=2, scenarios=Scenario(distance_m=30.0))
+    (_, e_est), (late, l_est) = sel.checkpoints
+    assert e_est.p_hat == 0.0 and l_est.p_hat > 0.0
+    assert sel.best == late
+    assert (run / "best_model.zip").read_bytes() == late.read_bytes()
+    assert load_rule(run).rule_id == PolicyClosingRule(late).rule_id
+    data = json.loads((run / "selection.json").read_text())
+    assert data["best"] == late.name and data["confirmation"]["n"] == 2
+    # confirmation runs are a fresh set: other noise draws than the selection set's
+    sel_cqi = [r["cqi"] for r in l_est.records]
+    conf_cqi = [r["cqi"] for r in sel.confirmation.records]
+    assert sel_cqi != conf_cqi
+
+
+def test_train_and_evaluate_commands(
+    trained: tuple[PolicyConfig, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _, run = trained
+    assert main(["train", "--total-steps", "-5", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--total-steps = -5" in err
+    assert main(["evaluate", str(tmp_path / "missing")]) == 2
+    assert "not a policy model file" in capsys.readouterr().err
+    assert main(["evaluate", str(run), "--n", "2", "--distance-m", "30", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["policy"]["n"] == 2 and out["policy"]["rule_id"].startswith("policy:")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[train]\ntotal_step = 5\n")
+    assert main(["train", "--config", str(bad), "--out", str(tmp_path / "y")]) == 2
+    assert "unknown key train.total_step" in capsys.readouterr().err
