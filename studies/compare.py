@@ -718,6 +718,22 @@ def _check_baseline_summary(
         raise ReportInputError(f"{where}: best_close_time_s = {t} is outside [0, {deadline:g}] s")
 
 
+def _check_baseline_budgets(bs: Any) -> None:
+    """The optimisers' budget rule (budget >= initial design x runs per point), checked before
+    any long work rather than when the baseline study reaches it.  The main optimiser's initial
+    design is ``max(4, 2 * batch_size)`` close times (:func:`surrogates.optimise_close_time`)."""
+    checks = [("budget_runs", bs.budget_runs, max(4, 2 * bs.batch_size), bs.runs_per_point)]
+    if getattr(bs, "sa_enabled", False):
+        checks.append(("sa_budget_runs", bs.sa_budget_runs, bs.sa_n_initial, bs.sa_runs_per_point))
+    for name, budget, n_init, per in checks:
+        if budget < n_init * per:
+            raise ReportInputError(
+                f"baseline {name} = {budget} is smaller than the initial design "
+                f"{n_init} x {per} runs = {n_init * per}; raise it in [baseline.overrides] / "
+                "[quick.baseline]"
+            )
+
+
 def _policy_config(settings: CompareSettings) -> Any:
     from policy.config import PolicyConfig
 
@@ -796,6 +812,7 @@ def _prepare(
     else:
         if not (bdir.parent.is_dir() and os.access(bdir.parent, os.W_OK)):
             raise ReportInputError(f"cannot create the baseline report in {bdir}")
+        _check_baseline_budgets(bsettings)
 
     policy_rule = None
     pconfig = None

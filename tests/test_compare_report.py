@@ -411,7 +411,10 @@ def test_settings_files_full_and_quick() -> None:
     assert quick.doe_n == 20 and quick.policy_total_steps is not None
     assert quick.policy_total_steps <= 10_000
     bq = cmp._baseline_settings(quick)
-    assert bq.reduced and bq.preset == "small" and bq.budget_runs == 40 and bq.sa_n_scenarios == 4
+    assert bq.reduced and bq.preset == "small" and bq.budget_runs == 36 and bq.sa_n_scenarios == 3
+    cmp._check_baseline_budgets(bq)  # the quick budgets fit the optimisers' initial designs
+    with pytest.raises(ReportInputError, match="budget_runs = 20 is smaller than the initial"):
+        cmp._check_baseline_budgets(replace(bq, budget_runs=20))
     bf = cmp._baseline_settings(full)
     assert not bf.reduced and bf.preset == "full" and bf.budget_runs == 400
     pq = cmp._policy_config(quick)
