@@ -16,46 +16,174 @@
 
 Importing :mod:`policy` needs gymnasium; :func:`train`, :func:`load_rule` and
 :func:`select_checkpoint` import stable-baselines3 and torch when first called.
+``policy.train`` stays the function after the :mod:`policy.train` module is imported (import
+the module's contents with ``from policy.train import ...``).
 """
 
-from typing import Any
+from __future__ import annotations
+
+import importlib
+import sys
+import types
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import gymnasium
 
+from policy.config import PolicyConfig, PolicyConfigError
 from policy.env import ENV_ID, CaptureEnv, ScaledObservation
 from policy.reward import SEED_STAGES, STAGE_BOUNDARIES, stage_for_step
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from capture.scenario import DoESampler, Scenario
+    from policy.rule import PolicyClosingRule
+    from policy.select import CheckpointSelection
+    from policy.train import TrainResult
+    from reliability.runners import Runner
 
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(id=ENV_ID, entry_point="policy.env:CaptureEnv")
 
 
-def train(*args: Any, **kwargs: Any) -> Any:
-    """:func:`policy.train.train` (imported on first use: it needs stable-baselines3)."""
+def train(
+    config: PolicyConfig | str | Path | None = None,
+    run_dir: str | Path = "runs/policy",
+    *,
+    total_steps: int | None = None,
+    n_envs: int | None = None,
+    resume: bool = False,
+    progress_bar: bool = True,
+    callbacks: Sequence[BaseCallback] = (),
+    torch_threads: int = 1,
+) -> TrainResult:
+    """Train the closing policy with PPO; resumable (:func:`policy.train.train`, imported on
+    first use: it needs stable-baselines3 and torch).
+
+    :param config: a :class:`PolicyConfig`, a TOML path, or None (``policy/default.toml``).
+        When resuming, the run's own ``config.toml`` is used and this must be None or equal.
+    :param run_dir: the run directory (created; :mod:`policy.train` lists its contents).
+    :param total_steps: overrides ``train.total_steps`` (environment steps over all envs);
+        when resuming it may be raised to train on.
+    :param n_envs: overrides ``train.n_envs``.
+    :param resume: continue the run in ``run_dir`` from its resume point.
+    :param progress_bar: draw a rich progress bar.
+    :param callbacks: extra stable-baselines3 callbacks (run after the built-in ones).
+    :param torch_threads: torch CPU threads for the updates (1 leaves the cores to MuJoCo).
+    :return: a :class:`policy.train.TrainResult`.
+    :raises PolicyConfigError: for a bad config, a run dir that exists when not resuming,
+        or a missing / mismatched resume point.
+    """
     from policy.train import train as _train
 
-    return _train(*args, **kwargs)
+    return _train(
+        config,
+        run_dir,
+        total_steps=total_steps,
+        n_envs=n_envs,
+        resume=resume,
+        progress_bar=progress_bar,
+        callbacks=callbacks,
+        torch_threads=torch_threads,
+    )
 
 
-def load_rule(path: Any) -> Any:
-    """:func:`policy.rule.load_rule`: a trained policy (run dir or .zip) as a closing rule."""
+def load_rule(path: str | Path) -> PolicyClosingRule:
+    """A trained policy as a closing rule of :func:`reliability.estimate`
+    (:func:`policy.rule.load_rule`).
+
+    :param path: a model ``.zip`` (with its ``.json`` metadata), or a training run directory
+        (its ``best_model.zip``, else its last ``checkpoints/step_*.zip``).
+    :return: a :class:`policy.rule.PolicyClosingRule` (deterministic actions; ``rule_id``
+        ``"policy:<sha256[:12]>"`` of the model file; ``capture_config`` the model it was
+        trained on).  The model is loaded and its observation shape checked now.
+    :raises PolicyConfigError: if there is no model there or it belongs to another
+        environment.
+    """
     from policy.rule import load_rule as _load_rule
 
     return _load_rule(path)
 
 
-def select_checkpoint(*args: Any, **kwargs: Any) -> Any:
-    """:func:`policy.select.select_checkpoint`: best checkpoint by P[success], confirmed."""
+def select_checkpoint(
+    run_dir: str | Path,
+    *,
+    n_eval: int = 50,
+    n_confirm: int = 100,
+    eval_seed: int = 1000000,
+    confirm_seed: int = 2000000,
+    runner: Runner | None = None,
+    scenarios: Scenario | DoESampler | None = None,
+    progress: bool = False,
+) -> CheckpointSelection:
+    """Best checkpoint of a training run by P[success] over the DoE, confirmed on fresh runs
+    (:func:`policy.select.select_checkpoint`).
+
+    :param run_dir: a training run directory (:func:`train`).
+    :param n_eval: runs per checkpoint in the selection set.
+    :param n_confirm: runs of the confirmation set (seed: 100 validation episodes).
+    :param eval_seed: study seed of the selection set.
+    :param confirm_seed: study seed of the confirmation set (must differ from ``eval_seed``).
+    :param runner: how runs are executed (default serial).
+    :param scenarios: where to evaluate (default the seed Table 4 DoE, uniform).
+    :param progress: draw progress bars.
+    :return: a :class:`policy.select.CheckpointSelection`; the chosen model is copied to
+        ``run_dir/best_model.zip``.
+    :raises PolicyConfigError: if the run has no checkpoints or the seeds coincide.
+    """
     from policy.select import select_checkpoint as _select
 
-    return _select(*args, **kwargs)
+    return _select(
+        run_dir,
+        n_eval=n_eval,
+        n_confirm=n_confirm,
+        eval_seed=eval_seed,
+        confirm_seed=confirm_seed,
+        runner=runner,
+        scenarios=scenarios,
+        progress=progress,
+    )
 
+
+#: Result types exported lazily (their modules import stable-baselines3 / torch on use).
+_LAZY = {
+    "PolicyClosingRule": "policy.rule",
+    "CheckpointSelection": "policy.select",
+    "TrainResult": "policy.train",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+class _PolicyPackage(types.ModuleType):
+    """Keeps ``policy.train`` the function when the :mod:`policy.train` submodule is imported
+    (the import system would otherwise set the package attribute to the module)."""
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name == "train" and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _PolicyPackage
 
 __all__ = [
     "ENV_ID",
     "SEED_STAGES",
     "STAGE_BOUNDARIES",
     "CaptureEnv",
+    "CheckpointSelection",
+    "PolicyClosingRule",
+    "PolicyConfig",
+    "PolicyConfigError",
     "ScaledObservation",
+    "TrainResult",
     "load_rule",
     "select_checkpoint",
     "stage_for_step",

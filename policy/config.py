@@ -69,14 +69,21 @@ class EnvSettings:
     :param capture_config: path of a capture TOML applied over the preset ("" = none).
     :param position_mode: reading of the position term (see :mod:`policy.reward`).
     :param normalize_observations: wrap in :class:`policy.env.ScaledObservation`.
+    :param premature_overrules: a premature close ends the episode with the Eq. 2 penalty as
+        its only reward (see :mod:`policy.reward`); False: r_end is still paid.
     """
 
     preset: str = "full"
     capture_config: str = ""
     position_mode: str = "distance_over_length"
     normalize_observations: bool = True
+    premature_overrules: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.premature_overrules, bool):
+            raise PolicyConfigError(
+                f"env.premature_overrules = {self.premature_overrules!r} must be a bool"
+            )
         _choice("env.preset", self.preset, ("full", "small"))
         _choice(
             "env.position_mode", self.position_mode, ("distance_over_length", "magnitude_ratio")

@@ -239,6 +239,9 @@ class EpisodeCore:
     :param config: its configuration.
     :param stage: the reward stage in force at the start.
     :param position_mode: how the position term is read (see :mod:`policy.reward`).
+    :param premature_overrules: a premature close (Eq. 2) ends the episode with the penalty
+        as its only reward (no r_end, no capture window simulated); False: the penalty
+        replaces only r(t_close) and the run goes on to r_end (see :mod:`policy.reward`).
     """
 
     def __init__(
@@ -247,9 +250,12 @@ class EpisodeCore:
         config: CaptureConfig,
         stage: RewardStage,
         position_mode: PositionMode = "distance_over_length",
+        premature_overrules: bool = True,
     ) -> None:
         self.run, self.config, self.stage = run, config, stage
         self.position_mode: PositionMode = position_mode
+        self.premature_overrules = bool(premature_overrules)
+        self._premature_end = False
         self.target = TargetProperties.cylinder(config.target.radius_m, config.target.length_m)
         self.step_rewards: list[float] = []
         self.terminated = False
@@ -283,6 +289,9 @@ class EpisodeCore:
         if action == 1:
             self.run.command_close()
             self._closing = True
+            if prem and self.premature_overrules:
+                self._premature_end = True
+                return 0.0
             return self.config.sim.max_time_s - self.run.time_s
         return self.config.sim.control_interval_s
 
@@ -301,6 +310,23 @@ class EpisodeCore:
             "premature": self._pending["premature"],
             "decision_state": self._pending["metrics"],
         }
+        if self._premature_end:
+            # The penalty overrules the reward: the episode ends here, with no r_end, so the
+            # capture window is not simulated (its outcome could not change the reward).
+            self.terminated = True
+            info["r_end"] = 0.0
+            info["n_decisions"] = len(self.step_rewards)
+            info["episode_mean_reward"] = episode_mean_reward(self.step_rewards, 0.0)
+            info["outcome"] = {
+                "close_time_s": float(run.time_s),
+                "premature": True,
+                "simulated": False,
+                "cqi": None,
+                "success": False,
+            }
+            info["state"] = {}
+            info["closure_flag"] = True
+            return float(reward), True, info
         if run.done:
             self.terminated = True
             outcome = run.outcome()
@@ -356,6 +382,8 @@ class CaptureEnv(gym.Env[NDArray[np.float32], np.int64]):
     :param reward_stage: initial stage index into ``stages`` (default 0).
     :param stages: the stage table (default seed Table 3).
     :param position_mode: reading of the seed's position term (see :mod:`policy.reward`).
+    :param premature_overrules: a premature close ends the episode with the Eq. 2 penalty as
+        its only reward (default; see :mod:`policy.reward` for why).
     """
 
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
@@ -369,8 +397,10 @@ class CaptureEnv(gym.Env[NDArray[np.float32], np.int64]):
         reward_stage: int = 0,
         stages: Sequence[RewardStage] = SEED_STAGES,
         position_mode: PositionMode = "distance_over_length",
+        premature_overrules: bool = True,
     ) -> None:
         super().__init__()
+        self.premature_overrules = bool(premature_overrules)
         self.config = make_config(config)
         self.uncertainty = uncertainty if uncertainty is not None else self.config.uncertainty
         if scenario is not None and not isinstance(scenario, Scenario):
@@ -468,7 +498,11 @@ class CaptureEnv(gym.Env[NDArray[np.float32], np.int64]):
         self.current_scenario = scen
         obs = self.sim.reset(scen, seed=study_seed, sample_index=index)
         self.core = EpisodeCore(
-            self.sim.run, self.config, self.stages[self._stage], self.position_mode
+            self.sim.run,
+            self.config,
+            self.stages[self._stage],
+            self.position_mode,
+            self.premature_overrules,
         )
         vec, n_clipped = clip_observation(obs)
         info = {

@@ -45,11 +45,20 @@ How we read the ambiguous parts of the seed
 * **Premature closing (Eq. 2)** is :func:`capture.cqi.is_premature_closing` with
   ``t1`` from the coefficients: closing commanded before ``t1`` (15 s) while the net's
   centre of mass is more than 12 m from the target's, or the mean corner-mass position is
-  more than 10 m from the target (true positions, not the noisy observations).  Only the
-  closing step's ``r(t_close)`` is replaced by the penalty (a step reward cannot be revised
-  after it was handed out); the earlier steps keep their ``r(t)``.  ``r_end`` is still
-  paid: Eq. 1c conditions it only on "closing started before 60 s", and a premature close
-  scores badly on its CQI-like terms anyway.
+  more than 10 m from the target (true positions, not the noisy observations).  The seed
+  says the penalty "overrules the reward ... to avoid possible exploitation of the CQI
+  formulation", so by default (``premature_overrules=True`` in :mod:`policy.env`) a
+  premature close *ends the episode* with ``−(t1 − t_close)²`` replacing ``r(t_close)`` and
+  no ``r_end`` (the earlier steps keep their ``r(t)``: a step reward cannot be revised after
+  it was handed out).  The capture window is then not simulated, since its outcome could
+  not change the reward.  We first read it the other way (penalty on the closing step only,
+  ``r_end`` still paid, since Eq. 1c conditions it only on "closing started before 60 s");
+  a short training run (small net, stage 3 from step 256, learning rate 1e-3, 6,144 steps)
+  then learned exactly the exploit the seed warns about: it closed at 1.5–7.3 s in all of
+  its last 20 episodes, because stage 3's C5' = 100 bonus outweighs the penalty
+  (−(15 − t)² ≥ −100 for t ≥ 5 s).  Those early closes have low CQIs (the "close at 2 s"
+  rule's mean CQI is 1.38 over 4 held-out DoE runs) but never enclose the target.  The
+  first reading stays available as ``premature_overrules=False``.
 * **Which r(t) are summed.**  ``Σ_{t0}^{t_close} r(t)`` runs over the decision times
   ``t_k = k·Δ`` (Δ = control interval) up to and including ``t_close``; step ``k``'s reward
   is ``r(t_k)``, evaluated in the state in which the decision was taken.  After closing is

@@ -144,12 +144,17 @@ def stages_of(config: PolicyConfig) -> tuple[RewardStage, ...]:
 
 
 def _make_env(
-    capture: CaptureConfig, position_mode: str, normalize: bool, stages: tuple[RewardStage, ...]
+    capture: CaptureConfig,
+    position_mode: str,
+    normalize: bool,
+    stages: tuple[RewardStage, ...],
+    premature_overrules: bool,
 ) -> gym.Env[Any, Any]:
     env: gym.Env[Any, Any] = CaptureEnv(
         capture,
         stages=stages,
         position_mode=position_mode,  # type: ignore[arg-type]
+        premature_overrules=premature_overrules,
     )
     return ScaledObservation(env) if normalize else env
 
@@ -171,9 +176,15 @@ def make_vec_env(config: PolicyConfig, n_envs: int | None = None) -> VecEnv:
             position_mode=config.env.position_mode,  # type: ignore[arg-type]
             nthread=config.train.nthread,
             scale_observations=config.env.normalize_observations,
+            premature_overrules=config.env.premature_overrules,
         )
     factory = functools.partial(
-        _make_env, capture, config.env.position_mode, config.env.normalize_observations, stages
+        _make_env,
+        capture,
+        config.env.position_mode,
+        config.env.normalize_observations,
+        stages,
+        config.env.premature_overrules,
     )
     if config.train.vec_env == "subproc" and n > 1:
         return SubprocVecEnv([factory] * n)

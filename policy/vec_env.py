@@ -66,6 +66,7 @@ class BatchVecEnv(VecEnv):
     :param nthread: ``mujoco.batch`` threads (1 = the calling thread only).
     :param scale_observations: map observations to [−1, 1] as
         :class:`~policy.env.ScaledObservation` does.
+    :param premature_overrules: as for :class:`~policy.env.CaptureEnv`.
     """
 
     def __init__(
@@ -80,6 +81,7 @@ class BatchVecEnv(VecEnv):
         position_mode: PositionMode = "distance_over_length",
         nthread: int = 2,
         scale_observations: bool = False,
+        premature_overrules: bool = True,
     ) -> None:
         if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
             raise ValueError(f"n_envs = {n_envs!r} must be an int >= 1")
@@ -89,7 +91,14 @@ class BatchVecEnv(VecEnv):
         #: serial simulators are not stepped).
         self.envs = [
             CaptureEnv(
-                config, uncertainty, scenario, doe_bounds, reward_stage, stages, position_mode
+                config,
+                uncertainty,
+                scenario,
+                doe_bounds,
+                reward_stage,
+                stages,
+                position_mode,
+                premature_overrules,
             )
             for _ in range(n_envs)
         ]
@@ -140,7 +149,13 @@ class BatchVecEnv(VecEnv):
         )
         self.batch.forward(ids=ids)
         obs = run.observe()
-        core = EpisodeCore(run, self.config, env.stages[env.reward_stage], env.position_mode)
+        core = EpisodeCore(
+            run,
+            self.config,
+            env.stages[env.reward_stage],
+            env.position_mode,
+            env.premature_overrules,
+        )
         self.runs[i], self.cores[i] = run, core
         vec, n_clipped = clip_observation(obs)
         info = {

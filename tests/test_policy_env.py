@@ -142,9 +142,18 @@ def test_premature_close_and_stage(short_config: CaptureConfig) -> None:
     env.reset(seed=0)
     _, r, term, _, info = env.step(1)  # close at t = 0: net 30 m short of the target
     assert term and info["premature"] and env.sim.run.premature
-    assert info["r_t"] == pytest.approx(-(15.0**2))
+    # the penalty overrules the reward: no r_end, and the capture window is not simulated
+    assert info["r_t"] == pytest.approx(-(15.0**2)) and r == pytest.approx(-225.0)
+    assert info["r_end"] == 0.0 and env.sim.run.step == 0
+    assert info["outcome"]["close_time_s"] == 0.0 and not info["outcome"]["simulated"]
+    assert info["episode_mean_reward"] == pytest.approx(r)
+    # the other reading: the penalty replaces r(t_close) only, r_end is paid after the window
+    env = CaptureEnv(short_config, scenario=Scenario(30.0), premature_overrules=False)
+    env.reset(seed=0)
+    _, r, term, _, info = env.step(1)
+    assert term and info["premature"] and info["r_end"] != 0.0
     assert r == pytest.approx(-225.0 + info["r_end"])
-    assert info["outcome"]["close_time_s"] == 0.0
+    assert info["outcome"]["close_time_s"] == 0.0 and env.sim.run.done
     assert info["episode_mean_reward"] == pytest.approx(r)
 
 
