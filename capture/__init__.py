@@ -9,8 +9,19 @@ nothing else from tethernet.
 """
 
 from capture.batch import simulate_batch
-from capture.config import CaptureConfig, ConfigError, preset
-from capture.cqi import CQIResult, CQIWeights, compute_cqi, is_premature_closing
+from capture.config import (
+    CaptureConfig,
+    ChaserConfig,
+    ClosingConfig,
+    ConfigError,
+    CQIConfig,
+    NetConfig,
+    SimConfig,
+    TargetConfig,
+    TetherConfig,
+    preset,
+)
+from capture.cqi import CQIResult, CQIWeights, TargetProperties, compute_cqi, is_premature_closing
 from capture.render import (
     RenderError,
     RenderResult,
@@ -34,18 +45,26 @@ from capture.uncertainty import UncertaintyModel
 
 __all__ = [
     "DOE_BOUNDS",
+    "CQIConfig",
     "CQIResult",
     "CQIWeights",
     "CaptureConfig",
     "CaptureOutcome",
     "CaptureSim",
+    "ChaserConfig",
+    "ClosingConfig",
     "ClosingRule",
     "ConfigError",
     "DoESampler",
+    "NetConfig",
     "Observation",
     "RenderError",
     "RenderResult",
     "Scenario",
+    "SimConfig",
+    "TargetConfig",
+    "TargetProperties",
+    "TetherConfig",
     "TrueState",
     "UncertaintyModel",
     "available_gl_platform",

@@ -1,1 +1,40 @@
-"""studies: the tethernet command line and the studies that compose the other packages."""
+"""studies: the tethernet command line and the studies that compose the other packages.
+
+- :mod:`studies.compare`: ``tethernet report``; :func:`studies.compare.run` runs the policy
+  comparison study end to end and writes the report.
+- :mod:`studies.baseline`: ``tethernet baseline``; :func:`studies.baseline.run_baseline`.
+- :mod:`studies.cli`: the ``tethernet`` console script (:func:`studies.cli.main`).
+- :mod:`studies.fidelity`, :mod:`studies.calibration`: the model's fidelity and calibration
+  studies (``python -m studies.fidelity``, ``python -m studies.calibration``).
+
+The submodules are imported on first attribute access (``import studies;
+studies.compare.run(...)``), so ``import studies`` itself imports nothing heavy.
+"""
+
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+
+_SUBMODULES = (
+    "baseline",
+    "calibration",
+    "cli",
+    "compare",
+    "compare_report",
+    "fidelity",
+    "policy_cli",
+)
+
+
+def __getattr__(name: str) -> ModuleType:
+    if name in _SUBMODULES:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_SUBMODULES])
+
+
+__all__ = ["baseline", "cli", "compare"]
