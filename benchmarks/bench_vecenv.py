@@ -14,7 +14,8 @@ and the projected wall time of the seed's 1.5M steps at each rate (environment s
 no PPO updates; seed: 41.2 h on 16 cores).  Prints and writes JSON
 (``benchmarks/results/vecenv.json`` by default).  Run it on an otherwise idle machine:
 
-    python benchmarks/bench_vecenv.py [--quick] [--envs K] [--steps N] [--out FILE]
+    python benchmarks/bench_vecenv.py [--quick] [--preset full|small] [--envs K] [--steps N]
+        [--out FILE]
 
 ``--quick`` uses the small 9x9 net, a 2 s capture window and few steps: a smoke test of the
 benchmark, not numbers to quote.
@@ -63,6 +64,9 @@ def _pin_workers(venv: Any, cores: int) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="small net, 2 s window (smoke test)")
+    ap.add_argument(
+        "--preset", choices=("full", "small"), default="full", help="capture model (default full)"
+    )
     ap.add_argument("--envs", type=int, default=4, help="environment copies (default 4)")
     ap.add_argument("--steps", type=int, default=None, help="env steps per measurement")
     ap.add_argument("--close-at", type=float, default=18.0, help="scripted close time (s)")
@@ -70,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.envs < 1:
         ap.error(f"--envs = {args.envs} must be >= 1")
-    config: CaptureConfig = preset("small") if args.quick else preset("full")
+    config: CaptureConfig = preset("small") if args.quick else preset(args.preset)
     if args.quick:
         config = dataclasses.replace(config, closing=ClosingConfig(capture_window_s=2.0))
     steps = args.steps if args.steps is not None else (200 if args.quick else 2000)
@@ -93,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
             BatchVecEnv(args.envs, config, nthread=nthread), steps, args.close_at, 0
         )
     result: dict[str, Any] = {
-        "preset": "small (quick)" if args.quick else "full",
+        "preset": "small (quick)" if args.quick else args.preset,
         "envs": args.envs,
         "steps": steps,
         "close_at_s": args.close_at,

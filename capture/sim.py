@@ -118,11 +118,13 @@ class TrueState:
 
 class EpisodicClosingRule(Protocol):
     """A closing rule with per-run state (e.g. one that fixes a close time from the first
-    observation).  Each run calls :meth:`new_episode` once, before its first decision, and
-    asks the returned callable at every decision; so one rule object can serve many runs at
-    once (batch and process runners) without their states mixing."""
+    observation, or a stochastic policy).  Each run calls :meth:`new_episode` once, before its
+    first decision, with its ``(seed, sample_index)``, and asks the returned callable at every
+    decision; so one rule object can serve many runs at once (batch and process runners)
+    without their states mixing, and a rule that draws random numbers can seed them from the
+    run's identity (the same draws on any backend and worker count)."""
 
-    def new_episode(self) -> Callable[[Observation], bool]: ...
+    def new_episode(self, seed: int, sample_index: int) -> Callable[[Observation], bool]: ...
 
 
 #: A closing rule: a fixed close time in seconds, a callable deciding from each observation
@@ -321,7 +323,7 @@ class CaptureRun:
         if self.fixed_close_time_s is None and closing_rule is not None:
             new_episode = getattr(closing_rule, "new_episode", None)
             if callable(new_episode):
-                self.rule = new_episode()
+                self.rule = new_episode(seed, sample_index)
             elif callable(closing_rule):
                 self.rule = closing_rule
             else:

@@ -90,21 +90,24 @@ def train(
     )
 
 
-def load_rule(path: str | Path) -> PolicyClosingRule:
+def load_rule(path: str | Path, actions: str = "deterministic") -> PolicyClosingRule:
     """A trained policy as a closing rule of :func:`reliability.estimate`
     (:func:`policy.rule.load_rule`).
 
     :param path: a model ``.zip`` (with its ``.json`` metadata), or a training run directory
         (its ``best_model.zip``, else its last ``checkpoints/step_*.zip``).
-    :return: a :class:`policy.rule.PolicyClosingRule` (deterministic actions; ``rule_id``
-        ``"policy:<sha256[:12]>"`` of the model file; ``capture_config`` the model it was
-        trained on).  The model is loaded and its observation shape checked now.
+    :param actions: ``"deterministic"`` (the most probable action) or ``"stochastic"``
+        (actions sampled as in training, with a generator seeded by each run).
+    :return: a :class:`policy.rule.PolicyClosingRule` (``rule_id`` ``"policy:<sha256[:12]>"``
+        of the model file, ``:stochastic`` appended for sampled actions; ``capture_config``
+        the model it was trained on).  The model is loaded and its observation shape checked
+        now.
     :raises PolicyConfigError: if there is no model there or it belongs to another
         environment.
     """
     from policy.rule import load_rule as _load_rule
 
-    return _load_rule(path)
+    return _load_rule(path, actions)
 
 
 def select_checkpoint(
@@ -116,6 +119,7 @@ def select_checkpoint(
     confirm_seed: int = 2000000,
     runner: Runner | None = None,
     scenarios: Scenario | DoESampler | None = None,
+    actions: str = "deterministic",
     progress: bool = False,
 ) -> CheckpointSelection:
     """Best checkpoint of a training run by P[success] over the DoE, confirmed on fresh runs
@@ -128,6 +132,7 @@ def select_checkpoint(
     :param confirm_seed: study seed of the confirmation set (must differ from ``eval_seed``).
     :param runner: how runs are executed (default serial).
     :param scenarios: where to evaluate (default the seed Table 4 DoE, uniform).
+    :param actions: ``"deterministic"`` or ``"stochastic"`` policy actions.
     :param progress: draw progress bars.
     :return: a :class:`policy.select.CheckpointSelection`; the chosen model is copied to
         ``run_dir/best_model.zip``.
@@ -143,6 +148,7 @@ def select_checkpoint(
         confirm_seed=confirm_seed,
         runner=runner,
         scenarios=scenarios,
+        actions=actions,
         progress=progress,
     )
 

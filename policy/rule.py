@@ -1,16 +1,25 @@
-"""A trained policy as a closing rule of :func:`reliability.estimate` (deterministic actions).
+"""A trained policy as a closing rule of :func:`reliability.estimate`.
 
-:class:`PolicyClosingRule` is a callable of the :class:`capture.sim.Observation`: it forms
-the observation vector exactly as :class:`policy.env.CaptureEnv` does (clipped to the seed
-Table 2 box, then scaled to [−1, 1] if the policy was trained on scaled observations) and
-returns the policy's most probable action (close = 1).  It is evaluated by the same capture
-code and on the same common-random-number runs as a fixed close time, so the two can be
-compared run by run.
+:class:`PolicyClosingRule` forms the observation vector exactly as
+:class:`policy.env.CaptureEnv` does (clipped to the seed Table 2 box, then scaled to [−1, 1]
+if the policy was trained on scaled observations) and decides from it:
+
+* ``actions="deterministic"`` (default): the policy's most probable action (close = 1);
+* ``actions="stochastic"``: an action sampled from the policy's distribution, as in
+  training, with random numbers from ``SeedSequence(seed, spawn_key=(sample_index, 3))`` of
+  the run, so a run's decisions are the same on any backend and worker count.  A PPO policy
+  can learn a *hazard*: a small P[close] per 0.1 s decision that rises at the right time.
+  Sampled, it closes then; its most probable action may never be "close".  Both are honest
+  closing rules; reports say which one was evaluated.
+
+It is evaluated by the same capture code and on the same common-random-number runs as a
+fixed close time, so the two can be compared run by run.
 
 The model is loaded lazily and dropped when pickled, so the rule travels cheaply to process
 workers (loky, Dask), each of which loads it once.  Its ``rule_id`` is
-``"policy:<first 12 hex digits of the model file's SHA-256>"``: stored runs are keyed by the
-exact weights, never by a file name that may be overwritten.
+``"policy:<first 12 hex digits of the model file's SHA-256>"`` (``…:stochastic`` for sampled
+actions): stored runs are keyed by the exact weights, never by a file name that may be
+overwritten.
 
 Example::
 
@@ -26,6 +35,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -80,12 +90,19 @@ class PolicyClosingRule:
     """A trained PPO policy deciding, from each observation, whether to close now.
 
     :param model_path: the stable-baselines3 model file (with its ``.json`` metadata).
-    :ivar rule_id: ``"policy:<sha256[:12]>"`` of the model file.
+    :param actions: ``"deterministic"`` (most probable action) or ``"stochastic"`` (sampled
+        with the run's own seeded generator; see the module docstring).
+    :ivar rule_id: ``"policy:<sha256[:12]>"`` of the model file (``:stochastic`` appended).
     :ivar capture_config: the capture model the policy was trained on.
     :ivar normalize_observations: whether observations are scaled to [−1, 1].
     """
 
-    def __init__(self, model_path: str | Path) -> None:
+    def __init__(self, model_path: str | Path, actions: str = "deterministic") -> None:
+        if actions not in ("deterministic", "stochastic"):
+            raise PolicyConfigError(
+                f"actions = {actions!r} must be 'deterministic' or 'stochastic'"
+            )
+        self.actions = actions
         self.model_path = Path(model_path)
         meta = _read_meta(self.model_path)
         if int(meta.get("observation_size", -1)) != Observation.SIZE:
@@ -97,7 +114,7 @@ class PolicyClosingRule:
         self.capture_config = CaptureConfig.from_dict(meta["capture_config"])
         self.normalize_observations = bool(meta["env"]["normalize_observations"])
         digest = hashlib.sha256(self.model_path.read_bytes()).hexdigest()
-        self.rule_id = f"policy:{digest[:12]}"
+        self.rule_id = f"policy:{digest[:12]}" + (":stochastic" if actions == "stochastic" else "")
         self._policy: Any = None
 
     def _load(self) -> Any:
@@ -132,10 +149,23 @@ class PolicyClosingRule:
         return float(probs[0, 1])
 
     def __call__(self, obs: Observation) -> bool:
-        """Deterministic action: close iff P[close] > P[wait]."""
+        """Deterministic action: close iff P[close] > P[wait] (in either mode: a stochastic
+        rule is asked through :meth:`new_episode` by the capture code)."""
         policy = self._load()
         action, _ = policy.predict(self.vector(obs), deterministic=True)
         return bool(int(np.asarray(action).item()) == 1)
+
+    def new_episode(self, seed: int, sample_index: int) -> Callable[[Observation], bool]:
+        """The decision function of run ``(seed, sample_index)``
+        (:class:`~capture.sim.EpisodicClosingRule`)."""
+        if self.actions == "deterministic":
+            return self
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sample_index, 3)))
+
+        def decide(obs: Observation) -> bool:
+            return bool(rng.random() < self.close_probability(obs))
+
+        return decide
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
@@ -143,12 +173,18 @@ class PolicyClosingRule:
         return state
 
     def __repr__(self) -> str:
-        return f"PolicyClosingRule({str(self.model_path)!r}, rule_id={self.rule_id!r})"
+        return (
+            f"PolicyClosingRule({str(self.model_path)!r}, actions={self.actions!r}, "
+            f"rule_id={self.rule_id!r})"
+        )
 
 
-def load_rule(path: str | Path) -> PolicyClosingRule:
+def load_rule(path: str | Path, actions: str = "deterministic") -> PolicyClosingRule:
     """The closing rule of a model file or a training run directory (see
-    :func:`model_path_of`); checks the model's observation shape now, not mid-study."""
-    rule = PolicyClosingRule(model_path_of(path))
+    :func:`model_path_of`); checks the model's observation shape now, not mid-study.
+
+    :param actions: ``"deterministic"`` or ``"stochastic"`` (see :class:`PolicyClosingRule`).
+    """
+    rule = PolicyClosingRule(model_path_of(path), actions)
     rule._load()
     return rule

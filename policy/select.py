@@ -72,6 +72,7 @@ def select_checkpoint(
     confirm_seed: int = DEFAULT_CONFIRM_SEED,
     runner: Runner | None = None,
     scenarios: Scenario | DoESampler | None = None,
+    actions: str = "deterministic",
     progress: bool = False,
 ) -> CheckpointSelection:
     """Pick the best checkpoint of a run by P[success] over the DoE and confirm it.
@@ -83,6 +84,8 @@ def select_checkpoint(
     :param confirm_seed: study seed of the confirmation set (must differ from ``eval_seed``).
     :param runner: how runs are executed (default serial).
     :param scenarios: where to evaluate (default the seed Table 4 DoE, uniform).
+    :param actions: ``"deterministic"`` or ``"stochastic"`` policy actions
+        (:class:`~policy.rule.PolicyClosingRule`).
     :param progress: draw progress bars.
     :raises PolicyConfigError: if the run has no checkpoints or the seeds coincide.
     """
@@ -99,7 +102,7 @@ def select_checkpoint(
     where = "doe" if isinstance(doe, DoESampler) else "scenario:" + json.dumps(doe.to_dict())
 
     def run(path: Path, n: int, seed: int, study: str) -> SuccessEstimate:
-        rule = PolicyClosingRule(path)
+        rule = PolicyClosingRule(path, actions)
         return estimate(
             rule,
             doe,
@@ -121,6 +124,12 @@ def select_checkpoint(
     shutil.copyfile(best.with_suffix(".json"), root / "best_model.json")
     selection = CheckpointSelection(tuple(results), best, confirmation)
     out = selection.to_dict()
-    out.update(n_eval=n_eval, n_confirm=n_confirm, eval_seed=eval_seed, confirm_seed=confirm_seed)
+    out.update(
+        n_eval=n_eval,
+        n_confirm=n_confirm,
+        eval_seed=eval_seed,
+        confirm_seed=confirm_seed,
+        actions=actions,
+    )
     (root / "selection.json").write_text(json.dumps(out, indent=2), encoding="utf-8")
     return selection

@@ -133,6 +133,9 @@ class CompareSettings:
     :param select_n_eval: runs per checkpoint in checkpoint selection.
     :param select_n_confirm: fresh runs confirming the selected checkpoint.
     :param select_seed: seed of the selection runs.
+    :param policy_actions: how the policy acts when evaluated: ``"deterministic"`` (most
+        probable action) or ``"stochastic"`` (sampled, seeded by the run; see
+        :mod:`policy.rule`).
     :param sensitivity: run a SALib sensitivity study of the policy.
     :param sensitivity_method: ``"morris"`` or ``"sobol"``.
     :param sensitivity_n_base: Morris trajectories / Sobol base samples.
@@ -168,6 +171,7 @@ class CompareSettings:
     select_n_eval: int = 50
     select_n_confirm: int = 100
     select_seed: int = 10
+    policy_actions: str = "deterministic"
     sensitivity: bool = True
     sensitivity_method: str = "morris"
     sensitivity_n_base: int = 4
@@ -210,6 +214,10 @@ class CompareSettings:
                 _check_int(name, getattr(self, name), 1)
         if self.preset not in ("full", "small"):
             raise ReportInputError(f"preset = {self.preset!r} must be 'full' or 'small'")
+        if self.policy_actions not in ("deterministic", "stochastic"):
+            raise ReportInputError(
+                f"policy.actions = {self.policy_actions!r} must be 'deterministic' or 'stochastic'"
+            )
         if self.render_backend not in ("auto", "mujoco", "matplotlib"):
             raise ReportInputError(
                 f"render backend = {self.render_backend!r} must be auto, mujoco or matplotlib"
@@ -257,6 +265,7 @@ _KEYS: dict[tuple[str, str], str] = {
     ("policy", "select_n_eval"): "select_n_eval",
     ("policy", "select_n_confirm"): "select_n_confirm",
     ("policy", "select_seed"): "select_seed",
+    ("policy", "actions"): "policy_actions",
     ("sensitivity", "enabled"): "sensitivity",
     ("sensitivity", "method"): "sensitivity_method",
     ("sensitivity", "n_base"): "sensitivity_n_base",
@@ -534,7 +543,7 @@ def _check_out_dir(out_dir: Path) -> None:
         ) from err
 
 
-def _load_policy_rule(path: Path) -> Any:
+def _load_policy_rule(path: Path, actions: str = "deterministic") -> Any:
     """:func:`policy.load_rule` (the hook tests replace with a fake)."""
     try:
         from policy import load_rule
@@ -543,7 +552,7 @@ def _load_policy_rule(path: Path) -> Any:
             f"cannot load policy {path}: this tethernet has no policy.load_rule ({err})"
         ) from err
     try:
-        return load_rule(path)
+        return load_rule(path, actions)
     except (OSError, ValueError) as err:
         raise ReportInputError(f"cannot load policy {path}: {err}") from err
 
@@ -820,13 +829,13 @@ def _prepare(
     ppath = Path(policy_dir) if policy_dir is not None else out_dir / "policy"
     if pgiven:
         model = find_policy_model(ppath)
-        policy_rule = _load_policy_rule(ppath)
+        policy_rule = _load_policy_rule(ppath, settings.policy_actions)
         _check_policy_rule(policy_rule, config, model)
     else:
         pconfig = _policy_config(settings)
         selected = (ppath / "best_model.zip").is_file() and (ppath / "selection.json").is_file()
         if selected:
-            policy_rule = _load_policy_rule(ppath)
+            policy_rule = _load_policy_rule(ppath, settings.policy_actions)
             _check_policy_rule(policy_rule, config, ppath)
         else:
             try:
@@ -970,12 +979,13 @@ def _produce_policy(
         eval_seed=s.select_seed,
         confirm_seed=s.select_seed + 1,
         runner=runner,
+        actions=s.policy_actions,
         progress=progress,
     )
     info["select_wall_time_s"] = time.perf_counter() - t0
     to_dict = getattr(sel, "to_dict", None)
     info["selection"] = to_dict() if callable(to_dict) else repr(sel)
-    rule = _load_policy_rule(run_dir)
+    rule = _load_policy_rule(run_dir, s.policy_actions)
     _check_policy_rule(rule, plan.config, run_dir)
     return rule, info
 

@@ -90,7 +90,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         raise UserError(f"--doe draws the scenarios; do not also give {', '.join(given)}")
     if args.select and not Path(args.model).is_dir():
         raise UserError(f"--select needs a training run directory, got {args.model}")
-    rule = load_rule(args.model)  # checks the model before any simulation
+    rule = load_rule(args.model, args.actions)  # checks the model before any simulation
     with _make_runner(args) as runner:
         if args.select:
             sel = select_checkpoint(
@@ -98,9 +98,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 n_eval=args.n_eval,
                 n_confirm=args.n,
                 runner=runner,
+                actions=args.actions,
                 progress=not args.json and sys.stderr.isatty(),
             )
-            rule = load_rule(sel.best)
+            rule = load_rule(sel.best, args.actions)
         scenarios: Any = _fixed_scenario(args) if given else DoESampler("uniform")
         store = args.store
         if store is None and Path(args.model).is_dir():
@@ -229,6 +230,13 @@ def add_parsers(sub: Any) -> None:
         "runs and confirm it on --n fresh runs (writes RUN_DIR/best_model.zip)",
     )
     e.add_argument("--n-eval", type=int, default=50, help="runs per checkpoint for --select")
+    e.add_argument(
+        "--actions",
+        choices=("deterministic", "stochastic"),
+        default="deterministic",
+        help="the policy's most probable action, or actions sampled as in training with a "
+        "generator seeded by each run (reproducible on any backend)",
+    )
     e.add_argument("--store", type=Path, default=None, help="SQLite result store to use")
     e.add_argument("--json", action="store_true", help="print the estimate(s) as JSON")
     _add_runner_options(e, default_backend="batch")

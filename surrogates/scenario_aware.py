@@ -511,8 +511,9 @@ class ScenarioAwareCloseTime:
         """Close time (s) the rule would pick if it saw ``scenario`` without noise."""
         return float(self.predict_close_time_s(scenario_features(scenario, self.feature_labels)))
 
-    def new_episode(self) -> Callable[[Observation], bool]:
-        """A fresh per-run decision function (:class:`~capture.sim.EpisodicClosingRule`)."""
+    def new_episode(self, seed: int = 0, sample_index: int = 0) -> Callable[[Observation], bool]:
+        """A fresh per-run decision function (:class:`~capture.sim.EpisodicClosingRule`); the
+        run's identity is not needed (the rule draws no random numbers)."""
         self._require_fitted()
         return _Episode(self)
 

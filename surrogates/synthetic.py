@@ -210,7 +210,7 @@ class ScenarioBumpSimulator:
     ) -> float | None:
         """Ask the rule at every decision time; the first True's time (s), or None."""
         new_episode = getattr(closing_rule, "new_episode", None)
-        decide = new_episode() if callable(new_episode) else closing_rule
+        decide = new_episode(seed, sample_index) if callable(new_episode) else closing_rule
         if not callable(decide):
             raise TypeError(f"closing_rule must be a number, a callable or None: {closing_rule!r}")
         noise = (uncertainty if uncertainty is not None else config.uncertainty).draw(

@@ -73,7 +73,7 @@ class FakeScenarioAware:
 
     rule_id = "scenario-aware:fake"
 
-    def new_episode(self) -> Any:
+    def new_episode(self, seed: int = 0, sample_index: int = 0) -> Any:
         return lambda obs: bool(obs.time_s >= 15.0)
 
 
@@ -157,7 +157,7 @@ def fakes(monkeypatch: pytest.MonkeyPatch, config: CaptureConfig) -> dict[str, A
     """policy.load_rule and ScenarioAwareCloseTime.load replaced by fakes."""
     loaded: dict[str, Any] = {"policy": 0}
 
-    def load_policy(path: Path) -> FakePolicy:
+    def load_policy(path: Path, actions: str = "deterministic") -> FakePolicy:
         loaded["policy"] += 1
         return FakePolicy(config)
 
@@ -374,7 +374,9 @@ def test_bad_input_fails_before_any_simulation(
         go(out_dir=blocker)
 
     # a policy trained on another capture model than the report evaluates on
-    monkeypatch.setattr(cmp, "_load_policy_rule", lambda path: FakePolicy(preset("full")))
+    monkeypatch.setattr(
+        cmp, "_load_policy_rule", lambda path, actions="": FakePolicy(preset("full"))
+    )
     with pytest.raises(
         ReportInputError, match=r"trained on preset 'full'.*evaluates every rule on preset 'small'"
     ):

@@ -277,3 +277,28 @@ def test_train_and_evaluate_commands(
     bad.write_text("[train]\ntotal_step = 5\n")
     assert main(["train", "--config", str(bad), "--out", str(tmp_path / "y")]) == 2
     assert "unknown key train.total_step" in capsys.readouterr().err
+
+
+def test_stochastic_rule_is_seeded_by_the_run(tmp_path: Path) -> None:
+    from reliability.estimate import estimate
+    from reliability.runners import make_runner
+
+    cfg = _config(tmp_path)
+    path = _time_threshold_policy(cfg, tmp_path / "p.zip", close_at_s=0.5)
+    model = PPO.load(path, device="cpu")
+    with torch.no_grad():  # soften the head: P[close] ~ 0.27 before 0.5 s, ~ 0.73 after
+        model.policy.action_net.weight[1, 0] = 1.0
+    model.save(path)
+    det, sto = load_rule(path), load_rule(path, actions="stochastic")
+    assert sto.rule_id == det.rule_id + ":stochastic"
+    capture = capture_config_of(cfg)
+    scen = Scenario(distance_m=30.0)
+    runs = {}
+    for backend, workers in (("serial", 1), ("batch", 2)):
+        with make_runner(backend, workers) as runner:
+            est = estimate(sto, scen, 4, seed=3, config=capture, runner=runner, n_bootstrap=0)
+        runs[backend] = [r["close_time_s"] for r in est.records]
+    assert runs["serial"] == runs["batch"]
+    assert len(set(runs["serial"])) > 1  # sampled: the runs close at different times
+    det_close = simulate(scen, det, seed=3, sample_index=0, config=capture).close_time_s
+    assert det_close == pytest.approx(0.5)  # deterministic: the threshold time

@@ -184,7 +184,7 @@ class _CloseAfterFirstSeen:
     def __init__(self) -> None:
         self.episodes = 0
 
-    def new_episode(self):  # type: ignore[no-untyped-def]
+    def new_episode(self, seed, sample_index):  # type: ignore[no-untyped-def]
         offset_s = 0.5 * self.episodes
         self.episodes += 1
         first: list[float] = []
