@@ -1370,7 +1370,8 @@ def run(
         ),
         "rules": {
             key: {
-                "label": RULE_LABELS[key],
+                "label": RULE_LABELS[key]
+                + (f" ({settings.policy_actions} actions)" if key == "policy" else ""),
                 "rule_id": rule_ids[key],
                 **({"close_time_s": fixed} if key == "fixed" else {}),
             }

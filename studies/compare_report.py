@@ -400,6 +400,8 @@ def _blocks(
 
     s = result.summary
     labels = dict(RULE_LABELS)
+    for key, rule in s.get("rules", {}).items():
+        labels[key] = rule.get("label", labels.get(key, key))
     reduced = bool(result.reduced)
     threshold = float(config.cqi.threshold)
     b: list[Block] = []
