@@ -84,6 +84,11 @@ class BaselineSettings:
     reduced: bool = False
     quick: dict[str, Any] = field(default_factory=dict, repr=False)
 
+    def __post_init__(self) -> None:
+        # The small net is a reduced model whatever the budgets: say so in every output.
+        if self.preset == "small":
+            object.__setattr__(self, "reduced", True)
+
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
         out.pop("quick")
@@ -198,7 +203,7 @@ def _plot(result: Any, grid: Any, settings: BaselineSettings, path: Path) -> Non
     ax.set_ylabel("P[success]")
     ax.set_ylim(-0.02, 1.02)
     ax.legend(fontsize="small", loc="lower right")
-    tag = "REDUCED (--quick) " if settings.reduced else ""
+    tag = "REDUCED (--quick or small net) " if settings.reduced else ""
     ax.set_title(f"{tag}P[success] vs close time, {settings.preset} net", fontsize="medium")
     its = result.iterations
     ax_it.errorbar(
@@ -294,7 +299,7 @@ def _plot_scenario_aware(fit: Any, loo: Any, settings: BaselineSettings, path: P
     ax.set_ylim(lo - 0.5, hi + 0.5)
     ax.set_xlabel("BO-optimised close time of the training scenario (s)")
     ax.set_ylabel("predicted close time (s)")
-    tag = "REDUCED (--quick) " if settings.reduced else ""
+    tag = "REDUCED (--quick or small net) " if settings.reduced else ""
     ax.set_title(
         f"{tag}LOO RMSE {loo.rmse_s:.2f} s (predict-the-mean {loo.mean_predictor_rmse_s:.2f} s), "
         f"m = {loo.n}",
@@ -374,7 +379,7 @@ def run_baseline(
         raise ValueError(f"grid step_s = {settings.grid_step_s!r} must be > 0 s")
     grid_times = [float(t) for t in np.arange(lo, hi + 1e-9, settings.grid_step_s)]
     wall: dict[str, float] = {}
-    label = "REDUCED (--quick) " if settings.reduced else ""
+    label = "REDUCED (--quick or small net) " if settings.reduced else ""
     with make_runner(settings.backend, settings.workers) as runner:
         say(f"{label}baseline: optimising the close time over [{lo:g}, {hi:g}] s")
         t0 = time.perf_counter()
@@ -538,7 +543,7 @@ def run_baseline(
     summary: dict[str, Any] = {
         "reduced": settings.reduced,
         "note": (
-            "REDUCED settings (--quick): small net and few runs; not comparable with the seed"
+            "REDUCED settings (--quick or the small 9x9 net): not comparable with the seed"
             if settings.reduced
             else "full settings"
         ),
