@@ -409,9 +409,9 @@ def _blocks(
         b.append(
             Block(
                 "banner",
-                "REDUCED RUN (--quick or a small net): few runs per rule, a short policy "
-                "training and a reduced baseline. These numbers show the pipeline works; "
-                "they are not the tethernet result and are not comparable with the seed's.",
+                "REDUCED (--quick settings or the small 9x9 net): a reduced model and/or "
+                "reduced budgets (runs per rule, policy training, baseline); see 'How this was "
+                "produced' for which. Not comparable with the seed's full-model figures.",
             )
         )
     b.append(
