@@ -37,7 +37,6 @@ import os
 import platform
 import subprocess
 import sys
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,8 +50,7 @@ from scipy.spatial.transform import Rotation
 from capture.config import CaptureConfig
 from capture.model import ModelIndex
 from capture.scenario import Scenario
-from capture.sim import CaptureOutcome, CaptureRun, ClosingRule, Trajectory, compiled_model
-from capture.sim import _SerialPhysics as SerialPhysics
+from capture.sim import CaptureOutcome, CaptureRun, ClosingRule, Trajectory, run_serial
 from capture.uncertainty import UncertaintyModel
 
 __all__ = [
@@ -366,23 +364,10 @@ def _run_with_snapshots(
     every_steps: int | None,
     record_interval_s: float | None,
 ) -> tuple[CaptureOutcome, Trajectory | None, mujoco.MjModel, ModelIndex, list[_Snapshot]]:
-    """:func:`capture.sim.simulate_recorded`'s loop, also stopping at snapshot steps."""
-    model, index = compiled_model(config)
-    physics = SerialPhysics(model)
-    wall0 = time.perf_counter()
-    run = CaptureRun(
-        model,
-        index,
-        config,
-        physics,
-        scenario,
-        seed,
-        sample_index,
-        uncertainty,
-        closing_rule=closing_rule,
-        record_interval_s=record_interval_s,
-    )
+    """:func:`capture.sim.run_serial` (the loop of ``simulate_recorded``), also stopping at
+    snapshot steps."""
     wanted = sorted(set(wanted_steps or ()))
+    wanted_set = set(wanted)
     snaps: list[_Snapshot] = []
 
     def due(step: int) -> bool:
@@ -394,8 +379,8 @@ def _run_with_snapshots(
             cands.append((step // every_steps + 1) * every_steps)
         return min(cands) if cands else None
 
-    def snap() -> None:
-        if snaps and snaps[-1].step == run.step:
+    def snap(run: CaptureRun, physics: Any) -> None:
+        if not (due(run.step) or run.done) or (snaps and snaps[-1].step == run.step):
             return
         snaps.append(
             _Snapshot(
@@ -409,18 +394,17 @@ def _run_with_snapshots(
             )
         )
 
-    wanted_set = set(wanted)
-    run.start()
-    if due(0):
-        snap()
-    while not run.done:
-        n = run.steps_to_next_event(next_due(run.step))
-        if n:
-            physics.step(n)
-        run.handle_events(n)
-        if due(run.step) or run.done:
-            snap()
-    run.wall_time_s = time.perf_counter() - wall0
+    run, model, index = run_serial(
+        scenario,
+        closing_rule,
+        seed,
+        sample_index,
+        config=config,
+        uncertainty=uncertainty,
+        record_interval_s=record_interval_s,
+        next_stop=next_due,
+        on_advance=snap,
+    )
     return run.outcome(), run.trajectory, model, index, snaps
 
 

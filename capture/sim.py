@@ -776,6 +776,55 @@ def simulate(
     )[0]
 
 
+def run_serial(
+    scenario: Scenario,
+    closing_rule: ClosingRule,
+    seed: int,
+    sample_index: int,
+    *,
+    config: CaptureConfig,
+    uncertainty: UncertaintyModel,
+    record_interval_s: float | None,
+    next_stop: Callable[[int], int | None] | None = None,
+    on_advance: Callable[[CaptureRun, _SerialPhysics], None] | None = None,
+) -> tuple[CaptureRun, mujoco.MjModel, ModelIndex]:
+    """The serial event loop of one run (what :func:`simulate_recorded` runs).
+
+    :param next_stop: step count -> the next step to stop at besides the run's own events
+        (None: none), e.g. to take snapshots at chosen times.
+    :param on_advance: called with the run and its physics after the start and after every
+        advance (also at the run's end); it must not change the state.
+    :return: the finished run (``run.outcome()``, ``run.trajectory``), the model and index.
+    """
+    model, index = compiled_model(config)
+    physics = _SerialPhysics(model)
+    wall0 = time.perf_counter()
+    run = CaptureRun(
+        model,
+        index,
+        config,
+        physics,
+        scenario,
+        seed,
+        sample_index,
+        uncertainty,
+        closing_rule=closing_rule,
+        record_interval_s=record_interval_s,
+    )
+    run.start()
+    if on_advance is not None:
+        on_advance(run, physics)
+    while not run.done:
+        n = run.steps_to_next_event(next_stop(run.step) if next_stop is not None else None)
+        if n:
+            physics.step(n)
+        run.handle_events(n)
+        if on_advance is not None:
+            on_advance(run, physics)
+    run.wall_time_s = time.perf_counter() - wall0
+    return run, model, index
+
+
 def simulate_recorded(
     scenario: Scenario | None,
     closing_rule: ClosingRule,
@@ -788,26 +837,13 @@ def simulate_recorded(
 ) -> tuple[CaptureOutcome, Trajectory | None, ModelIndex]:
     """As :func:`simulate`, also returning the recorded trajectory and the model index."""
     config = config if config is not None else CaptureConfig()
-    model, index = compiled_model(config)
-    physics = _SerialPhysics(model)
-    wall0 = time.perf_counter()
-    run = CaptureRun(
-        model,
-        index,
-        config,
-        physics,
+    run, _, index = run_serial(
         scenario if scenario is not None else Scenario(),
+        closing_rule,
         seed,
         sample_index,
-        uncertainty if uncertainty is not None else config.uncertainty,
-        closing_rule=closing_rule,
+        config=config,
+        uncertainty=uncertainty if uncertainty is not None else config.uncertainty,
         record_interval_s=record_interval_s,
     )
-    run.start()
-    while not run.done:
-        n = run.steps_to_next_event()
-        if n:
-            physics.step(n)
-        run.handle_events(n)
-    run.wall_time_s = time.perf_counter() - wall0
     return run.outcome(), run.trajectory, index
