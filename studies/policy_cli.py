@@ -69,7 +69,7 @@ QUICK_OVERRIDES: dict[str, Any] = {
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from capture.scenario import DoESampler
     from policy.rule import load_rule
-    from policy.select import select_checkpoint
+    from policy.select import DEFAULT_CONFIRM_SEED, select_checkpoint
     from reliability.compare import compare
     from reliability.estimate import estimate
     from studies.cli import UserError, _fixed_scenario, _make_runner
@@ -91,6 +91,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.select and not Path(args.model).is_dir():
         raise UserError(f"--select needs a training run directory, got {args.model}")
     rule = load_rule(args.model, args.actions)  # checks the model before any simulation
+    seed = args.seed
+    confirmation = None
     with _make_runner(args) as runner:
         if args.select:
             sel = select_checkpoint(
@@ -102,6 +104,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 progress=not args.json and sys.stderr.isatty(),
             )
             rule = load_rule(sel.best, args.actions)
+            if not given:
+                # Over the DoE the selection's fresh confirmation is the estimate: no rerun.
+                confirmation, seed = sel.confirmation, DEFAULT_CONFIRM_SEED
         scenarios: Any = _fixed_scenario(args) if given else DoESampler("uniform")
         store = args.store
         if store is None and Path(args.model).is_dir():
@@ -110,15 +115,19 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             config=rule.capture_config,
             runner=runner,
             store=store,
-            study=f"evaluate:{args.seed}:{'doe' if not given else 'scenario'}",
+            study=f"evaluate:{seed}:{'doe' if not given else 'scenario'}",
             progress=not args.json and sys.stderr.isatty(),
         )
         if given:
             kwargs["study"] += ":" + json.dumps(scenarios.to_dict(), sort_keys=True)
-        est = estimate(rule, scenarios, args.n, args.seed, **kwargs)
+        est = (
+            confirmation
+            if confirmation is not None
+            else estimate(rule, scenarios, args.n, seed, **kwargs)
+        )
         fixed = None
         if args.compare_fixed is not None:
-            fixed = estimate(args.compare_fixed, scenarios, args.n, args.seed, **kwargs)
+            fixed = estimate(args.compare_fixed, scenarios, args.n, seed, **kwargs)
     if args.json:
         out: dict[str, Any] = {"policy": est.to_dict(), "model": str(rule.model_path)}
         if fixed is not None:
@@ -227,7 +236,9 @@ def add_parsers(sub: Any) -> None:
         "--select",
         action="store_true",
         help="first select the best checkpoint of RUN_DIR by P[success] on --n-eval DoE "
-        "runs and confirm it on --n fresh runs (writes RUN_DIR/best_model.zip)",
+        "runs and confirm it on --n fresh runs (writes RUN_DIR/best_model.zip); over the DoE "
+        "that confirmation (seed 2,000,000) is the estimate printed, and --compare-fixed "
+        "runs on its runs (--seed is then not used)",
     )
     e.add_argument("--n-eval", type=int, default=50, help="runs per checkpoint for --select")
     e.add_argument(
