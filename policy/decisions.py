@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 from capture.config import CaptureConfig
 
-__all__ = ["MAX_WINDOW_S", "DecisionSchedule", "DecisionScheduleError"]
+__all__ = ["MAX_WINDOW_S", "DecisionSchedule", "DecisionScheduleError", "DecisionTally"]
 
 #: The latest window end allowed (s): the seed's closing deadline.
 MAX_WINDOW_S = 60.0
@@ -36,6 +36,54 @@ _TOL_S = 1e-9
 
 class DecisionScheduleError(ValueError):
     """A decision interval or window is invalid; the message names the field."""
+
+
+@dataclass(frozen=True)
+class DecisionTally:
+    """Who closed a policy's runs: the policy itself, or the window's forced last decision.
+
+    A close at the last decision of a window that forces it is counted as forced even if the
+    policy would have closed there too (the two cannot be told apart from the run).
+
+    :ivar n: runs counted.
+    :ivar own: runs the policy closed by its own decision, before the forced last one.
+    :ivar forced: runs closed by the forced last decision.
+    :ivar never: runs that never closed (a window without a forced close).
+    :ivar forced_time_s: time of the forced decision (s), None if the window forces none.
+    """
+
+    n: int
+    own: int
+    forced: int
+    never: int
+    forced_time_s: float | None
+
+    @property
+    def own_fraction(self) -> float:
+        """``own / n`` (NaN for no runs)."""
+        return self.own / self.n if self.n else math.nan
+
+    def to_dict(self) -> dict[str, float | int | None]:
+        """JSON-ready fields, with ``own_fraction``."""
+        return {
+            "n": self.n,
+            "own": self.own,
+            "forced": self.forced,
+            "never": self.never,
+            "forced_time_s": self.forced_time_s,
+            "own_fraction": self.own_fraction,
+        }
+
+    def __str__(self) -> str:
+        forced = (
+            f"{self.forced} closed by the forced decision at {self.forced_time_s:g} s"
+            if self.forced_time_s is not None
+            else "no forced close"
+        )
+        return (
+            f"closed by its own decision in {self.own}/{self.n} runs "
+            f"({self.own_fraction:.0%}; {forced}; {self.never} never closed)"
+        )
 
 
 @dataclass(frozen=True)
@@ -95,6 +143,20 @@ class DecisionSchedule:
     def forces_close(self, deadline_s: float) -> bool:
         """Whether the window's last decision closes (the window ends before the deadline)."""
         return self.last_time_s < deadline_s - _TOL_S
+
+    def tally(self, close_times_s: list[float | None], deadline_s: float) -> DecisionTally:
+        """Count which of a policy's runs it closed itself (:class:`DecisionTally`).
+
+        :param close_times_s: (n,) each run's commanded close time (s); None: never closed.
+        :param deadline_s: the capture model's closing deadline (s).
+        """
+        forced_at = self.last_time_s if self.forces_close(deadline_s) else None
+        times = [None if t is None or math.isnan(t) else float(t) for t in close_times_s]
+        never = sum(t is None for t in times)
+        forced = 0
+        if forced_at is not None:
+            forced = sum(t is not None and t >= forced_at - 1e-6 for t in times)
+        return DecisionTally(len(times), len(times) - never - forced, forced, never, forced_at)
 
     def index_of(self, t_s: float) -> int | None:
         """k if ``t_s`` is a decision time ``k·Δ`` (within 1e-6 s), else None."""

@@ -268,6 +268,20 @@ def test_decision_schedule_rules(short_config: CaptureConfig) -> None:
             bad()
 
 
+def test_decision_tally_counts_own_and_forced_closes() -> None:
+    from policy.decisions import DecisionSchedule
+
+    s = DecisionSchedule(0.5, 5.0, 40.0)
+    tally = s.tally([12.5, 39.5, 40.0, 40.0 + 1e-9, None, 5.0], 60.0)
+    # own: 12.5, 39.5, 5.0; forced: both 40 s closes; never: None
+    assert (tally.n, tally.own, tally.forced, tally.never) == (6, 3, 2, 1)
+    assert tally.forced_time_s == 40.0 and tally.own_fraction == 0.5
+    assert "3/6 runs" in str(tally) and "forced decision at 40 s" in str(tally)
+    # a window to the deadline forces nothing: every close is the policy's own
+    free = DecisionSchedule(0.1, 0.0, 60.0).tally([40.0, 59.9, None], 60.0)
+    assert (free.own, free.forced, free.never, free.forced_time_s) == (2, 0, 1, None)
+
+
 def test_decision_window_in_the_env(short_config: CaptureConfig) -> None:
     from policy.decisions import DecisionSchedule
 

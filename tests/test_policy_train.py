@@ -426,8 +426,14 @@ def test_evaluate_prints_both_modes_and_the_state_blind_controls(
 
     raw = [paired[k]["mcnemar_pvalue"] for k in paired]
     assert [paired[k]["mcnemar_pvalue_holm"] for k in paired] == list(holm(raw))
+    # the default window [0, 60] s forces no close: all 3 closes are the policy's own; one
+    # close time and one scenario give no R² (no spread to explain)
+    tally = out["decisions"]["deterministic"]["tally"]
+    assert (tally["own"], tally["forced"], tally["never"]) == (3, 0, 0)
+    assert out["decisions"]["deterministic"]["close_time_r2"] is None
     # the text output: both modes and the Holm line; the runs come from the store
     assert main([*args, "--controls"]) == 0
     text = capsys.readouterr().out
     assert "with stochastic actions, on the same runs" in text
+    assert "closed by its own decision in 3/3 runs" in text
     assert text.count("Holm-adjusted McNemar p (across the 3 comparisons)") == 3

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -102,12 +103,14 @@ def run(args: argparse.Namespace) -> int:
         pairs[f"policy_vs_{key}"] = compare(est, ctl)
     pairs[f"{other.actions}_vs_{args.actions}"] = compare(other_est, est)
     adjusted = dict(zip(pairs, holm([c.mcnemar_pvalue for c in pairs.values()]), strict=True))
+    decisions = {m.actions: _decisions(m, e) for m, e in ((rule, est), (other, other_est))}
     if args.json:
         out: dict[str, Any] = {
             "policy": est.to_dict(),
             "model": str(rule.model_path),
             "actions": args.actions,
             "other_mode": {"actions": other.actions, "estimate": other_est.to_dict()},
+            "decisions": decisions,
             "paired_all": {
                 k: {**c.to_dict(), "mcnemar_pvalue_holm": float(adjusted[k])}
                 for k, c in pairs.items()
@@ -122,12 +125,14 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"model: {rule.model_path}  ({rule.rule_id}, {args.actions} actions)")
     print(est)
+    _print_decisions(decisions[rule.actions])
     print(
         f"  seed (Vortex Studio, full model, DoE): P[success] = {SEED_POLICY_P_SUCCESS:.2f}, "
         f"mean CQI = {SEED_POLICY_MEAN_CQI:.3f}"
     )
     print(f"the same policy with {other.actions} actions, on the same runs ({other.rule_id}):")
     print(other_est)
+    _print_decisions(decisions[other.actions])
     if fixed is not None:
         print(fixed)
     for key, ctl in controls.items():
@@ -141,6 +146,31 @@ def run(args: argparse.Namespace) -> int:
     if rule.capture_config.net.nodes_per_side < 17:
         print("  (trained and evaluated on the small 9x9 net: a reduced model, not the paper's)")
     return 0
+
+
+def _decisions(rule: Any, est: Any) -> dict[str, Any]:
+    """Who closed the policy's runs (own decision / forced) and the R² of its close time on
+    the scenario (:func:`reliability.dependence.close_time_dependence`; None with < 5 closes
+    or no spread)."""
+    from reliability.dependence import close_time_dependence
+
+    times = [r["close_time_s"] for r in est.records]
+    tally = rule.decisions.tally(times, rule.capture_config.closing.close_deadline_s)
+    r2 = None
+    if sum(t is not None for t in times) >= 5:
+        try:
+            dep = close_time_dependence(times, [r["scenario"] for r in est.records])
+            r2 = None if math.isnan(dep.r2) else dep.r2
+        except ValueError:
+            r2 = None
+    return {"tally": tally.to_dict(), "text": str(tally), "close_time_r2": r2}
+
+
+def _print_decisions(d: dict[str, Any]) -> None:
+    r2 = d["close_time_r2"]
+    where = "n/a" if r2 is None else f"{r2:.2f}"
+    print(f"  {d['text']}")
+    print(f"  R² of its close time on distance, tilt and spin (linear): {where}")
 
 
 def _controls(
