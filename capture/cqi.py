@@ -17,8 +17,11 @@ uses the "center-of-mass position of the net").  The target supplies its volume
 * A perfect wrap (hull identical to the target, centred on it) scores 0; every term
   grows with the mismatch.
 
-Success is ``CQI < threshold`` (default 2.0) **and** the target's centre of mass lies
-inside the net's convex hull.  The second condition is the *containment guard*.  It
+A run's success is ``CQI < threshold`` (default 2.0) **and** the target held: by default at
+least 90% of its volume inside the net's convex hull (:class:`Convention`, :func:`rescore`;
+``docs/cqi.md``).  :attr:`CQIResult.success` of one end state uses the older single-point
+rule (the target's centre of mass inside the hull).  The second condition is the
+*containment guard*.  It
 exists because the CQI alone can rate as a capture a net that has balled up short of
 the target: a compact bundle whose hull happens to have a volume and area of the
 target's order, a few metres away, scores a CQI well under 2 while holding nothing

@@ -1,7 +1,8 @@
 """Monte Carlo success probability of a closing rule: :class:`SuccessEstimate` and :func:`estimate`.
 
-Success = CQI < threshold (2) at the end of the capture window *and* the target's centre of
-mass inside the net's convex hull (DESIGN.md §4); the CQI-only verdict is reported beside it.
+Success = CQI < threshold (2) at the end of the capture window *and* at least 90% of the
+target's volume inside the net's convex hull (docs/cqi.md, "The success rule"); the CQI-only
+verdict is reported beside it.
 A diverged run counts as a failure and is reported separately.  Every proportion comes with a
 95% Clopper–Pearson (exact) and a Wilson interval (``scipy.stats.binomtest(k, n)
 .proportion_ci``), never bare (DESIGN.md §6).

@@ -31,8 +31,8 @@ def add_parser(sub: Any) -> None:
         description=(
             "Run one tether-net capture: launch the net at a target on the +z axis, command "
             "closing at a fixed time (or never), and report the Capture Quality Index (CQI) "
-            "20 s after closing starts. Success = CQI < 2 with the target's centre of mass "
-            "inside the net's convex hull."
+            "20 s after closing starts. Success = CQI < 2 with at least 90% of the "
+            "target's volume inside the net's convex hull."
         ),
         formatter_class=StudyHelpFormatter,
     )
