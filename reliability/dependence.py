@@ -206,7 +206,10 @@ def close_time_dependence(
     resid = t - design @ beta
     ss_tot = float(np.sum((t - t.mean()) ** 2))
     r2 = math.nan
-    if t.size > design.shape[1] and ss_tot > 0.0:
+    # A constant close time (a fixed rule) has nothing to explain; its ss_tot is rounding noise
+    # (the mean of n equal floats need not equal them), which would give a meaningless R².
+    no_spread = ss_tot <= t.size * (1e-12 * max(1.0, float(np.max(np.abs(t))))) ** 2
+    if t.size > design.shape[1] and not no_spread:
         r2 = 1.0 - float(np.sum(resid**2)) / ss_tot
     curves = {
         name: _curve(name, feats[:, j], t, design, beta, j, n_bins, n_grid)

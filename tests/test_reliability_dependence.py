@@ -50,6 +50,9 @@ def test_random_and_fixed_rules_have_r2_near_zero(doe: list[Scenario]) -> None:
     # E[R²] under no dependence is about p / (n - 1) = 3 / 389
     assert 0.0 <= res.r2 < 0.04
     assert np.isnan(close_time_dependence([16.0] * 50, doe[:50]).r2)  # a fixed time: no spread
+    # ... also one whose mean is not the time itself in floating point (the BO's 19.84 s over
+    # 100 runs gave R² = -139 from rounding noise before the spread check)
+    assert np.isnan(close_time_dependence([19.84] * 100, doe[:100]).r2)
 
 
 def test_bad_input_and_plot(doe: list[Scenario]) -> None:
