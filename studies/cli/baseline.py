@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
-from studies.cli.options import add_output_options, add_runner_options, output_dir, study_settings
+from studies.cli.options import (
+    add_command,
+    add_output_options,
+    add_runner_options,
+    add_settings_options,
+    run_settings_study,
+)
 
 __all__ = ["add_parser", "run"]
 
@@ -15,15 +20,15 @@ def run(args: argparse.Namespace) -> int:
     """``tethernet baseline``; returns the exit status."""
     from studies.baseline import load_settings, run_baseline
 
-    settings = study_settings(load_settings, args)
-    run_baseline(settings, output_dir(args, "baseline", settings.reduced), force=args.force)
-    return 0
+    return run_settings_study(args, "baseline", load_settings, run_baseline)
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``tethernet baseline`` on an ``argparse`` subparsers object."""
-    p: argparse.ArgumentParser = subparsers.add_parser(
+    p = add_command(
+        subparsers,
         "baseline",
+        run,
         help="optimise the fixed close time by Bayesian optimisation and write a report",
         description=(
             "Reliability-based Bayesian optimisation of a fixed closing time for one scenario "
@@ -35,20 +40,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
             "grid.json, summary.json, gp.png, scenario_aware.json, scenario_aware.png). Runs "
             "are stored in OUT/runs.sqlite, so an interrupted study resumes."
         ),
+        formatter_class=argparse.HelpFormatter,
     )
-    p.add_argument(
-        "--config",
-        type=Path,
-        default=None,
-        help="baseline TOML file (default: studies/baseline.toml)",
-    )
-    p.add_argument(
-        "--quick",
-        action="store_true",
-        help="reduced settings from the [quick] section (small net, few runs); outputs are "
+    add_settings_options(
+        p,
+        "baseline TOML file (default: studies/baseline.toml)",
+        "reduced settings from the [quick] section (small net, few runs); outputs are "
         "labelled REDUCED",
     )
     add_output_options(p, "report", "./baseline, or ./baseline-quick with --quick")
     add_runner_options(p, from_config=True)
-    p.set_defaults(func=run)
     return p

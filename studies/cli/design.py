@@ -4,15 +4,14 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 from studies.cli.options import (
-    StudyHelpFormatter,
+    add_command,
     add_output_options,
     add_runner_options,
-    output_dir,
-    study_settings,
+    add_settings_options,
+    run_settings_study,
 )
 
 __all__ = ["DESCRIPTION", "HELP", "add_parser", "run"]
@@ -33,25 +32,17 @@ def run(args: argparse.Namespace) -> int:
     """``tethernet design``; returns the exit status."""
     from studies.design import load_settings, run_design_study
 
-    settings = study_settings(load_settings, args)
-    run_design_study(settings, output_dir(args, "design", settings.reduced), force=args.force)
-    return 0
+    return run_settings_study(args, "design", load_settings, run_design_study)
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``tethernet design``."""
-    p: argparse.ArgumentParser = sub.add_parser(
-        "design", help=HELP, description=DESCRIPTION, formatter_class=StudyHelpFormatter
-    )
-    p.add_argument(
-        "--config", type=Path, default=None, help="design TOML file (default: studies/design.toml)"
-    )
-    p.add_argument(
-        "--quick",
-        action="store_true",
-        help="reduced settings from the [quick] section; outputs are labelled REDUCED",
+    p = add_command(sub, "design", run, help=HELP, description=DESCRIPTION)
+    add_settings_options(
+        p,
+        "design TOML file (default: studies/design.toml)",
+        "reduced settings from the [quick] section; outputs are labelled REDUCED",
     )
     add_output_options(p, "report", "./design, or ./design-quick with --quick")
     add_runner_options(p, from_config=True)
-    p.set_defaults(func=run)
     return p

@@ -9,13 +9,14 @@ from pathlib import Path
 from typing import Any
 
 from studies.cli.options import (
-    StudyHelpFormatter,
     UserError,
+    add_command,
     add_runner_options,
     add_scenario_options,
     add_trust_pickle,
     check_count,
     fixed_scenario,
+    given_scenario_options,
     make_runner,
     print_json,
 )
@@ -36,15 +37,7 @@ def run(args: argparse.Namespace) -> int:
     check_count("--n", args.n)
     check_count("--n-eval", args.n_eval)
     check_count("--seed", args.seed, minimum=0, maximum=2**63 - 1)
-    given = [
-        o
-        for o, v in (
-            ("--distance-m", args.distance_m),
-            ("--orientation-rad", args.orientation_rad),
-            ("--angular-velocity-rad-s", args.angular_velocity_rad_s),
-        )
-        if v is not None
-    ]
+    given = given_scenario_options(args)
     if args.doe and given:
         raise UserError(f"--doe draws the scenarios; do not also give {', '.join(given)}")
     if args.select and not Path(args.model).is_dir():
@@ -164,8 +157,10 @@ def _controls(
 
 def add_parser(sub: Any) -> None:
     """Register ``tethernet evaluate``."""
-    e = sub.add_parser(
+    e = add_command(
+        sub,
         "evaluate",
+        run,
         help="P[success] of a trained policy (both action modes) over the DoE or a scenario",
         description=(
             "Estimate the capture success probability of a trained policy as a closing rule, "
@@ -176,7 +171,6 @@ def add_parser(sub: Any) -> None:
             "--controls adds its state-blind controls, with Holm-adjusted p-values. Stored in "
             "RUN_DIR/evaluation.sqlite (or --store), so a rerun resumes."
         ),
-        formatter_class=StudyHelpFormatter,
     )
     e.add_argument(
         "model", metavar="RUN_DIR_OR_MODEL", help="training run directory or model .safetensors"
@@ -224,4 +218,3 @@ def add_parser(sub: Any) -> None:
     e.add_argument("--json", action="store_true", help="print the estimate(s) as JSON")
     add_trust_pickle(e, "an old stable-baselines3 .zip model")
     add_runner_options(e, default_backend="batch")
-    e.set_defaults(func=run)

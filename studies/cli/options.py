@@ -23,17 +23,23 @@ T = TypeVar("T")
 __all__ = [
     "StudyHelpFormatter",
     "UserError",
+    "add_command",
     "add_model_options",
     "add_output_options",
     "add_runner_options",
     "add_scenario_options",
+    "add_seed_option",
+    "add_settings_options",
     "add_trust_pickle",
     "check_close_time",
     "check_count",
     "fixed_scenario",
+    "given_scenario_options",
     "load_config",
+    "load_model",
     "make_runner",
     "print_json",
+    "run_settings_study",
     "runner_overrides",
     "show_progress",
 ]
@@ -106,6 +112,40 @@ class StudyHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+def add_command(
+    sub: Any,
+    name: str,
+    run: Callable[[argparse.Namespace], int],
+    *,
+    help: str,
+    description: str,
+    formatter_class: type[argparse.HelpFormatter] = StudyHelpFormatter,
+) -> argparse.ArgumentParser:
+    """Register ``tethernet NAME`` on the subparsers ``sub``: its ``--help`` text and ``run``
+    (called with the parsed options, it returns the exit status)."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        name, help=help, description=description, formatter_class=formatter_class
+    )
+    p.set_defaults(func=run)
+    return p
+
+
+def add_settings_options(p: Any, config_help: str, quick_help: str) -> None:
+    """--config FILE and --quick of a study that reads a settings file (:func:`study_settings`)."""
+    p.add_argument("--config", type=Path, default=None, help=config_help)
+    p.add_argument("--quick", action="store_true", help=quick_help)
+
+
+def run_settings_study(
+    args: argparse.Namespace, name: str, load: Callable[..., Any], run: Callable[..., Any]
+) -> int:
+    """Run a settings-file study: ``run(settings, out_dir, force=args.force)`` with the
+    settings of :func:`study_settings` and the folder of :func:`output_dir`; exit status 0."""
+    settings = study_settings(load, args)
+    run(settings, output_dir(args, name, settings.reduced), force=args.force)
+    return 0
+
+
 def add_runner_options(
     p: Any, default_backend: str | None = "batch", *, from_config: bool = False
 ) -> None:
@@ -160,6 +200,11 @@ def add_close_time_option(p: Any) -> None:
         default=DEFAULT_CLOSE_TIME_S,
         help="time at which closing is commanded, in s after launch (0-60)",
     )
+
+
+def add_seed_option(p: Any) -> None:
+    """--seed: the study seed, default 0 (the commands check it is non-negative)."""
+    p.add_argument("--seed", type=int, default=0, help="study seed (non-negative integer)")
 
 
 def add_progress_option(p: Any) -> None:
@@ -242,6 +287,18 @@ def load_config(path: Path | None, preset_name: str) -> Any:
     return base if path is None else CaptureConfig.from_toml(path, base)
 
 
+def load_model(args: argparse.Namespace, close_time_s: float | None = None) -> tuple[Any, Any]:
+    """The capture model of :func:`add_model_options`: ``(config, uncertainty)``, the
+    uncertainty model none with --no-noise.  ``close_time_s``, when given, is checked against
+    the config's close deadline (:func:`check_close_time`)."""
+    from capture.uncertainty import UncertaintyModel
+
+    config = load_config(args.config, args.preset)
+    if close_time_s is not None:
+        check_close_time(close_time_s, config)
+    return config, UncertaintyModel.none() if args.no_noise else config.uncertainty
+
+
 def make_runner(args: argparse.Namespace) -> Any:
     """The runner the options ask for; connection and missing-extra errors become UserErrors."""
     from reliability.runners import make_runner
@@ -282,6 +339,19 @@ def fixed_scenario(args: argparse.Namespace, *, allow_extrapolation: bool = Fals
         )
     except ValueError as err:  # capture.scenario's range checks (a user's values)
         raise UserError(str(err)) from err
+
+
+def given_scenario_options(args: argparse.Namespace) -> list[str]:
+    """The options of :func:`add_scenario_options` that the command line gives (not None)."""
+    return [
+        option
+        for option, value in (
+            ("--distance-m", args.distance_m),
+            ("--orientation-rad", args.orientation_rad),
+            ("--angular-velocity-rad-s", args.angular_velocity_rad_s),
+        )
+        if value is not None
+    ]
 
 
 def check_close_time(rule: float, config: Any) -> None:

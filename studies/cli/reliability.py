@@ -7,17 +7,18 @@ from pathlib import Path
 from typing import Any
 
 from studies.cli.options import (
-    StudyHelpFormatter,
     UserError,
     add_close_time_option,
+    add_command,
     add_model_options,
     add_progress_option,
     add_runner_options,
     add_scenario_options,
-    check_close_time,
+    add_seed_option,
     check_count,
     fixed_scenario,
-    load_config,
+    given_scenario_options,
+    load_model,
     make_runner,
     print_json,
     show_progress,
@@ -28,8 +29,10 @@ __all__ = ["add_parser", "run"]
 
 def add_parser(sub: Any) -> None:
     """Register ``tethernet reliability``."""
-    p = sub.add_parser(
+    p = add_command(
+        sub,
         "reliability",
+        run,
         help="estimate the capture success probability of a fixed close time",
         description=(
             "Monte Carlo estimate of P[success] (CQI < 2 with the target enclosed) of closing "
@@ -39,7 +42,6 @@ def add_parser(sub: Any) -> None:
             "so two close times with the same seed are evaluated on the same draws. With "
             "--store, finished runs are saved as they complete and a re-run resumes."
         ),
-        formatter_class=StudyHelpFormatter,
     )
     add_close_time_option(p)
     add_scenario_options(p, doe=True)
@@ -49,7 +51,7 @@ def add_parser(sub: Any) -> None:
         default=100,
         help="number of runs (first checkpoint with --target-halfwidth)",
     )
-    p.add_argument("--seed", type=int, default=0, help="study seed (non-negative integer)")
+    add_seed_option(p)
     add_runner_options(p)
     p.add_argument(
         "--store",
@@ -87,13 +89,11 @@ def add_parser(sub: Any) -> None:
         "--records", action="store_true", help="with --json, include every run's outcome"
     )
     add_progress_option(p)
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """``tethernet reliability``: a Monte Carlo estimate; returns the exit status."""
     from capture.scenario import DoESampler
-    from capture.uncertainty import UncertaintyModel
     from reliability.context import MonteCarlo
     from reliability.estimate import estimate
 
@@ -111,24 +111,13 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--batch-size = {args.batch_size} must be >= 1")
     if args.records and not args.json:
         raise UserError("--records only applies with --json")
-    if args.doe:
-        given = [
-            opt
-            for opt, v in (
-                ("--distance-m", args.distance_m),
-                ("--orientation-rad", args.orientation_rad),
-                ("--angular-velocity-rad-s", args.angular_velocity_rad_s),
-            )
-            if v is not None
-        ]
-        if given:
-            raise UserError(f"--doe draws the scenarios; do not also give {', '.join(given)}")
-    config = load_config(args.config, args.preset)
-    check_close_time(args.close_time_s, config)
+    given = given_scenario_options(args)
+    if args.doe and given:
+        raise UserError(f"--doe draws the scenarios; do not also give {', '.join(given)}")
+    config, uncertainty = load_model(args, args.close_time_s)
     scenarios = DoESampler() if args.doe else fixed_scenario(args)
     if args.store is not None and not args.store.parent.is_dir():
         raise UserError(f"--store: directory {args.store.parent} does not exist")
-    uncertainty = UncertaintyModel.none() if args.no_noise else config.uncertainty
     with make_runner(args) as runner:
         est = estimate(
             args.close_time_s,

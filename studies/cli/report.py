@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from studies.cli.options import (
+    add_command,
     add_output_options,
     add_runner_options,
+    add_settings_options,
     add_trust_pickle,
-    runner_overrides,
+    study_settings,
 )
 from studies.compare.records import RULE_LABELS
 
@@ -23,10 +24,7 @@ def run(args: argparse.Namespace) -> int:
     from studies.compare import load_settings
     from studies.compare import run as run_study
 
-    settings = load_settings(args.config, quick=args.quick)
-    over = runner_overrides(args)
-    if over:
-        settings = replace(settings, **over)
+    settings = study_settings(load_settings, args)
     res = run_study(
         settings,
         policy_dir=args.policy,
@@ -69,8 +67,10 @@ def _console_summary(res: Any) -> str:
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``tethernet report`` on an ``argparse`` subparsers object."""
-    p: argparse.ArgumentParser = subparsers.add_parser(
+    p = add_command(
+        subparsers,
         "report",
+        run,
         help="compare the learned policy with the fixed and scenario-aware close times; "
         "write the report",
         description=(
@@ -81,17 +81,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
             "OUT/report.md with OUT/figures/, and OUT/summary.json; every run is stored in "
             "OUT/runs.sqlite, so a rerun reuses them and gives the same numbers."
         ),
+        formatter_class=argparse.HelpFormatter,
     )
-    p.add_argument(
-        "--config",
-        type=Path,
-        default=None,
-        help="compare TOML file (default: studies/compare.toml, full settings)",
-    )
-    p.add_argument(
-        "--quick",
-        action="store_true",
-        help="REDUCED settings from the [quick] section (small net, quick baseline, a few "
+    add_settings_options(
+        p,
+        "compare TOML file (default: studies/compare.toml, full settings)",
+        "REDUCED settings from the [quick] section (small net, quick baseline, a few "
         "thousand PPO steps, 10-20 runs per rule); every output says it is reduced",
     )
     p.add_argument(
@@ -116,5 +111,4 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--no-progress", action="store_true", help="no progress messages or bars on stderr"
     )
-    p.set_defaults(func=run)
     return p

@@ -7,17 +7,17 @@ import math
 from typing import Any
 
 from studies.cli.options import (
-    StudyHelpFormatter,
     UserError,
     add_close_time_option,
+    add_command,
     add_model_options,
     add_progress_option,
     add_runner_options,
     add_scenario_options,
-    check_close_time,
+    add_seed_option,
     check_count,
     fixed_scenario,
-    load_config,
+    load_model,
     make_runner,
     print_json,
     show_progress,
@@ -28,8 +28,10 @@ __all__ = ["add_parser", "run"]
 
 def add_parser(sub: Any) -> None:
     """Register ``tethernet sensitivity``."""
-    p = sub.add_parser(
+    p = add_command(
+        sub,
         "sensitivity",
+        run,
         help="Sobol / Morris sensitivity of CQI and success to noise and scenario",
         description=(
             "Global sensitivity (SALib) of the CQI and of success, for a fixed close time, to "
@@ -38,7 +40,6 @@ def add_parser(sub: Any) -> None:
             "indices with 95% intervals; Morris is the cheap screen. The design's run count "
             "is checked against --max-runs before anything runs."
         ),
-        formatter_class=StudyHelpFormatter,
     )
     add_close_time_option(p)
     p.add_argument("--method", choices=("sobol", "morris"), default="sobol", help="SALib method")
@@ -69,19 +70,17 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--second-order", action="store_true", help="also second-order Sobol indices")
     add_scenario_options(p, doe=False)
-    p.add_argument("--seed", type=int, default=0, help="study seed (non-negative integer)")
+    add_seed_option(p)
     add_runner_options(p, default_backend=None)
     add_model_options(p)
     p.add_argument("--json", action="store_true", help="print the indices as JSON")
     add_progress_option(p)
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """``tethernet sensitivity``: SALib indices; returns the exit status."""
     import importlib.util
 
-    from capture.uncertainty import UncertaintyModel
     from reliability.context import MonteCarlo
     from reliability.sensitivity import SensitivitySettings, default_factors, sensitivity
 
@@ -91,8 +90,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--seed = {args.seed} must be >= 0")
     if not (math.isfinite(args.noise_scale_max) and args.noise_scale_max > 0):
         raise UserError(f"--noise-scale-max = {args.noise_scale_max} must be > 0")
-    config = load_config(args.config, args.preset)
-    check_close_time(args.close_time_s, config)
+    config, uncertainty = load_model(args, args.close_time_s)
     defaults = {f.name: f for f in default_factors(noise_scale=(0.0, args.noise_scale_max))}
     if args.factors is None:
         factors = tuple(defaults.values())
@@ -135,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
             ),
             mc=MonteCarlo(
                 config=config,
-                uncertainty=UncertaintyModel.none() if args.no_noise else config.uncertainty,
+                uncertainty=uncertainty,
                 runner=runner,
             ),
             base_scenario=fixed_scenario(args),

@@ -9,14 +9,15 @@ from pathlib import Path
 from typing import Any
 
 from studies.cli.options import (
-    StudyHelpFormatter,
     UserError,
     add_close_time_option,
+    add_command,
     add_model_options,
     add_scenario_options,
+    add_seed_option,
     check_close_time,
     fixed_scenario,
-    load_config,
+    load_model,
     print_json,
 )
 
@@ -25,8 +26,10 @@ __all__ = ["add_parser", "run"]
 
 def add_parser(sub: Any) -> None:
     """Register ``tethernet simulate``."""
-    p = sub.add_parser(
+    p = add_command(
+        sub,
         "simulate",
+        run,
         help="run one capture and print its outcome",
         description=(
             "Run one tether-net capture: launch the net at a target on the +z axis, command "
@@ -34,7 +37,6 @@ def add_parser(sub: Any) -> None:
             "20 s after closing starts. Success = CQI < 2 with the target's centre of mass "
             "inside the net's convex hull."
         ),
-        formatter_class=StudyHelpFormatter,
     )
     add_scenario_options(p, doe=False)
     p.add_argument(
@@ -47,7 +49,7 @@ def add_parser(sub: Any) -> None:
     close.add_argument(
         "--never-close", action="store_true", help="never command closing (always a failure)"
     )
-    p.add_argument("--seed", type=int, default=0, help="study seed (non-negative integer)")
+    add_seed_option(p)
     p.add_argument(
         "--sample-index",
         type=int,
@@ -107,7 +109,6 @@ def add_parser(sub: Any) -> None:
         help="camera: three-quarter side view of the flight, or from behind the chaser",
     )
     p.add_argument("--render-fps", type=float, default=12.0, help="playback rate of an animation")
-    p.set_defaults(func=run)
 
 
 def _summary(outcome: Any) -> str:
@@ -144,7 +145,6 @@ def run(args: argparse.Namespace) -> int:
     from capture.render import RenderError, check_output_path, render_frames, save_render
     from capture.runspec import RunSpec
     from capture.sim import compiled_model, simulate_recorded
-    from capture.uncertainty import UncertaintyModel
 
     if args.seed < 0 or args.sample_index < 0:
         raise UserError(
@@ -152,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
         )
     if not (math.isfinite(args.record_interval_s) and args.record_interval_s > 0):
         raise UserError(f"--record-interval-s = {args.record_interval_s} must be > 0")
-    config = load_config(args.config, args.preset)
+    config, uncertainty = load_model(args)
     scenario = fixed_scenario(args, allow_extrapolation=args.allow_extrapolation)
     rule = None if args.never_close else args.close_time_s
     if rule is not None:
@@ -177,7 +177,6 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--render-size = {w} {h} must be 8-8192 px each")
         if not (math.isfinite(args.render_fps) and args.render_fps > 0):
             raise UserError(f"--render-fps = {args.render_fps} must be > 0")
-    uncertainty = UncertaintyModel.none() if args.no_noise else config.uncertainty
     record_interval_s = args.record_interval_s if args.save_trajectory else None
     rendered = None
     if render_suffix is None:

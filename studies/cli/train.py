@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from studies.cli.options import StudyHelpFormatter, UserError, add_trust_pickle
+from studies.cli.options import UserError, add_command, add_trust_pickle
 
 __all__ = ["QUICK_OVERRIDES", "add_parser", "run"]
 
@@ -82,9 +82,10 @@ def run(args: argparse.Namespace) -> int:
 
 def add_parser(sub: Any) -> None:
     """Register ``tethernet train``."""
-
-    p = sub.add_parser(
+    p = add_command(
+        sub,
         "train",
+        run,
         help="train the closing policy with PPO (seed Table 6), resumable",
         description=(
             "Train the PPO closing policy on the capture environment (tethernet/Capture-v0) "
@@ -93,7 +94,6 @@ def add_parser(sub: Any) -> None:
             "per episode), TensorBoard logs (RUN_DIR/tb) and a resume point rewritten every "
             "rollout, so an interrupted run continues with --resume."
         ),
-        formatter_class=StudyHelpFormatter,
     )
     p.add_argument(
         "--config",
@@ -140,4 +140,3 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_trust_pickle(p, "an old pickled resume point (resume.zip, resume_rng.pkl)")
-    p.set_defaults(func=run)
