@@ -44,8 +44,8 @@ from typing import Any
 from capture.settings import apply_quick, load_toml
 from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
 from studies.baseline_plots import plot_gp, plot_scenario_aware
-from studies.outputs import claim_output_dir, dumps, write_text
-from studies.runner import RUNNER_KEYS, RunnerSettings, field_label, runner_section
+from studies.outputs import claim_output_dir, dumps, progress_printer, write_text
+from studies.runner import RUNNER_KEYS, HasRunner, field_label, runner_section
 from studies.seed_reference import SEED_FIXED_MEAN_CQI, SEED_FIXED_P_SUCCESS
 
 __all__ = ["BaselineSettings", "load_settings", "run_baseline"]
@@ -58,7 +58,7 @@ _DEFAULT_CONFIG = Path(__file__).with_name("baseline.toml")
 
 
 @dataclass(frozen=True)
-class BaselineSettings:
+class BaselineSettings(HasRunner):
     """Settings of the baseline study (see ``studies/baseline.toml`` for each key's meaning)."""
 
     preset: str = "full"
@@ -96,11 +96,6 @@ class BaselineSettings:
         # The small net is a reduced model whatever the budgets: say so in every output.
         if self.preset == "small":
             object.__setattr__(self, "reduced", True)
-
-    @property
-    def runner(self) -> RunnerSettings:
-        """The ``[runner]`` settings."""
-        return RunnerSettings.of(self)
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
@@ -336,9 +331,7 @@ def run_baseline(
     from surrogates.grid import grid_search
     from surrogates.optimise import optimise_close_time
 
-    def say(msg: str) -> None:
-        if verbose:
-            print(msg, flush=True)
+    say = progress_printer(verbose)
 
     claim_output_dir(Path(out_dir), "tethernet baseline", force=force)
     base = preset(settings.preset)

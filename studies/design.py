@@ -37,8 +37,8 @@ from typing import Any
 
 from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
 from studies.design_plots import plot_convergence, plot_slice
-from studies.outputs import claim_output_dir, dumps, write_text
-from studies.runner import RUNNER_KEYS, RunnerSettings, field_label
+from studies.outputs import claim_output_dir, dumps, progress_printer, write_text
+from studies.runner import RUNNER_KEYS, HasRunner, field_label
 from studies.study_settings import build_settings, read_study_file
 
 __all__ = ["DesignStudySettings", "load_settings", "run_design_study"]
@@ -50,7 +50,7 @@ _METHODS = (("multi_fidelity", "design:mf"), ("single_fidelity", "design:sf"))
 
 
 @dataclass(frozen=True)
-class DesignStudySettings:
+class DesignStudySettings(HasRunner):
     """Settings of the design study (see ``studies/design.toml`` for each key's meaning);
     every field is validated on construction (:class:`~capture.validation.InputError` naming
     its ``[section] key``, the value and the allowed range)."""
@@ -83,11 +83,6 @@ class DesignStudySettings:
         _validate(self)
         if self.high == "small":  # the small net as the target is a reduced model
             object.__setattr__(self, "reduced", True)
-
-    @property
-    def runner(self) -> RunnerSettings:
-        """The ``[runner]`` settings."""
-        return RunnerSettings.of(self)
 
     def bo_settings(self, method: str) -> Any:
         """The :class:`surrogates.DesignBOSettings` of one search (``method``)."""
@@ -427,9 +422,7 @@ def run_design_study(
     from reliability.context import MonteCarlo
     from surrogates.design import DesignSpace
 
-    def say(msg: str) -> None:
-        if verbose:
-            print(msg, flush=True)
+    say = progress_printer(verbose)
 
     out_dir = claim_output_dir(Path(out_dir), "tethernet design", force=force)
     high, low = _fidelities(settings, simulators, costs_per_run_s)

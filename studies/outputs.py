@@ -6,6 +6,7 @@
   when it is not empty and not a previous output of the same command (marked by
   :data:`MARKER`), unless ``force``; symlinks inside a claimed folder are removed (the links
   only), and :func:`write_text` never writes through one.
+- :func:`progress_printer`: a study's progress lines (``say``), silent when not wanted.
 """
 
 from __future__ import annotations
@@ -13,13 +14,14 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Mapping
+import sys
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 from capture.validation import InputError
 
-__all__ = ["MARKER", "claim_output_dir", "dumps", "json_ready", "write_text"]
+__all__ = ["MARKER", "claim_output_dir", "dumps", "json_ready", "progress_printer", "write_text"]
 
 #: The file naming the command that wrote a folder.
 MARKER = ".tethernet-output.json"
@@ -112,3 +114,16 @@ def write_text(path: Path, text: str) -> None:
     fd = os.open(path, flags, 0o644)
     with os.fdopen(fd, "w", encoding="utf-8") as fh:
         fh.write(text)
+
+
+def progress_printer(
+    enabled: bool, *, prefix: str = "", stderr: bool = False
+) -> Callable[[str], None]:
+    """A study's ``say(msg)``: prints ``prefix + msg`` and flushes (on stdout, or on stderr
+    with ``stderr``; the stream is looked up at each call), or does nothing unless ``enabled``."""
+
+    def say(msg: str) -> None:
+        if enabled:
+            print(f"{prefix}{msg}", file=sys.stderr if stderr else None, flush=True)
+
+    return say

@@ -25,7 +25,7 @@ from capture.validation import InputError, check_choice, check_float, check_int
 if TYPE_CHECKING:
     from reliability.runners import Runner
 
-__all__ = ["RUNNER_KEYS", "RunnerSettings", "field_label", "runner_section"]
+__all__ = ["RUNNER_KEYS", "HasRunner", "RunnerSettings", "field_label", "runner_section"]
 
 #: The backends of :func:`reliability.runners.make_runner` (kept here so that validating a
 #: settings file does not import the runners).
@@ -96,6 +96,16 @@ class RunnerSettings:
             )
         except (ConnectionError, ImportError, OSError) as err:
             raise InputError(str(err)) from err
+
+
+class HasRunner:
+    """Base of a study's settings dataclass that has the ``[runner]`` fields (``backend``,
+    ``workers``, ``scheduler``, ``scheduler_timeout_s``): gives it :attr:`runner`."""
+
+    @property
+    def runner(self) -> RunnerSettings:
+        """The ``[runner]`` settings."""
+        return RunnerSettings.of(self)
 
 
 #: The keys of a ``[runner]`` section.

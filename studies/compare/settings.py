@@ -14,7 +14,7 @@ from capture.settings import apply_quick as apply_quick_table
 from capture.settings import load_toml
 from capture.validation import MAX_RUNS, check_int
 from studies.compare.records import ReportInputError
-from studies.runner import RUNNER_KEYS, RunnerSettings, field_label, runner_section
+from studies.runner import RUNNER_KEYS, HasRunner, field_label, runner_section
 
 __all__ = ["CompareSettings", "apply_quick", "load_settings"]
 
@@ -22,7 +22,7 @@ _DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "compare.toml"
 
 
 @dataclass(frozen=True)
-class CompareSettings:
+class CompareSettings(HasRunner):
     """Settings of the comparison study; ``studies/compare.toml`` documents every key.
 
     :param preset: capture preset of every run (``"full"`` or ``"small"``; small = REDUCED).
@@ -150,11 +150,6 @@ class CompareSettings:
             )
         if self.preset == "small" and not self.reduced:
             object.__setattr__(self, "reduced", True)
-
-    @property
-    def runner(self) -> RunnerSettings:
-        """The ``[runner]`` settings."""
-        return RunnerSettings.of(self)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain, JSON-serialisable dict of the effective settings (``quick`` left out)."""

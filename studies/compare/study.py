@@ -33,7 +33,7 @@ from studies.compare.records import (
     other_policy_key,
 )
 from studies.compare.settings import CompareSettings, apply_quick, load_settings
-from studies.outputs import dumps, json_ready, write_text
+from studies.outputs import dumps, json_ready, progress_printer, write_text
 from studies.seed_reference import (
     SEED_FIXED_MEAN_CQI,
     SEED_FIXED_P_SUCCESS,
@@ -90,10 +90,7 @@ def run(
         else Path("report-quick" if settings.reduced else "report")
     )
     label = "REDUCED " if settings.reduced else ""
-
-    def say(msg: str) -> None:
-        if progress:
-            print(f"{label}report: {msg}", file=sys.stderr, flush=True)
+    say = progress_printer(progress, prefix=f"{label}report: ", stderr=True)
 
     plan = inputs.prepare(
         settings,
