@@ -36,7 +36,7 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import mujoco
 import numpy as np
@@ -55,7 +55,7 @@ from capture.gl import RenderError, _gl_context_class, available_gl_platform
 from capture.model import ModelIndex
 from capture.runspec import RunSpec
 from capture.scenario import Scenario
-from capture.sim import CaptureOutcome, CaptureRun, ClosingRule, Trajectory, run_serial
+from capture.sim import CaptureOutcome, CaptureRun, Trajectory, run_serial
 from capture.uncertainty import UncertaintyModel
 
 __all__ = [
@@ -239,18 +239,15 @@ class _Snapshot:
 
 
 def _run_with_snapshots(
-    scenario: Scenario,
-    closing_rule: ClosingRule,
-    seed: int,
-    sample_index: int,
+    spec: RunSpec,
     config: CaptureConfig,
     uncertainty: UncertaintyModel,
     wanted_steps: Sequence[int] | None,
     every_steps: int | None,
     record_interval_s: float | None,
 ) -> tuple[CaptureOutcome, Trajectory | None, mujoco.MjModel, ModelIndex, list[_Snapshot]]:
-    """:func:`capture.sim.run_serial` (the loop of ``simulate_recorded``), also stopping at
-    snapshot steps."""
+    """:func:`capture.sim.run_serial` (the loop of ``simulate_recorded``) of ``spec`` with its
+    resolved ``config`` and ``uncertainty``, also stopping at snapshot steps."""
     wanted = sorted(set(wanted_steps or ()))
     wanted_set = set(wanted)
     snaps: list[_Snapshot] = []
@@ -280,10 +277,10 @@ def _run_with_snapshots(
         )
 
     run, model, index = run_serial(
-        scenario,
-        closing_rule,
-        seed,
-        sample_index,
+        spec.scenario,
+        spec.closing_rule,
+        spec.seed,
+        spec.sample_index,
         config=config,
         uncertainty=uncertainty,
         record_interval_s=record_interval_s,
@@ -346,19 +343,24 @@ def _rotation(quat_wxyz: FloatArray) -> Rotation:
 _CUBE_EDGES = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
 
 
+class _Shots(NamedTuple):
+    """What a backend draws: the snapshots through ``camera``, ``width`` x ``height`` px, with
+    or without the time / closing-state label."""
+
+    snaps: Sequence[_Snapshot]
+    camera: Camera
+    width: int
+    height: int
+    labels: bool
+
+
 # ---- matplotlib backend -----------------------------------------------------------------
 
 
 def _render_matplotlib(
-    model: mujoco.MjModel,
-    index: ModelIndex,
-    config: CaptureConfig,
-    snaps: Sequence[_Snapshot],
-    camera: Camera,
-    width: int,
-    height: int,
-    labels: bool,
+    model: mujoco.MjModel, index: ModelIndex, config: CaptureConfig, shots: _Shots
 ) -> list[Frame]:
+    snaps, camera, width, height, labels = shots
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.collections import LineCollection
@@ -439,15 +441,9 @@ def _fit(img: NDArray[np.uint8], height: int, width: int) -> Frame:
 
 
 def _render_mujoco(
-    gl_name: str,
-    model: mujoco.MjModel,
-    index: ModelIndex,
-    snaps: Sequence[_Snapshot],
-    camera: Camera,
-    width: int,
-    height: int,
-    labels: bool,
+    gl_name: str, model: mujoco.MjModel, index: ModelIndex, shots: _Shots
 ) -> list[Frame]:
+    snaps, camera, width, height, labels = shots
     m = copy.copy(model)  # render-only copy: bigger visuals, offscreen buffer size
     m.vis.global_.offwidth = max(int(m.vis.global_.offwidth), width)
     m.vis.global_.offheight = max(int(m.vis.global_.offheight), height)
@@ -637,8 +633,6 @@ def render_frames(
     spec = _legacy_run(run, legacy_args, legacy)
     if legacy:
         raise TypeError(f"render_frames() got an unexpected keyword argument {sorted(legacy)[0]!r}")
-    scenario, closing_rule = spec.scenario, spec.closing_rule
-    seed, sample_index = spec.seed, spec.sample_index
     config, uncertainty = spec.resolved()
     width, height = size_px
     if backend not in ("auto", "mujoco", "matplotlib"):
@@ -671,15 +665,7 @@ def render_frames(
         every = max(1, round(SNAPSHOT_INTERVAL_S / dt))
 
     outcome, trajectory, model, index, snaps = _run_with_snapshots(
-        scenario,
-        closing_rule,
-        seed,
-        sample_index,
-        config,
-        uncertainty,
-        wanted,
-        every,
-        record_interval_s,
+        spec, config, uncertainty, wanted, every, record_interval_s
     )
     by_step = {s.step: s for s in snaps}
     last = snaps[-1]
@@ -690,7 +676,10 @@ def render_frames(
         goal = np.linspace(0, last.step, n)
         chosen = [snaps[int(np.argmin(np.abs(steps - g)))] for g in goal]
 
-    camera = Camera.framing(view, scenario, config, width / height, float(model.vis.global_.fovy))
+    camera = Camera.framing(
+        view, spec.scenario, config, width / height, float(model.vis.global_.fovy)
+    )
+    shots = _Shots(chosen, camera, width, height, labels)
     used, gl_name = backend, None
     frames: list[Frame] | None = None
     if backend in ("auto", "mujoco"):
@@ -701,9 +690,7 @@ def render_frames(
             log.warning("mujoco rendering unavailable, using matplotlib instead: %s", reason)
         else:
             try:
-                frames = _render_mujoco(
-                    gl_name, model, index, chosen, camera, width, height, labels
-                )
+                frames = _render_mujoco(gl_name, model, index, shots)
                 used = "mujoco"
             except Exception as err:
                 if backend == "mujoco":
@@ -715,7 +702,7 @@ def render_frames(
                 )
                 gl_name = None
     if frames is None:
-        frames = _render_matplotlib(model, index, config, chosen, camera, width, height, labels)
+        frames = _render_matplotlib(model, index, config, shots)
         used = "matplotlib"
     return RenderResult(
         frames=frames,
