@@ -18,10 +18,10 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import Any, ClassVar, Literal, TypeVar
 
 from capture.cqi import Convention, CQIWeights
-from capture.settings import check_keys, load_toml
+from capture.settings import check_keys, plain_table, read_config_file
 from capture.uncertainty import UncertaintyModel
 from capture.validation import InputError
 
@@ -111,6 +111,21 @@ def _validate(obj: Any, section: str) -> None:
         object.__setattr__(obj, f.name, checked)
 
 
+class _Section:
+    """Base of a config section dataclass (``class NetConfig(_Section, section="net")``):
+    ``__post_init__`` checks every ranged field by :func:`_validate`, messages naming
+    ``section.field``.  A section with more checks extends ``__post_init__``."""
+
+    _section: ClassVar[str]
+
+    def __init_subclass__(cls, *, section: str, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls._section = section
+
+    def __post_init__(self) -> None:
+        _validate(self, self._section)
+
+
 def _require_whole_steps(name: str, interval_s: float, timestep_s: float) -> None:
     """Events fall on whole steps: an interval must be a positive multiple of the timestep."""
     steps = interval_s / timestep_s
@@ -122,7 +137,7 @@ def _require_whole_steps(name: str, interval_s: float, timestep_s: float) -> Non
 
 
 @dataclass(frozen=True)
-class NetConfig:
+class NetConfig(_Section, section="net"):
     """The square net, its threads and the corner masses (seed Table 1).
 
     The net is ``nodes_per_side x nodes_per_side`` lumped point masses (the knots), joined by
@@ -159,9 +174,6 @@ class NetConfig:
     folded_spacing_fraction: float = _num(0.05, 0.0, 1.0, lo_open=True)
     launch_velocity_m_s: tuple[float, float, float] = _vec3((3.30, 3.54, 7.16), 0.0, 100.0, "m/s")
 
-    def __post_init__(self) -> None:
-        _validate(self, "net")
-
     @property
     def mesh_length_m(self) -> float:
         """Rest length of one thread (m)."""
@@ -188,7 +200,7 @@ class NetConfig:
 
 
 @dataclass(frozen=True)
-class TetherConfig:
+class TetherConfig(_Section, section="tether"):
     """Main tether from the chaser to the net centre: a chain of tension-only segments.
 
     The seed models it as slender rigid bodies with relaxed prismatic joints; here it is a chain
@@ -209,12 +221,9 @@ class TetherConfig:
     segment_stiffness_n_per_m: float = _num(1.0e4, 0.0, 1e9, "N/m", lo_open=True)
     damping_ratio: float = _num(0.1, 0.0, 10.0)
 
-    def __post_init__(self) -> None:
-        _validate(self, "tether")
-
 
 @dataclass(frozen=True)
-class ChaserConfig:
+class ChaserConfig(_Section, section="chaser"):
     """The chaser spacecraft: a free rigid cube at the origin, launching along +z.
 
     :param side_m: cube side (m).
@@ -224,12 +233,9 @@ class ChaserConfig:
     side_m: float = _num(2.0, 0.0, 100.0, "m", lo_open=True)
     mass_kg: float = _num(1500.0, 0.0, 1e7, "kg", lo_open=True)
 
-    def __post_init__(self) -> None:
-        _validate(self, "chaser")
-
 
 @dataclass(frozen=True)
-class TargetConfig:
+class TargetConfig(_Section, section="target"):
     """The debris: a free rigid cylinder (default a Zenit-2-like rocket body, DESIGN.md §3).
 
     Its axis lies along +z (end-on to the chaser) at zero orientation.
@@ -245,9 +251,6 @@ class TargetConfig:
     radius_m: float = _num(1.95, 0.0, 100.0, "m", lo_open=True)
     length_m: float = _num(10.4, 0.0, 200.0, "m", lo_open=True)
     mass_kg: float = _num(8300.0, 0.0, 1e7, "kg", lo_open=True)
-
-    def __post_init__(self) -> None:
-        _validate(self, "target")
 
 
 #: Ratio of static to kinetic friction of the seed group's Vortex contact inputs.
@@ -266,7 +269,7 @@ def restitution_damping_ratio(restitution: float) -> float:
 
 
 @dataclass(frozen=True)
-class ContactConfig:
+class ContactConfig(_Section, section="contact"):
     """Net-target contact (knots and threads against the target); see ``docs/model.md``.
 
     MuJoCo's soft contact acts as a spring-damper in constraint space.  ``time_constant_s``
@@ -311,7 +314,7 @@ class ContactConfig:
     kinetic_friction: float = _num(0.3, 0.0, 5.0)
 
     def __post_init__(self) -> None:
-        _validate(self, "contact")
+        super().__post_init__()
         if not isinstance(self.thread_collision, bool):
             raise ConfigError(
                 f"contact.thread_collision = {self.thread_collision!r} must be true or false"
@@ -358,7 +361,7 @@ def contact_preset(name: str) -> ContactConfig:
 
 
 @dataclass(frozen=True)
-class ClosingConfig:
+class ClosingConfig(_Section, section="closing"):
     """The drawstring closing mechanism (seed §II).
 
     The drawstring passes through 12 perimeter nodes (the 4 corners and 2 more per side,
@@ -382,12 +385,9 @@ class ClosingConfig:
     capture_window_s: float = _num(20.0, 0.0, 60.0, "s", lo_open=True)
     close_deadline_s: float = _num(60.0, 0.0, 100.0, "s", lo_open=True)
 
-    def __post_init__(self) -> None:
-        _validate(self, "closing")
-
 
 @dataclass(frozen=True)
-class SimConfig:
+class SimConfig(_Section, section="sim"):
     """Integration settings.
 
     :param timestep_s: physics step (s).  Thread stiffness sets the stable step: semi-implicit
@@ -412,7 +412,7 @@ class SimConfig:
     divergence_speed_m_s: float = _num(500.0, 0.0, 1e6, "m/s", lo_open=True)
 
     def __post_init__(self) -> None:
-        _validate(self, "sim")
+        super().__post_init__()
         if self.integrator not in ("euler", "implicitfast", "rk4"):
             raise ConfigError(
                 f"sim.integrator = {self.integrator!r} must be one of 'euler', "
@@ -422,7 +422,7 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
-class CQIConfig:
+class CQIConfig(_Section, section="cqi"):
     """Capture Quality Index weights and the verdict's convention (DESIGN.md §4, docs/cqi.md).
 
     Never tune these to make results look better: calibrate the physics, report the metric.
@@ -455,7 +455,7 @@ class CQIConfig:
     snapshot: str = "end"
 
     def __post_init__(self) -> None:
-        _validate(self, "cqi")
+        super().__post_init__()
         try:
             self.convention  # noqa: B018 - validates the string fields
         except ValueError as err:
@@ -574,21 +574,11 @@ class CaptureConfig:
         :raises ConfigError: on an unreadable, non-UTF-8 or malformed file, or any bad section,
             key or value; the message starts with the file's path.
         """
-        try:
-            data = load_toml(path)
-        except InputError as err:
-            raise ConfigError(str(err)) from err
-        try:
-            return cls.from_dict(data, base)
-        except ConfigError as err:
-            raise ConfigError(f"{path}: {err}") from err
+        return read_config_file(path, lambda data: cls.from_dict(data, base), ConfigError)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (TOML/JSON-serialisable) that :meth:`from_dict` reads back."""
-        out: dict[str, Any] = {}
-        for name in _SECTIONS:
-            section = dataclasses.asdict(getattr(self, name))
-            out[name] = {k: list(v) if isinstance(v, tuple) else v for k, v in section.items()}
+        out: dict[str, Any] = {name: plain_table(getattr(self, name)) for name in _SECTIONS}
         out["uncertainty"] = self.uncertainty.to_dict()
         return out
 

@@ -4,19 +4,23 @@ Every settings file of tethernet (capture configs, the policy config, the study 
 read with :func:`load_toml`; a file may carry a ``[quick]`` table of reduced settings that
 :func:`apply_quick` merges over the rest (``[quick.section]`` into ``[section]``); loaders then
 check each table's keys with :func:`check_keys`.  Every failure is an
-:class:`~capture.validation.InputError` naming the file.
+:class:`~capture.validation.InputError` naming the file.  A config class reads its file with
+:func:`read_config_file` and writes its sections back with :func:`plain_table`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from capture.validation import InputError
 
-__all__ = ["apply_quick", "check_keys", "load_toml"]
+__all__ = ["apply_quick", "check_keys", "load_toml", "plain_table", "read_config_file"]
+
+_T = TypeVar("_T")
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
@@ -86,3 +90,29 @@ def check_keys(data: Mapping[str, Any], allowed: Iterable[str], *, where: str) -
         raise InputError(
             f"unknown key {unknown[0]!r} in {where}; allowed keys: {', '.join(sorted(names))}"
         )
+
+
+def read_config_file(
+    path: str | Path, build: Callable[[dict[str, Any]], _T], error: type[InputError]
+) -> _T:
+    """``build(load_toml(path))``, every failure raised as ``error``: the file's own (it names
+    the file already) as it is, a bad section, key or value of ``build`` prefixed with
+    ``"<path>: "``."""
+    try:
+        data = load_toml(path)
+    except InputError as err:
+        raise error(str(err)) from err
+    try:
+        return build(data)
+    except error as err:
+        raise error(f"{path}: {err}") from err
+
+
+def plain_table(section: Any, *, drop_none: bool = False) -> dict[str, Any]:
+    """A config section dataclass as a TOML table: tuples as lists (None values left out
+    with ``drop_none``, as TOML has no null)."""
+    return {
+        k: list(v) if isinstance(v, tuple) else v
+        for k, v in dataclasses.asdict(section).items()
+        if not (drop_none and v is None)
+    }

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from capture.settings import check_keys, load_toml
+from capture.settings import check_keys, plain_table, read_config_file
 from capture.validation import InputError
 from policy.decisions import MAX_WINDOW_S, DecisionSchedule, DecisionScheduleError
 from policy.reward import OBJECTIVES, Objective
@@ -340,21 +340,8 @@ class PolicyConfig:
             section, key or value; the message starts with the file's path.
         """
         path = Path(path) if path is not None else DEFAULT_TOML
-        try:
-            data = load_toml(path)
-        except InputError as err:
-            raise PolicyConfigError(str(err)) from err
-        try:
-            return cls.from_dict(data)
-        except PolicyConfigError as err:
-            raise PolicyConfigError(f"{path}: {err}") from err
+        return read_config_file(path, cls.from_dict, PolicyConfigError)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict that :meth:`from_dict` reads back."""
-        out: dict[str, Any] = {}
-        for name in _SECTIONS:
-            d = dataclasses.asdict(getattr(self, name))
-            out[name] = {
-                k: list(v) if isinstance(v, tuple) else v for k, v in d.items() if v is not None
-            }
-        return out
+        return {name: plain_table(getattr(self, name), drop_none=True) for name in _SECTIONS}
