@@ -161,6 +161,19 @@ def read_progress(path: Path) -> list[dict[str, float]]:
     return rows
 
 
+def _cached(cache: Path, key: Any, field: str) -> dict[str, Any] | None:
+    """``field`` of the JSON file ``cache`` when it was stored under ``key``; None when the
+    file is missing, unreadable or of other settings (the phase then runs again)."""
+    if cache.is_file():
+        try:
+            stored = json.loads(cache.read_text(encoding="utf-8"))
+            if stored.get("key") == key:
+                return dict(stored[field])
+        except (OSError, json.JSONDecodeError, AttributeError):
+            pass
+    return None
+
+
 def sensitivity(
     plan: Plan, rule: Any, runner: Any, simulator: Any, progress: bool
 ) -> dict[str, Any]:
@@ -181,13 +194,9 @@ def sensitivity(
         }
     )
     cache = plan.out_dir / "sensitivity.json"
-    if cache.is_file():
-        try:
-            stored = json.loads(cache.read_text(encoding="utf-8"))
-            if stored.get("key") == key:
-                return dict(stored["result"])
-        except (OSError, json.JSONDecodeError, AttributeError):
-            pass
+    cached = _cached(cache, key, "result")
+    if cached is not None:
+        return cached
     try:
         from reliability import sensitivity
     except ImportError as err:  # pragma: no cover - SALib is in the dev extra
@@ -236,13 +245,9 @@ def render(plan: Plan, rule: Any, simulator: Any, fig_dir: Path) -> dict[str, An
         }
     )
     cache = plan.out_dir / "render.json"
-    if cache.is_file() and path.is_file():
-        try:
-            stored = json.loads(cache.read_text(encoding="utf-8"))
-            if stored.get("key") == key:
-                return dict(stored["info"])
-        except (OSError, json.JSONDecodeError, AttributeError):
-            pass
+    cached = _cached(cache, key, "info") if path.is_file() else None
+    if cached is not None:
+        return cached
     info: dict[str, Any] = {
         "path": "figures/frames.png",
         "rule": "policy",

@@ -137,6 +137,11 @@ def fig_training(rows: list[dict[str, float]], reduced: bool, path: Path) -> boo
     return True
 
 
+def _rule_hist(ax: Any, key: str, values: Any, bins: Any, label: str) -> None:
+    """One rule's values as a step histogram in the rule's colour."""
+    ax.hist(values, bins=bins, histtype="step", lw=1.8, color=_COLOURS.get(key, "k"), label=label)
+
+
 def fig_cqi(result: Any, labels: Mapping[str, str], threshold: float, path: Path) -> None:
     import numpy as np
 
@@ -150,14 +155,7 @@ def fig_cqi(result: Any, labels: Mapping[str, str], threshold: float, path: Path
         bins = np.linspace(0.0, hi, 25)
         for key, v in zip(ests, vals, strict=True):
             v = v[np.isfinite(v)]
-            ax.hist(
-                v,
-                bins=bins,
-                histtype="step",
-                lw=1.8,
-                color=_COLOURS.get(key, "k"),
-                label=f"{labels[key]} (n = {v.size})",
-            )
+            _rule_hist(ax, key, v, bins, f"{labels[key]} (n = {v.size})")
         ax.axvline(threshold, color="k", ls="--", label=f"CQI = {threshold:g} (success below)")
         ax.set_xlabel("CQI at the end of the capture window")
         ax.set_ylabel("runs")
@@ -243,14 +241,7 @@ def fig_close_times(result: Any, labels: Mapping[str, str], path: Path) -> None:
         allv = np.concatenate([*series.values(), np.array([fixed])])
         bins = np.linspace(float(allv.min()) - 0.5, float(allv.max()) + 0.5, 25)
         for key, v in series.items():
-            ax.hist(
-                v,
-                bins=bins,
-                histtype="step",
-                lw=1.8,
-                color=_COLOURS.get(key, "k"),
-                label=f"{labels[key]} ({v.size} closed of {ests[key].n})",
-            )
+            _rule_hist(ax, key, v, bins, f"{labels[key]} ({v.size} closed of {ests[key].n})")
         ax.axvline(fixed, color=_COLOURS["fixed"], lw=2, label=f"fixed close time {fixed:.2f} s")
         ax.set_ylim(bottom=0)
         ax.set_xlabel("commanded close time (s after launch)")
