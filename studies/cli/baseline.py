@@ -5,13 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from studies.cli.options import (
-    add_command,
-    add_output_options,
-    add_runner_options,
-    add_settings_options,
-    run_settings_study,
-)
+from studies.cli.options import add_command, add_settings_study_options, run_settings_study
 
 __all__ = ["add_parser", "run"]
 
@@ -42,12 +36,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         ),
         formatter_class=argparse.HelpFormatter,
     )
-    add_settings_options(
+    add_settings_study_options(
         p,
         "baseline TOML file (default: studies/baseline.toml)",
         "reduced settings from the [quick] section (small net, few runs); outputs are "
         "labelled REDUCED",
+        "./baseline, or ./baseline-quick with --quick",
     )
-    add_output_options(p, "report", "./baseline, or ./baseline-quick with --quick")
-    add_runner_options(p, from_config=True)
     return p

@@ -6,13 +6,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from studies.cli.options import (
-    add_command,
-    add_output_options,
-    add_runner_options,
-    add_settings_options,
-    run_settings_study,
-)
+from studies.cli.options import add_command, add_settings_study_options, run_settings_study
 
 __all__ = ["DESCRIPTION", "HELP", "add_parser", "run"]
 
@@ -38,11 +32,10 @@ def run(args: argparse.Namespace) -> int:
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``tethernet design``."""
     p = add_command(sub, "design", run, help=HELP, description=DESCRIPTION)
-    add_settings_options(
+    add_settings_study_options(
         p,
         "design TOML file (default: studies/design.toml)",
         "reduced settings from the [quick] section; outputs are labelled REDUCED",
+        "./design, or ./design-quick with --quick",
     )
-    add_output_options(p, "report", "./design, or ./design-quick with --quick")
-    add_runner_options(p, from_config=True)
     return p

@@ -30,6 +30,7 @@ __all__ = [
     "add_scenario_options",
     "add_seed_option",
     "add_settings_options",
+    "add_settings_study_options",
     "add_trust_pickle",
     "check_close_time",
     "check_count",
@@ -134,6 +135,15 @@ def add_settings_options(p: Any, config_help: str, quick_help: str) -> None:
     """--config FILE and --quick of a study that reads a settings file (:func:`study_settings`)."""
     p.add_argument("--config", type=Path, default=None, help=config_help)
     p.add_argument("--quick", action="store_true", help=quick_help)
+
+
+def add_settings_study_options(p: Any, config_help: str, quick_help: str, out_default: str) -> None:
+    """The options of a study that reads a settings file and writes a report folder
+    (``baseline``, ``design``): :func:`add_settings_options`, :func:`add_output_options` and
+    :func:`add_runner_options` with the file's ``[runner]`` defaults."""
+    add_settings_options(p, config_help, quick_help)
+    add_output_options(p, "report", out_default)
+    add_runner_options(p, from_config=True)
 
 
 def run_settings_study(
