@@ -25,22 +25,30 @@ from reliability.synthetic import RunSimulator, bernoulli_outcome
 __all__ = ["BumpSimulator", "ScenarioBumpSimulator"]
 
 
-def _check_bump(sim: object, width_s: float, p_min: float, p_max: float) -> None:
-    """The bump of a synthetic simulator: ``0 <= p_min <= p_max <= 1`` and ``width_s > 0``.
+class _Bump(RunSimulator):
+    """Base of the simulators whose success probability is a Gaussian bump in the close time
+    (fields ``width_s``, ``p_max``, ``p_min`` of the dataclass): ``__post_init__`` checks
+    ``0 <= p_min <= p_max <= 1`` and ``width_s > 0``.
 
     :raises ValueError: naming the simulator's class and the values.
     """
-    name = type(sim).__name__
-    if not (0.0 <= p_min <= p_max <= 1.0):
-        raise ValueError(
-            f"{name}: need 0 <= p_min <= p_max <= 1, got p_min = {p_min!r}, p_max = {p_max!r}"
-        )
-    if not (math.isfinite(width_s) and width_s > 0):
-        raise ValueError(f"{name}: width_s = {width_s!r} must be > 0 s")
+
+    width_s: float
+    p_max: float
+    p_min: float
+
+    def __post_init__(self) -> None:
+        name, width_s, p_min, p_max = type(self).__name__, self.width_s, self.p_min, self.p_max
+        if not (0.0 <= p_min <= p_max <= 1.0):
+            raise ValueError(
+                f"{name}: need 0 <= p_min <= p_max <= 1, got p_min = {p_min!r}, p_max = {p_max!r}"
+            )
+        if not (math.isfinite(width_s) and width_s > 0):
+            raise ValueError(f"{name}: width_s = {width_s!r} must be > 0 s")
 
 
 @dataclass(frozen=True)
-class BumpSimulator(RunSimulator):
+class BumpSimulator(_Bump):
     """Success ~ Bernoulli(p(T)), a Gaussian bump in the close time ``T``::
 
         p(T) = p_min + (p_max - p_min) exp(-((T - peak_s) / width_s)^2 / 2)
@@ -58,9 +66,6 @@ class BumpSimulator(RunSimulator):
     width_s: float = 2.5
     p_max: float = 0.95
     p_min: float = 0.05
-
-    def __post_init__(self) -> None:
-        _check_bump(self, self.width_s, self.p_min, self.p_max)
 
     @property
     def simulator_id(self) -> str:
@@ -89,7 +94,7 @@ class BumpSimulator(RunSimulator):
 
 
 @dataclass(frozen=True)
-class ScenarioBumpSimulator(RunSimulator):
+class ScenarioBumpSimulator(_Bump):
     """A :class:`BumpSimulator` whose optimal close time is a known linear function of distance::
 
         t*(d) = peak_at_30m_s + slope_s_per_m (d - 30 m)
@@ -119,7 +124,7 @@ class ScenarioBumpSimulator(RunSimulator):
     p_min: float = 0.05
 
     def __post_init__(self) -> None:
-        _check_bump(self, self.width_s, self.p_min, self.p_max)
+        super().__post_init__()
         for name in ("peak_at_30m_s", "slope_s_per_m"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"ScenarioBumpSimulator: {name} must be finite")
