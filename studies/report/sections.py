@@ -52,6 +52,11 @@ class ReportContext:
     training: list[dict[str, float]] | None
 
 
+def _figure(name: str, caption: str) -> Block:
+    """The figure ``figures/<name>`` with its caption."""
+    return Block("figure", caption, figure=name)
+
+
 def _introduction(ctx: ReportContext) -> list[Block]:
     s = ctx.result.summary
     reduced = bool(ctx.result.reduced)
@@ -155,10 +160,9 @@ def _headline(ctx: ReportContext) -> list[Block]:
         )
     fig_headline(result, labels, fig_dir / "headline.png")
     b.append(
-        Block(
-            "figure",
+        _figure(
+            "headline.png",
             "P[success] with 95% Clopper–Pearson intervals; dotted: the seed's figures.",
-            figure="headline.png",
         )
     )
     return b
@@ -392,12 +396,11 @@ def _dependence(ctx: ReportContext) -> list[Block]:
     fitted = {labels[k]: row.result for k, row in deps.items() if row.result is not None}
     if fitted and fig_dependence(fitted, bool(ctx.result.reduced), ctx.fig_dir / "dependence.png"):
         b.append(
-            Block(
-                "figure",
+            _figure(
+                "dependence.png",
                 "Partial dependence of the close time on target distance and on |ω|: binned "
                 "means (± 1 SE) of the DoE runs and, dashed, the linear fit's partial dependence "
                 "(the other features at their observed values, averaged).",
-                figure="dependence.png",
             )
         )
     return b
@@ -447,12 +450,11 @@ def _regions(ctx: ReportContext) -> list[Block]:
     )
     notes = fig_success_maps(result, labels, fig_dir / "success_map.png")
     b.append(
-        Block(
-            "figure",
+        _figure(
+            "success_map.png",
             "Success over the DoE by target distance and |angular velocity| (orientation and "
             "the direction of ω marginalised): raw runs (dot success, cross failure) over a "
             "smoothed P[success]. " + "; ".join(notes) + ".",
-            figure="success_map.png",
         )
     )
     return b
@@ -467,12 +469,11 @@ def _training(ctx: ReportContext) -> list[Block]:
     b.append(Block("h2", "Training curve"))
     if training and fig_training(training, reduced, fig_dir / "training.png"):
         b.append(
-            Block(
-                "figure",
+            _figure(
+                "training.png",
                 f"Episodic reward R_A (the seed's mean reward per episode) and its 10-episode "
                 f"running mean per episode (as seed Fig. 4), from "
                 f"{s.get('training_log')}.",
-                figure="training.png",
             )
         )
     else:
@@ -489,21 +490,19 @@ def _distributions(ctx: ReportContext) -> list[Block]:
     b.append(Block("h2", "CQI distributions"))
     fig_cqi(result, labels, threshold, fig_dir / "cqi.png")
     b.append(
-        Block(
-            "figure",
+        _figure(
+            "cqi.png",
             f"CQI of every non-diverged run per rule; dashed: the success threshold CQI = "
             f"{threshold:g} (success also needs the target enclosed).",
-            figure="cqi.png",
         )
     )
     b.append(Block("h2", "Closing times"))
     fig_close_times(result, labels, fig_dir / "close_times.png")
     b.append(
-        Block(
-            "figure",
+        _figure(
+            "close_times.png",
             "When each rule commanded closing: the policy's (and the scenario-aware rule's) "
             "distribution against the single fixed close time.",
-            figure="close_times.png",
         )
     )
     return b
@@ -520,12 +519,11 @@ def _sensitivity(ctx: ReportContext) -> list[Block]:
         b.append(Block("p", f"Sensitivity study {sens['skipped']}."))
     elif fig_sensitivity(sens, reduced, fig_dir / "sensitivity.png"):
         b.append(
-            Block(
-                "figure",
+            _figure(
+                "sensitivity.png",
                 f"{sens.get('method')} indices (SALib) of the policy's CQI and success to the "
                 f"seed Table 4 scenario variables and Table 5 noise margins "
                 f"({sens.get('n_runs')} runs, {sens.get('n_base')} base samples).",
-                figure="sensitivity.png",
             )
         )
     else:
@@ -548,11 +546,10 @@ def _render(ctx: ReportContext) -> list[Block]:
             else f"; outcome {'success' if ren['success'] else 'failure'}, CQI {number(ren['cqi'])}"
         )
         b.append(
-            Block(
-                "figure",
+            _figure(
+                "frames.png",
                 f"The policy's run {ren.get('sample_index')} (seed {ren.get('seed')}) on the "
                 f"baseline scenario, rendered with {ren.get('backend')}{verdict}.",
-                figure="frames.png",
             )
         )
     return b
