@@ -92,21 +92,27 @@ class DesignStudySettings(HasRunner):
             problem=self.form,  # type: ignore[arg-type]
             target=self.target,
             method=method,  # type: ignore[arg-type]
-            budget_runs=self.budget_runs,
-            runs_per_point=self.runs_per_point,
-            batch_size=self.batch_size,
-            seed=self.seed,
-            confirm_n=self.confirm_n,
-            rng_seed=self.rng_seed,
-            acquisition=self.acquisition,  # type: ignore[arg-type]
-            num_fantasies=self.num_fantasies,
-            num_restarts=self.num_restarts,
-            raw_samples=self.raw_samples,
+            **{name: getattr(self, name) for name in _BO_FIELDS},
         )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
+
+#: The ``[optimiser]`` fields that are :class:`surrogates.DesignBOSettings` fields of the same
+#: name (:meth:`DesignStudySettings.bo_settings` passes them on).
+_BO_FIELDS: tuple[str, ...] = (
+    "budget_runs",
+    "runs_per_point",
+    "batch_size",
+    "seed",
+    "confirm_n",
+    "rng_seed",
+    "acquisition",
+    "num_fantasies",
+    "num_restarts",
+    "raw_samples",
+)
 
 #: TOML (section, key) -> DesignStudySettings field (``[design]`` is read whole).
 _KEYS: dict[tuple[str, str], str] = {
@@ -115,23 +121,7 @@ _KEYS: dict[tuple[str, str], str] = {
     ("model", "config"): "model_config",
     ("problem", "form"): "form",
     ("problem", "target"): "target",
-    **{
-        ("optimiser", k): k
-        for k in (
-            "budget_runs",
-            "runs_per_point",
-            "batch_size",
-            "seed",
-            "confirm_n",
-            "rng_seed",
-            "acquisition",
-            "num_fantasies",
-            "num_restarts",
-            "raw_samples",
-            "single_fidelity",
-            "seed_close_time_s",
-        )
-    },
+    **{("optimiser", k): k for k in (*_BO_FIELDS, "single_fidelity", "seed_close_time_s")},
     **{("runner", key): key for key in RUNNER_KEYS},
 }
 

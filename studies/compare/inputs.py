@@ -124,14 +124,8 @@ def _baseline_settings(settings: CompareSettings) -> Any:
     except ValueError as err:
         raise ReportInputError(str(err)) from err
     over = dict(settings.baseline_overrides)
-    over.update(
-        preset=settings.preset,
-        model_config=settings.model_config,
-        backend=settings.backend,
-        workers=settings.workers,
-        scheduler=settings.scheduler,
-        scheduler_timeout_s=settings.scheduler_timeout_s,
-    )
+    # the report's capture model and runner, whatever the baseline file says
+    over.update({k: getattr(settings, k) for k in ("preset", "model_config", *RUNNER_KEYS)})
     if settings.reduced:
         over["reduced"] = True
     try:
