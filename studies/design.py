@@ -37,8 +37,8 @@ from typing import Any
 
 from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
 from studies.design_plots import plot_convergence, plot_slice
-from studies.outputs import claim_output_dir, dumps, write_text
-from studies.runner import RUNNER_KEYS, RunnerSettings, field_label
+from studies.outputs import claim_output_dir, dumps, progress_printer, write_text
+from studies.runner import RUNNER_KEYS, HasRunner, field_label
 from studies.study_settings import build_settings, read_study_file
 
 __all__ = ["DesignStudySettings", "load_settings", "run_design_study"]
@@ -50,7 +50,7 @@ _METHODS = (("multi_fidelity", "design:mf"), ("single_fidelity", "design:sf"))
 
 
 @dataclass(frozen=True)
-class DesignStudySettings:
+class DesignStudySettings(HasRunner):
     """Settings of the design study (see ``studies/design.toml`` for each key's meaning);
     every field is validated on construction (:class:`~capture.validation.InputError` naming
     its ``[section] key``, the value and the allowed range)."""
@@ -84,11 +84,6 @@ class DesignStudySettings:
         if self.high == "small":  # the small net as the target is a reduced model
             object.__setattr__(self, "reduced", True)
 
-    @property
-    def runner(self) -> RunnerSettings:
-        """The ``[runner]`` settings."""
-        return RunnerSettings.of(self)
-
     def bo_settings(self, method: str) -> Any:
         """The :class:`surrogates.DesignBOSettings` of one search (``method``)."""
         from surrogates.design_settings import DesignBOSettings
@@ -97,21 +92,27 @@ class DesignStudySettings:
             problem=self.form,  # type: ignore[arg-type]
             target=self.target,
             method=method,  # type: ignore[arg-type]
-            budget_runs=self.budget_runs,
-            runs_per_point=self.runs_per_point,
-            batch_size=self.batch_size,
-            seed=self.seed,
-            confirm_n=self.confirm_n,
-            rng_seed=self.rng_seed,
-            acquisition=self.acquisition,  # type: ignore[arg-type]
-            num_fantasies=self.num_fantasies,
-            num_restarts=self.num_restarts,
-            raw_samples=self.raw_samples,
+            **{name: getattr(self, name) for name in _BO_FIELDS},
         )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
+
+#: The ``[optimiser]`` fields that are :class:`surrogates.DesignBOSettings` fields of the same
+#: name (:meth:`DesignStudySettings.bo_settings` passes them on).
+_BO_FIELDS: tuple[str, ...] = (
+    "budget_runs",
+    "runs_per_point",
+    "batch_size",
+    "seed",
+    "confirm_n",
+    "rng_seed",
+    "acquisition",
+    "num_fantasies",
+    "num_restarts",
+    "raw_samples",
+)
 
 #: TOML (section, key) -> DesignStudySettings field (``[design]`` is read whole).
 _KEYS: dict[tuple[str, str], str] = {
@@ -120,23 +121,7 @@ _KEYS: dict[tuple[str, str], str] = {
     ("model", "config"): "model_config",
     ("problem", "form"): "form",
     ("problem", "target"): "target",
-    **{
-        ("optimiser", k): k
-        for k in (
-            "budget_runs",
-            "runs_per_point",
-            "batch_size",
-            "seed",
-            "confirm_n",
-            "rng_seed",
-            "acquisition",
-            "num_fantasies",
-            "num_restarts",
-            "raw_samples",
-            "single_fidelity",
-            "seed_close_time_s",
-        )
-    },
+    **{("optimiser", k): k for k in (*_BO_FIELDS, "single_fidelity", "seed_close_time_s")},
     **{("runner", key): key for key in RUNNER_KEYS},
 }
 
@@ -427,9 +412,7 @@ def run_design_study(
     from reliability.context import MonteCarlo
     from surrogates.design import DesignSpace
 
-    def say(msg: str) -> None:
-        if verbose:
-            print(msg, flush=True)
+    say = progress_printer(verbose)
 
     out_dir = claim_output_dir(Path(out_dir), "tethernet design", force=force)
     high, low = _fidelities(settings, simulators, costs_per_run_s)
