@@ -18,9 +18,18 @@ from __future__ import annotations
 import json
 import sys
 import tempfile
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+sys.path.insert(0, str(Path(__file__).parent))  # helpers, also when run as a script
+from helpers import (
+    FakePolicy,
+    FakeScenarioAware,
+    compare_settings,
+    patch_compare_loaders,
+    write_baseline_dir,
+    write_capture_toml,
+)
 
 #: The parts of summary.json that are results (the rest is provenance: paths, times, versions).
 RESULT_KEYS = (
@@ -38,90 +47,46 @@ RESULT_KEYS = (
 )
 
 
-@dataclass
-class FakePolicy:
-    """A closing rule with a capture model: closes once the net has flown 14 s."""
-
-    capture_config: Any
-    rule_id: str = "policy:regression"
-    model_path: Path = field(default_factory=lambda: Path("best_model.zip"))
-
-    def __call__(self, obs: Any) -> bool:
-        return bool(obs.time_s >= 14.0)
-
-
-class FakeScenarioAware:
-    """An episodic rule: closes at 15 s, or 17 s when the observed target is beyond 30 m."""
-
-    rule_id = "scenario-aware:regression"
-
-    def new_episode(self, seed: int = 0, sample_index: int = 0) -> Any:
-        def decide(obs: Any) -> bool:
-            far = float(obs.target_position_m[2]) > 30.0
-            return bool(obs.time_s >= (17.0 if far else 15.0))
-
-        return decide
-
-
-def _patch_hooks(config: Any) -> None:
-    """Replace the policy and scenario-aware loaders (old layout or new) by the fakes."""
+def _patch_hooks(config: Any, monkeypatch: Any = None) -> None:
+    """Replace the policy and scenario-aware loaders (old layout or new) by the fakes: the
+    policy closes once the net has flown 14 s, the scenario-aware rule at 15 s, or 17 s when
+    the observed target is beyond 30 m.  With pytest's ``monkeypatch`` the loaders come back
+    after the test; without it (a script) they stay replaced."""
     try:
         from studies.compare import inputs as hooks  # type: ignore[no-redef]  # the split package
     except ImportError:
         from studies import compare as hooks  # type: ignore[no-redef]  # 12cd215
-    hooks._load_policy_rule = lambda path, actions="deterministic": FakePolicy(config)  # type: ignore[attr-defined]
-    hooks._load_scenario_aware = lambda path: FakeScenarioAware()  # type: ignore[attr-defined]
+    patch_compare_loaders(
+        monkeypatch,
+        lambda path, actions="deterministic": FakePolicy(config, rule_id="policy:regression"),
+        FakeScenarioAware("scenario-aware:regression", near_s=15.0, far_s=17.0),
+        hooks,
+    )
 
 
-def make_summary(root: Path) -> dict[str, Any]:
-    """Run the study in ``root``; the result keys of its summary.json and the report's text
-    before its provenance section (``report_md_head``)."""
-    from capture.config import preset
-    from studies.compare import CompareSettings, run
+def make_summary(root: Path, monkeypatch: Any = None) -> dict[str, Any]:
+    """Run the study in ``root`` (the fake rules set through ``monkeypatch`` if given); the
+    result keys of its summary.json and the report's text before its provenance section
+    (``report_md_head``)."""
+    from capture.config import CaptureConfig, preset
+    from studies.compare import run
     from surrogates.synthetic import ScenarioBumpSimulator
 
-    model_toml = root / "model.toml"
-    model_toml.write_text("[closing]\ncapture_window_s = 3.0\n")
-    from capture.config import CaptureConfig
-
+    model_toml = write_capture_toml(root / "model.toml")
     config = CaptureConfig.from_toml(model_toml, preset("small"))
-    base = root / "baseline"
-    base.mkdir()
-    (base / "summary.json").write_text(
-        json.dumps(
-            {
-                "reduced": True,
-                "best_close_time_s": 16.0,
-                "runs": {"bo": 40, "grid": 20},
-                "settings": {
-                    "preset": "small",
-                    "model_config": str(model_toml),
-                    "distance_m": 30.0,
-                    "orientation_rad": [0.0, 0.0, 0.0],
-                    "angular_velocity_rad_s": [0.0, 0.0, 0.0],
-                },
-            }
-        )
-    )
-    (base / "scenario_aware.json").write_text("{}")
+    base = write_baseline_dir(root, model_toml)
     pol = root / "policy"
     pol.mkdir()
     (pol / "best_model.zip").write_bytes(b"not a real model")
-    _patch_hooks(config)
-    settings = CompareSettings(
-        preset="small",
-        model_config=str(model_toml),
+    _patch_hooks(config, monkeypatch)
+    settings = compare_settings(
+        model_toml,
         seed=5,
         scenario_n=6,
         doe_n=24,
-        distance_bins=2,
-        omega_bins=2,
         n_bootstrap=300,
         sensitivity=True,
         sensitivity_n_base=2,
-        render=False,
-        backend="serial",
-        workers=1,
     )
     sim = ScenarioBumpSimulator(peak_at_30m_s=16.0, slope_s_per_m=0.6, width_s=2.0)
     run(

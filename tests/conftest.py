@@ -1,12 +1,20 @@
-"""Shared fixtures: a small net and short runs keep the suite fast on 2 cores."""
+"""Shared fixtures: a small net and short runs keep the suite fast on 2 cores.
+
+Helpers that are not fixtures (fake rules, study inputs, TOML writers) are in ``helpers.py``.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import sys
+from pathlib import Path
 
 import pytest
 
 from capture.config import CaptureConfig, ClosingConfig, preset
+
+sys.path.insert(0, str(Path(__file__).parent))
+from helpers import write_capture_toml
 
 
 @pytest.fixture(scope="session")
@@ -14,3 +22,21 @@ def small_config() -> CaptureConfig:
     """9x9-node net (same size and mass as the seed's), closing window shortened to 3 s."""
     base = preset("small")
     return dataclasses.replace(base, closing=ClosingConfig(capture_window_s=3.0))
+
+
+@pytest.fixture(scope="session")
+def tiny_config(small_config: CaptureConfig) -> CaptureConfig:
+    """Small net, capture window 0.5 s: a run closing at ~0.3 s costs ~0.1 s of CPU."""
+    return dataclasses.replace(small_config, closing=ClosingConfig(capture_window_s=0.5))
+
+
+@pytest.fixture()
+def model_toml(tmp_path: Path) -> Path:
+    """``tmp_path/model.toml``: over the small preset it equals the small_config fixture."""
+    return write_capture_toml(tmp_path / "model.toml")
+
+
+@pytest.fixture()
+def tiny_toml(tmp_path: Path) -> Path:
+    """``tmp_path/tiny.toml``: over the small preset it equals the tiny_config fixture."""
+    return write_capture_toml(tmp_path / "tiny.toml", capture_window_s=0.5)

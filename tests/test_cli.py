@@ -11,6 +11,8 @@ import pytest
 
 from studies.cli import main
 
+from helpers import simulate_argv, write_capture_toml
+
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
@@ -20,31 +22,13 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
 
 @pytest.fixture()
 def short_toml(tmp_path):
-    path = tmp_path / "short.toml"
-    path.write_text("[closing]\ncapture_window_s = 2.0\n")
-    return path
+    return write_capture_toml(tmp_path / "short.toml", capture_window_s=2.0)
 
 
 def test_simulate_json_and_trajectory(tmp_path, short_toml, capsys) -> None:
     traj = tmp_path / "t.npz"
-    code = main(
-        [
-            "simulate",
-            "--preset",
-            "small",
-            "--config",
-            str(short_toml),
-            "--distance-m",
-            "30",
-            "--close-time-s",
-            "1.0",
-            "--seed",
-            "3",
-            "--json",
-            "--save-trajectory",
-            str(traj),
-        ]
-    )
+    extra = ["--distance-m", "30", "--seed", "3", "--json", "--save-trajectory", str(traj)]
+    code = main(simulate_argv(short_toml, 1.0, *extra))
     assert code == 0
     out = json.loads(capsys.readouterr().out)
     assert out["seed"] == 3 and out["close_time_s"] == pytest.approx(1.0)
@@ -74,21 +58,7 @@ def test_simulate_json_and_trajectory(tmp_path, short_toml, capsys) -> None:
 
 
 def test_readable_summary(short_toml, capsys) -> None:
-    assert (
-        main(
-            [
-                "simulate",
-                "--preset",
-                "small",
-                "--config",
-                str(short_toml),
-                "--close-time-s",
-                "0.5",
-                "--no-noise",
-            ]
-        )
-        == 0
-    )
+    assert main(simulate_argv(short_toml, 0.5, "--no-noise")) == 0
     text = capsys.readouterr().out
     assert "CQI" in text and "target enclosed" in text and "locked pairs" in text
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -15,43 +15,33 @@ import pytest
 
 from capture.config import CaptureConfig, preset
 from reliability import holm
-from studies.compare import CompareSettings, inputs, run
+from studies.compare import CompareSettings, run
 from studies.report.sections import beats_sentence
 from surrogates.synthetic import ScenarioBumpSimulator
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_compare_report import _baseline_dir
+from helpers import PolicyStandIn, compare_settings, patch_compare_loaders, write_capture_toml
+from helpers import write_baseline_dir as _baseline_dir
 
 SIM = ScenarioBumpSimulator(peak_at_30m_s=16.0, slope_s_per_m=0.6, width_s=1.0)
 
 
 @dataclass
-class StateReadingPolicy:
+class StateReadingPolicy(PolicyStandIn):
     """Closes at the simulator's optimal time for the distance it observes."""
 
-    capture_config: CaptureConfig
-    actions: str = "deterministic"
-    model_path: Path = field(default_factory=lambda: Path("best_model.zip"))
-
-    @property
-    def rule_id(self) -> str:
-        return f"policy:reads-state:{self.actions}"
+    def __post_init__(self) -> None:
+        self.rule_id = f"policy:reads-state:{self.actions}"
 
     def __call__(self, obs: Any) -> bool:
         return bool(obs.time_s >= SIM.optimal_close_time_s(float(obs.target_position_m[2])))
 
 
 @dataclass
-class ClockPolicy:
+class ClockPolicy(PolicyStandIn):
     """Ignores the state: closes at a time drawn per run (its own stream) in [13, 19] s."""
 
-    capture_config: CaptureConfig
-    actions: str = "deterministic"
-    model_path: Path = field(default_factory=lambda: Path("best_model.zip"))
-
-    @property
-    def rule_id(self) -> str:
-        return f"policy:clock:{self.actions}"
+    def __post_init__(self) -> None:
+        self.rule_id = f"policy:clock:{self.actions}"
 
     def new_episode(self, seed: int = 0, sample_index: int = 0) -> Any:
         ss = np.random.SeedSequence(seed, spawn_key=(sample_index, 7))
@@ -59,41 +49,25 @@ class ClockPolicy:
         return lambda obs: bool(obs.time_s >= t)
 
 
-class FakeScenarioAware:
-    rule_id = "scenario-aware:fake"
-
-    def new_episode(self, seed: int = 0, sample_index: int = 0) -> Any:
-        return lambda obs: bool(obs.time_s >= 15.0)
-
-
 def _settings(model_toml: Path, **kw: Any) -> CompareSettings:
-    base: dict[str, Any] = dict(
-        preset="small",
-        model_config=str(model_toml),
-        seed=11,
-        scenario_n=4,
-        doe_n=40,
-        distance_bins=1,
-        omega_bins=1,
-        n_bootstrap=200,
-        sensitivity=False,
-        render=False,
-        backend="serial",
-        workers=1,
+    return compare_settings(model_toml, **{"seed": 11, "doe_n": 40, **ONE_BIN, **kw})
+
+
+#: one distance bin and one angular-velocity bin: the regions table has a single cell
+ONE_BIN = {"distance_bins": 1, "omega_bins": 1}
+
+
+def _patch_policy(monkeypatch: pytest.MonkeyPatch, policy_cls: type, model_toml: Path) -> None:
+    """The study loads ``policy_cls`` (on the capture model of ``model_toml``) as its policy."""
+    config = CaptureConfig.from_toml(model_toml, preset("small"))
+    patch_compare_loaders(
+        monkeypatch, lambda path, actions="deterministic": policy_cls(config, actions)
     )
-    return CompareSettings(**{**base, **kw})
 
 
 def _study(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, policy_cls: type, **kw: Any) -> Any:
-    model_toml = tmp_path / "model.toml"
-    model_toml.write_text("[closing]\ncapture_window_s = 3.0\n")
-    config = CaptureConfig.from_toml(model_toml, preset("small"))
-    monkeypatch.setattr(
-        inputs,
-        "_load_policy_rule",
-        lambda path, actions="deterministic": policy_cls(config, actions),
-    )
-    monkeypatch.setattr(inputs, "_load_scenario_aware", lambda path: FakeScenarioAware())
+    model_toml = write_capture_toml(tmp_path / "model.toml")
+    _patch_policy(monkeypatch, policy_cls, model_toml)
     _baseline_dir(tmp_path, model_toml)
     pol = kw.pop("policy_dir", None)
     if pol is None:
@@ -260,13 +234,8 @@ def test_policy_seeds_trains_and_selects_every_seed_then_reuses_them(
 
     monkeypatch.setattr(seeds_mod, "train_seeds", fake_train_seeds)
     monkeypatch.setattr(seeds_mod, "select_seeds", fake_select_seeds)
-    model_toml = tmp_path / "model.toml"
-    model_toml.write_text("[closing]\ncapture_window_s = 3.0\n")
-    config = CaptureConfig.from_toml(model_toml, preset("small"))
-    monkeypatch.setattr(
-        inputs, "_load_policy_rule", lambda p, actions="deterministic": ClockPolicy(config, actions)
-    )
-    monkeypatch.setattr(inputs, "_load_scenario_aware", lambda path: FakeScenarioAware())
+    model_toml = write_capture_toml(tmp_path / "model.toml")
+    _patch_policy(monkeypatch, ClockPolicy, model_toml)
     _baseline_dir(tmp_path, model_toml)
     settings = _settings(
         model_toml, scenario_n=2, doe_n=4, policy_seeds=2, policy_total_steps=256, n_bootstrap=0

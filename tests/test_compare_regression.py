@@ -61,7 +61,7 @@ def test_comparison_summary_equals_the_one_before_the_split(
 ) -> None:
     pytest.importorskip("SALib")
     reference = json.loads(REFERENCE.read_text())
-    got = json.loads(json.dumps(make_summary(tmp_path), sort_keys=True))
+    got = json.loads(json.dumps(make_summary(tmp_path, monkeypatch), sort_keys=True))
     for key in RESULT_KEYS:
         assert_pinned(got[key], reference[key], key)
     # the report's tables and captions (everything but provenance) keep their text

@@ -11,7 +11,7 @@ import shutil
 import subprocess
 import sys
 import types
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -19,14 +19,14 @@ import numpy as np
 import pytest
 
 from capture.config import CaptureConfig, preset
-from capture.sim import Observation
 from capture.validation import InputError
 from reliability import ResultStore, SuccessEstimate, compare
 from reliability.synthetic import BernoulliSimulator
 from studies.cli import main as cli_main
 from studies.compare import CompareSettings, ReportInputError, inputs, load_settings, phases, run
 
-FIXED_S = 16.0
+from helpers import FIXED_S, FakePolicy, compare_settings, patch_compare_loaders
+from helpers import write_baseline_dir as _baseline_dir
 
 
 @dataclass
@@ -56,37 +56,6 @@ class CountingSimulator:
         )
 
 
-@dataclass
-class FakePolicy:
-    """Stands in for policy.PolicyClosingRule: closes once the net has flown 14 s (its rule id
-    names its action mode, as the real one's does)."""
-
-    capture_config: CaptureConfig
-    rule_id: str = "policy:fake"
-    model_path: Path = field(default_factory=lambda: Path("best_model.zip"))
-    actions: str = "deterministic"
-
-    def __call__(self, obs: Observation) -> bool:
-        return bool(obs.time_s >= 14.0)
-
-
-class FakeScenarioAware:
-    """Stands in for surrogates.scenario_aware.ScenarioAwareCloseTime (an episodic rule)."""
-
-    rule_id = "scenario-aware:fake"
-
-    def new_episode(self, seed: int = 0, sample_index: int = 0) -> Any:
-        return lambda obs: bool(obs.time_s >= 15.0)
-
-
-@pytest.fixture()
-def model_toml(tmp_path: Path) -> Path:
-    """A capture TOML over the small preset, equal to the small_config fixture."""
-    path = tmp_path / "model.toml"
-    path.write_text("[closing]\ncapture_window_s = 3.0\n")
-    return path
-
-
 @pytest.fixture()
 def config(model_toml: Path, small_config: CaptureConfig) -> CaptureConfig:
     cfg = CaptureConfig.from_toml(model_toml, preset("small"))
@@ -95,44 +64,7 @@ def config(model_toml: Path, small_config: CaptureConfig) -> CaptureConfig:
 
 
 def _settings(model_toml: Path, **kw: Any) -> CompareSettings:
-    base = dict(
-        preset="small",
-        model_config=str(model_toml),
-        seed=3,
-        scenario_n=4,
-        doe_n=8,
-        distance_bins=2,
-        omega_bins=2,
-        n_bootstrap=200,
-        sensitivity=False,
-        render=False,
-        backend="serial",
-        workers=1,
-    )
-    base.update(kw)
-    return CompareSettings(**base)  # type: ignore[arg-type]
-
-
-def _baseline_dir(
-    root: Path, model_toml: Path, *, distance_m: float = 30.0, preset_name: str = "small"
-) -> Path:
-    d = root / "baseline"
-    d.mkdir(parents=True, exist_ok=True)
-    summary = {
-        "reduced": True,
-        "best_close_time_s": FIXED_S,
-        "runs": {"bo": 40, "grid": 20},
-        "settings": {
-            "preset": preset_name,
-            "model_config": str(model_toml),
-            "distance_m": distance_m,
-            "orientation_rad": [0.0, 0.0, 0.0],
-            "angular_velocity_rad_s": [0.0, 0.0, 0.0],
-        },
-    }
-    (d / "summary.json").write_text(json.dumps(summary))
-    (d / "scenario_aware.json").write_text("{}")
-    return d
+    return compare_settings(model_toml, **{"seed": 3, "doe_n": 8, **kw})
 
 
 def _policy_dir(root: Path, episodes: int = 30) -> Path:
@@ -161,11 +93,18 @@ def fakes(monkeypatch: pytest.MonkeyPatch, config: CaptureConfig) -> dict[str, A
 
     def load_policy(path: Path, actions: str = "deterministic") -> FakePolicy:
         loaded["policy"] += 1
-        return FakePolicy(config, rule_id=f"policy:fake:{actions}", actions=actions)
+        return FakePolicy(config, actions, rule_id=f"policy:fake:{actions}")
 
-    monkeypatch.setattr(inputs, "_load_policy_rule", load_policy)
-    monkeypatch.setattr(inputs, "_load_scenario_aware", lambda path: FakeScenarioAware())
+    patch_compare_loaders(monkeypatch, load_policy)
     return loaded
+
+
+@pytest.fixture()
+def study(tmp_path: Path, model_toml: Path, fakes: dict[str, Any]) -> dict[str, Any]:
+    """``fakes``, and the finished baseline and the policy folder a study reads in tmp_path."""
+    _baseline_dir(tmp_path, model_toml)
+    _policy_dir(tmp_path)
+    return fakes
 
 
 def _sim() -> CountingSimulator:
@@ -184,10 +123,8 @@ def _run(tmp_path: Path, model_toml: Path, sim: Any, out: str = "out", **kw: Any
 
 
 def test_report_files_and_numbers_come_from_the_store(
-    tmp_path: Path, model_toml: Path, config: CaptureConfig, fakes: dict[str, Any]
+    tmp_path: Path, model_toml: Path, config: CaptureConfig, study: dict[str, Any]
 ) -> None:
-    _baseline_dir(tmp_path, model_toml)
-    _policy_dir(tmp_path)
     sim = _sim()
     res = _run(tmp_path, model_toml, sim)
     out = tmp_path / "out"
@@ -262,10 +199,8 @@ def test_report_files_and_numbers_come_from_the_store(
 
 
 def test_rerun_reuses_stored_runs_and_gives_identical_numbers(
-    tmp_path: Path, model_toml: Path, fakes: dict[str, Any]
+    tmp_path: Path, model_toml: Path, study: dict[str, Any]
 ) -> None:
-    _baseline_dir(tmp_path, model_toml)
-    _policy_dir(tmp_path)
     kw: dict[str, Any] = {"sensitivity": True, "sensitivity_n_base": 2}
     first = _sim()
     _run(tmp_path, model_toml, first, **kw)
@@ -302,10 +237,8 @@ def _chromium() -> str | None:
     reason="headless Chromium is not installed (.ci/run installs the Debian 'chromium' package)",
 )
 def test_html_renders_in_headless_chromium_with_every_image(
-    tmp_path: Path, model_toml: Path, fakes: dict[str, Any]
+    tmp_path: Path, model_toml: Path, study: dict[str, Any]
 ) -> None:
-    _baseline_dir(tmp_path, model_toml)
-    _policy_dir(tmp_path)
     _run(tmp_path, model_toml, _sim())
     page = tmp_path / "out" / "report.html"
     n_img = page.read_text().count("<img ")
@@ -347,13 +280,11 @@ def test_bad_input_fails_before_any_simulation(
     tmp_path: Path,
     model_toml: Path,
     config: CaptureConfig,
-    fakes: dict[str, Any],
+    study: dict[str, Any],
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     sim = _sim()
-    _baseline_dir(tmp_path, model_toml)
-    _policy_dir(tmp_path)
     settings = _settings(model_toml)
 
     def go(**kw: Any) -> None:
@@ -409,10 +340,8 @@ def test_bad_input_fails_before_any_simulation(
 
 
 def test_store_from_another_configuration_is_refused_up_front(
-    tmp_path: Path, model_toml: Path, fakes: dict[str, Any]
+    tmp_path: Path, model_toml: Path, study: dict[str, Any]
 ) -> None:
-    _baseline_dir(tmp_path, model_toml)
-    _policy_dir(tmp_path)
     _run(tmp_path, model_toml, _sim())
     other = CountingSimulator(BernoulliSimulator(p=0.2))
     with pytest.raises(ReportInputError, match="different configuration"):

@@ -25,6 +25,8 @@ from policy.select import select_checkpoint
 from policy.serialization import UnsafeFileError, convert_legacy_model, load_policy
 from policy.train import _model_meta, make_vec_env, train
 
+from helpers import small_policy_config, train_once
+
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
@@ -39,15 +41,8 @@ class _Payload:
 
 
 def _config(tmp_path: Path) -> PolicyConfig:
-    toml = tmp_path / "capture.toml"
-    toml.write_text("[closing]\ncapture_window_s = 3.0\n", encoding="utf-8")
-    return PolicyConfig.from_dict(
-        {
-            "env": {"preset": "small", "capture_config": str(toml)},
-            "ppo": {"n_steps": 64},
-            "train": {"total_steps": 256, "n_envs": 1, "vec_env": "dummy"},
-        }
-    )
+    train_kw = {"total_steps": 256, "n_envs": 1, "vec_env": "dummy"}
+    return small_policy_config(tmp_path, {"n_steps": 64}, train_kw)
 
 
 def _legacy_meta(cfg: PolicyConfig) -> dict[str, Any]:
@@ -166,10 +161,7 @@ def test_a_safetensors_file_holding_a_pickle_is_refused(tmp_path: Path) -> None:
 # ---------------------------------------------------------------------------- resume files
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[PolicyConfig, Path]:
-    tmp = tmp_path_factory.mktemp("safe-run")
-    cfg = _config(tmp)
-    train(cfg, tmp / "run", progress_bar=False)
-    return cfg, tmp / "run"
+    return train_once(tmp_path_factory, "safe-run", _config)
 
 
 def test_resume_point_holds_no_pickle(finished_run: tuple[PolicyConfig, Path]) -> None:

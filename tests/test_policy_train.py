@@ -24,35 +24,29 @@ from policy.serialization import load_policy, save_policy
 from policy.train import PROGRESS_COLUMNS, capture_config_of, read_progress, train
 from studies.cli import main
 
+from helpers import small_policy_config, train_once
+
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
+#: 512 steps in 2 environments, checkpoints every 256 steps and at the stage boundaries
+TRAIN: dict[str, Any] = {
+    "total_steps": 512,
+    "n_envs": 2,
+    "vec_env": "dummy",
+    "checkpoint_interval": 256,
+    "stage_boundaries": [128, 300, 400],
+}
+
+
 def _config(tmp_path: Path, **train_over: Any) -> PolicyConfig:
-    toml = tmp_path / "capture.toml"
-    toml.write_text("[closing]\ncapture_window_s = 3.0\n", encoding="utf-8")
-    train_kw = {
-        "total_steps": 512,
-        "n_envs": 2,
-        "vec_env": "dummy",
-        "checkpoint_interval": 256,
-        "stage_boundaries": [128, 300, 400],
-    }
-    train_kw.update(train_over)
-    return PolicyConfig.from_dict(
-        {
-            "env": {"preset": "small", "capture_config": str(toml)},
-            "ppo": {"n_steps": 64, "initial_close_probability": 0.03},
-            "train": train_kw,
-        }
-    )
+    ppo = {"n_steps": 64, "initial_close_probability": 0.03}
+    return small_policy_config(tmp_path, ppo, {**TRAIN, **train_over})
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[PolicyConfig, Path]:
-    tmp = tmp_path_factory.mktemp("ppo")
-    cfg = _config(tmp)
-    train(cfg, tmp / "run", progress_bar=False)
-    return cfg, tmp / "run"
+    return train_once(tmp_path_factory, "ppo", _config)
 
 
 @pytest.mark.slow

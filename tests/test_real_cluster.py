@@ -37,11 +37,10 @@ def _tethernet(*args: str) -> dict:
     return json.loads(proc.stdout)
 
 
-def test_reliability_on_a_real_cluster_equals_serial(tmp_path: Path) -> None:
+def test_reliability_on_a_real_cluster_equals_serial(tiny_toml: Path) -> None:
     pytest.importorskip("distributed")
-    tiny = tmp_path / "tiny.toml"
-    tiny.write_text("[closing]\ncapture_window_s = 0.5\n")
-    study = ["reliability", "--preset", "small", "--config", str(tiny), "--close-time-s", "0.3"]
+    study = ["reliability", "--preset", "small", "--config", str(tiny_toml)]
+    study += ["--close-time-s", "0.3"]
     study += ["--n", "4", "--doe", "--seed", "7", "--json", "--records"]
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"

@@ -13,23 +13,11 @@ import pytest
 
 from studies.cli import DEFAULT_CLOSE_TIME_S, build_parser, main
 
-
-@pytest.fixture()
-def tiny_toml(tmp_path: Path) -> Path:
-    path = tmp_path / "tiny.toml"
-    path.write_text("[closing]\ncapture_window_s = 0.5\n")
-    return path
+from helpers import cli_error
 
 
 def _tiny(toml: Path, *extra: str) -> list[str]:
     return ["--preset", "small", "--config", str(toml), "--close-time-s", "0.3", *extra]
-
-
-def _error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("tethernet: error: "), err
-    return err[0]
 
 
 def test_reliability_json_and_text(tiny_toml: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -60,7 +48,7 @@ def test_reliability_store_resumes(
     assert con.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 4
     con.close()
     # Another seed under the same study name: refused, store unchanged.
-    msg = _error(capsys, [*base, "--n", "2", "--seed", "1"])
+    msg = cli_error(capsys, [*base, "--n", "2", "--seed", "1"])
     assert "study 'default'" in msg and "seed: 0 -> 1" in msg and "nothing was written" in msg
     con = sqlite3.connect(store)
     assert con.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 4
@@ -90,7 +78,7 @@ def test_reliability_user_errors(
     tiny_toml: Path, capsys: pytest.CaptureFixture[str], extra: list[str], match: str
 ) -> None:
     argv = ["reliability", "--preset", "small", "--config", str(tiny_toml), "--n", "2", *extra]
-    assert match in _error(capsys, argv)
+    assert match in cli_error(capsys, argv)
 
 
 def test_unreachable_scheduler_is_one_line_in_a_subprocess(tiny_toml: Path) -> None:
@@ -155,7 +143,7 @@ def test_sensitivity_user_errors(
     tiny_toml: Path, capsys: pytest.CaptureFixture[str], extra: list[str], match: str
 ) -> None:
     pytest.importorskip("SALib")
-    assert match in _error(capsys, ["sensitivity", *_tiny(tiny_toml), *extra])
+    assert match in cli_error(capsys, ["sensitivity", *_tiny(tiny_toml), *extra])
 
 
 def test_help_lists_the_study_options(capsys: pytest.CaptureFixture[str]) -> None:

@@ -3,7 +3,6 @@ numbers, input validation.  Physics runs use the small net and a 0.5 s capture w
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 
@@ -11,18 +10,12 @@ import numpy as np
 import pytest
 from scipy.stats import binom, binomtest
 
-from capture.config import CaptureConfig, ClosingConfig
+from capture.config import CaptureConfig
 from capture.scenario import DOE_BOUNDS, DoESampler, Scenario
 from capture.uncertainty import run_seed_sequence
 from reliability import SuccessEstimate, estimate
 from reliability.estimate import _worst_case_n, binomial_intervals, wilson_halfwidth
 from reliability.synthetic import BernoulliSimulator, synthetic_outcome
-
-
-@pytest.fixture(scope="module")
-def tiny_config(small_config: CaptureConfig) -> CaptureConfig:
-    """Small net, capture window 0.5 s: a run closing at ~0.3 s costs ~0.1 s of CPU."""
-    return dataclasses.replace(small_config, closing=ClosingConfig(capture_window_s=0.5))
 
 
 # ----------------------------------------------------------------------------- DoE by index

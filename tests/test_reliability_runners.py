@@ -3,13 +3,12 @@ schedulers fail with clear one-line errors."""
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from typing import Any
 
 import pytest
 
-from capture.config import CaptureConfig, ClosingConfig
+from capture.config import CaptureConfig
 from capture.scenario import DoESampler, Scenario
 from capture.uncertainty import UncertaintyModel
 from reliability import estimate
@@ -24,11 +23,6 @@ from reliability.runners import (
     simulator_id,
 )
 from reliability.synthetic import BernoulliSimulator
-
-
-@pytest.fixture(scope="module")
-def tiny_config(small_config: CaptureConfig) -> CaptureConfig:
-    return dataclasses.replace(small_config, closing=ClosingConfig(capture_window_s=0.5))
 
 
 def _tasks(config: CaptureConfig) -> list[Task]:

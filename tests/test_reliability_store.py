@@ -14,16 +14,11 @@ from typing import Any
 
 import pytest
 
-from capture.config import CaptureConfig, ClosingConfig, NetConfig
+from capture.config import CaptureConfig, NetConfig
 from capture.scenario import DoESampler, Scenario
 from reliability import ResultStore, StudyMismatchError, estimate
 from reliability.estimate import scenario_source
 from reliability.synthetic import BernoulliSimulator, synthetic_outcome
-
-
-@pytest.fixture(scope="module")
-def tiny_config(small_config: CaptureConfig) -> CaptureConfig:
-    return dataclasses.replace(small_config, closing=ClosingConfig(capture_window_s=0.5))
 
 
 def _dump(path: Path) -> list[tuple[Any, ...]]:

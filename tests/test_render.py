@@ -24,6 +24,8 @@ from capture.scenario import Scenario
 from capture.sim import simulate
 from studies.cli import main
 
+from helpers import simulate_argv
+
 Image = pytest.importorskip("PIL.Image")
 pytest.importorskip("matplotlib")
 
@@ -159,42 +161,19 @@ def test_writer_errors(mpl_result: RenderResult, tmp_path: Path) -> None:
         assert (tmp_path / "run.mp4").stat().st_size > 0
 
 
-@pytest.fixture()
-def short_toml(tmp_path: Path) -> Path:
-    path = tmp_path / "short.toml"
-    path.write_text("[closing]\ncapture_window_s = 3.0\n")
-    return path
-
-
-def _cli_args(short_toml: Path, out: Path) -> list[str]:
-    return [
-        "simulate",
-        "--preset",
-        "small",
-        "--config",
-        str(short_toml),
-        "--close-time-s",
-        str(CLOSE_S),
-        "--seed",
-        str(SEED),
-        "--render",
-        str(out),
-        "--render-frames",
-        "3",
-        "--render-size",
-        "64",
-        "48",
-        "--render-backend",
-        "matplotlib",
-    ]
+def _cli_args(model_toml: Path, out: Path) -> list[str]:
+    render = ["--render", str(out), "--render-frames", "3", "--render-size", "64", "48"]
+    return simulate_argv(
+        model_toml, CLOSE_S, "--seed", str(SEED), *render, "--render-backend", "matplotlib"
+    )
 
 
 @pytest.mark.parametrize("suffix", [".gif", ".png"])
 def test_cli_render_writes_file(
-    suffix: str, short_toml: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    suffix: str, model_toml: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / f"run{suffix}"
-    assert main(_cli_args(short_toml, out)) == 0
+    assert main(_cli_args(model_toml, out)) == 0
     text = capsys.readouterr().out
     assert "CQI" in text and f"render           : {out}" in text and "matplotlib" in text
     with Image.open(out) as im:
@@ -211,7 +190,7 @@ def test_cli_render_writes_file(
 def test_cli_bad_render_path_exits_2_before_simulating(
     name: str,
     message: str,
-    short_toml: Path,
+    model_toml: Path,
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
     monkeypatch: pytest.MonkeyPatch,
@@ -221,7 +200,7 @@ def test_cli_bad_render_path_exits_2_before_simulating(
 
     monkeypatch.setattr(render_mod, "render_frames", must_not_run)
     monkeypatch.setattr("capture.sim.simulate_recorded", must_not_run)
-    assert main(_cli_args(short_toml, tmp_path / name)) == 2
+    assert main(_cli_args(model_toml, tmp_path / name)) == 2
     captured = capsys.readouterr()
     err = captured.err.strip()
     assert captured.out == "" and "\n" not in err

@@ -12,12 +12,7 @@ import pytest
 from studies.cli import main
 from studies.outputs import MARKER, claim_output_dir, dumps
 
-
-def _error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("tethernet: error: "), err
-    return err[0]
+from helpers import cli_error
 
 
 @pytest.mark.parametrize(
@@ -36,7 +31,7 @@ def test_baseline_settings_refused_before_any_work(
     bad = tmp_path / "bad.toml"
     bad.write_text(section)
     out = tmp_path / "out"
-    msg = _error(capsys, ["baseline", "--config", str(bad), "--out", str(out)])
+    msg = cli_error(capsys, ["baseline", "--config", str(bad), "--out", str(out)])
     assert match in msg and str(bad) in msg
     assert not out.exists()  # nothing was started
 
@@ -47,14 +42,15 @@ def test_quick_without_a_quick_section_is_refused(
     plain = tmp_path / "plain.toml"
     plain.write_text("[grid]\nn = 5\n")
     for command in ("baseline", "report"):
-        msg = _error(capsys, [command, "--quick", "--config", str(plain), "--out", str(tmp_path)])
+        argv = [command, "--quick", "--config", str(plain), "--out", str(tmp_path)]
+        msg = cli_error(capsys, argv)
         assert "has no [quick] section" in msg
 
 
 def test_huge_run_counts_are_refused_in_one_line(capsys: pytest.CaptureFixture[str]) -> None:
-    msg = _error(capsys, ["reliability", "--preset", "small", "--n", "10000000000"])
+    msg = cli_error(capsys, ["reliability", "--preset", "small", "--n", "10000000000"])
     assert "--n = 10000000000 must be <= 1,000,000" in msg
-    msg = _error(capsys, ["evaluate", "nowhere.zip", "--n", "10000000000"])
+    msg = cli_error(capsys, ["evaluate", "nowhere.zip", "--n", "10000000000"])
     assert "--n = 10000000000" in msg
 
 
@@ -78,7 +74,7 @@ def test_report_and_baseline_refuse_a_foreign_folder(
     out.mkdir()
     (out / "chapter1.tex").write_text("precious")
     for command in ("baseline", "report"):
-        msg = _error(capsys, [command, "--quick", "--out", str(out)])
+        msg = cli_error(capsys, [command, "--quick", "--out", str(out)])
         assert "is not empty and is not a previous output" in msg and "--force" in msg
     assert (out / "chapter1.tex").read_text() == "precious"
 
@@ -104,12 +100,10 @@ def test_writes_never_follow_a_symlink_in_the_folder(tmp_path: Path) -> None:
     assert victim.read_text() == "keep" and elsewhere.is_dir()
 
 
-def test_strict_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_strict_json(tiny_toml: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert json.loads(dumps({"a": math.nan, "b": [math.inf, 1.5]})) == {"a": None, "b": [None, 1.5]}
-    tiny = tmp_path / "tiny.toml"
-    tiny.write_text("[closing]\ncapture_window_s = 0.5\n")
     # never closing: no run has a finite CQI mean -> null, not a bare NaN
-    argv = ["reliability", "--preset", "small", "--config", str(tiny), "--close-time-s", "60"]
+    argv = ["reliability", "--preset", "small", "--config", str(tiny_toml), "--close-time-s", "60"]
     assert main([*argv, "--n", "1", "--backend", "serial", "--json"]) == 0
     text = capsys.readouterr().out
     assert "NaN" not in text
@@ -170,4 +164,4 @@ def test_only_user_errors_become_one_line(
         raise InputError("--n = 0 must be >= 1")
 
     monkeypatch.setattr(reliability, "run", user)
-    assert "--n = 0" in _error(capsys, ["reliability"])
+    assert "--n = 0" in cli_error(capsys, ["reliability"])
