@@ -40,3 +40,32 @@ def model_toml(tmp_path: Path) -> Path:
 def tiny_toml(tmp_path: Path) -> Path:
     """``tmp_path/tiny.toml``: over the small preset it equals the tiny_config fixture."""
     return write_capture_toml(tmp_path / "tiny.toml", capture_window_s=0.5)
+
+
+# ---------------------------------------------------------------- running in xdist workers
+def _module_fixtures(item: pytest.Item) -> list[str]:
+    """Names of the module-scoped fixtures ``item`` uses that its own test module defines."""
+    module_id = item.nodeid.split("::")[0]
+    defs = getattr(getattr(item, "_fixtureinfo", None), "name2fixturedefs", {})
+    return sorted(
+        name
+        for name, fixturedefs in defs.items()
+        if fixturedefs and fixturedefs[-1].scope == "module" and fixturedefs[-1].baseid == module_id
+    )
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Prepare the collection for the worker processes of pytest-xdist (``-n``, see addopts).
+
+    * Tests that share a module-scoped fixture of their module (a trained policy, a fit, a
+      physics run) get ``xdist_group`` marks, so ``--dist loadgroup`` sends them to one worker
+      and the fixture is computed once, not once per worker.
+    * ``slow`` tests come first: the workers start the long tests early and the short ones
+      even out their finishing times, instead of one long test running alone at the end.
+    """
+    for item in items:
+        shared = _module_fixtures(item)
+        if shared:
+            group = f"{item.nodeid.split('::')[0]}::{shared[0]}"
+            item.add_marker(pytest.mark.xdist_group(group))
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
