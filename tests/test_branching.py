@@ -15,6 +15,7 @@ def _fields(outcome: object) -> str:
     return json.dumps(outcome.physics_fields())  # type: ignore[attr-defined]
 
 
+@pytest.mark.slow  # five physics runs, each against capture.simulate
 def test_branches_bit_identical_to_simulate(small_config: CaptureConfig) -> None:
     scenario = Scenario(distance_m=30.0, angular_velocity_rad_s=(0.0, 0.05, -0.03))
     # Unsorted, with a repeat and t = 0, to check ordering and the step-0 close.

@@ -89,6 +89,7 @@ def _md(res: Any) -> str:
     return (res.out_dir / "report.md").read_text(encoding="utf-8")
 
 
+@pytest.mark.slow  # a whole comparison study
 def test_a_policy_that_reads_the_state_beats_its_random_control(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -116,6 +117,7 @@ def test_a_policy_that_reads_the_state_beats_its_random_control(
     assert res.summary["state_dependence"]["policy"]["r2"] == dep["policy"].result.r2
 
 
+@pytest.mark.slow  # a whole comparison study
 def test_a_clock_does_not_beat_its_random_control(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -126,6 +128,7 @@ def test_a_clock_does_not_beat_its_random_control(
     assert res.dependence["policy"].result.r2 < 0.3
 
 
+@pytest.mark.slow  # a whole comparison study
 def test_holm_adjusted_across_the_reports_family_and_both_modes(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -171,6 +174,7 @@ def test_beats_sentence_verdicts_in_words() -> None:
     assert beats_sentence("policy", "x", worse, 0.01).startswith("The policy does worse than the x")
 
 
+@pytest.mark.slow  # a whole comparison study
 def test_a_multi_seed_policy_folder_shows_every_seed_and_their_spread(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -206,6 +210,7 @@ def test_a_multi_seed_policy_folder_shows_every_seed_and_their_spread(
         _study(tmp_path / "again", monkeypatch, StateReadingPolicy, policy_dir=root)
 
 
+@pytest.mark.slow  # a whole comparison study
 def test_policy_seeds_trains_and_selects_every_seed_then_reuses_them(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -334,6 +339,7 @@ class RaisingSimulator(ScenarioBumpSimulator):
         raise AssertionError(f"run {run} was simulated again")
 
 
+@pytest.mark.slow  # a whole comparison study
 def test_conventions_table_rescores_the_stored_runs_without_simulating(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -356,6 +362,7 @@ def test_conventions_table_rescores_the_stored_runs_without_simulating(
     assert again.summary["conventions"] == conv
 
 
+@pytest.mark.slow  # a whole comparison study
 def test_runs_without_a_final_window_series_show_n_a(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -373,6 +380,7 @@ class NeverClosingPolicy(StateReadingPolicy):
         return False
 
 
+@pytest.mark.slow  # a whole comparison study
 def test_a_policy_that_never_closes_has_no_controls_and_says_so(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

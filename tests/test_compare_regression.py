@@ -56,6 +56,7 @@ def test_assert_pinned_fails_on_a_changed_value_and_passes_new_keys() -> None:
         assert_lines_in_order("one\nthree\ntwo", "one\ntwo\nthree")
 
 
+@pytest.mark.slow  # a whole comparison study with its sensitivity study
 def test_comparison_summary_equals_the_one_before_the_split(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

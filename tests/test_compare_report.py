@@ -122,6 +122,7 @@ def _run(tmp_path: Path, model_toml: Path, sim: Any, out: str = "out", **kw: Any
     )
 
 
+@pytest.mark.slow  # a whole comparison study
 def test_report_files_and_numbers_come_from_the_store(
     tmp_path: Path, model_toml: Path, config: CaptureConfig, study: dict[str, Any]
 ) -> None:
@@ -198,6 +199,7 @@ def test_report_files_and_numbers_come_from_the_store(
     assert summary["sensitivity"] == {"skipped": "skipped in this REDUCED run"}
 
 
+@pytest.mark.slow  # a whole comparison study
 def test_rerun_reuses_stored_runs_and_gives_identical_numbers(
     tmp_path: Path, model_toml: Path, study: dict[str, Any]
 ) -> None:
@@ -339,6 +341,7 @@ def test_bad_input_fails_before_any_simulation(
     assert code == 2 and len(err.splitlines()) == 1 and "has no model" in err
 
 
+@pytest.mark.slow  # a whole comparison study
 def test_store_from_another_configuration_is_refused_up_front(
     tmp_path: Path, model_toml: Path, study: dict[str, Any]
 ) -> None:
@@ -386,6 +389,7 @@ def test_settings_errors(tmp_path: Path) -> None:
         load_settings(tmp_path / "nope.toml")
 
 
+@pytest.mark.slow  # a whole comparison study
 def test_produces_missing_baseline_and_policy_then_reuses_them(
     tmp_path: Path,
     model_toml: Path,

@@ -54,6 +54,7 @@ def test_low_fidelity_bias_is_the_stated_one() -> None:
     assert grid[np.argmax(LOW_SIM.p(grid)), 0] > opt.speed_scale + 0.005
 
 
+@pytest.mark.slow  # Bayesian optimisation (GP fits)
 def test_budget_and_fidelity_accounting() -> None:
     res = _search("multi_fidelity", 0, budget_runs=120.0)
     assert res.spent_equivalent_runs <= 120.0 + 1e-9
@@ -94,6 +95,7 @@ def test_multi_fidelity_saves_at_least_40_percent_of_target_cost() -> None:
     assert saving >= 0.40
 
 
+@pytest.mark.slow  # Bayesian optimisation (GP fits)
 def test_rbdo_single_fidelity_trades_reliability_for_launch_energy() -> None:
     """Constrained qLogNEI: the cheapest design with P >= 0.5 launches slower than the
     max-reliability optimum (true answer: speed_scale ~0.97 at close time 17.5 s)."""
@@ -115,6 +117,7 @@ def test_rbdo_reports_a_confirmation_that_misses_the_target() -> None:
     assert res.meets_target is False
 
 
+@pytest.mark.slow  # Bayesian optimisation (GP fits)
 def test_rbdo_multi_fidelity_knowledge_gradient_runs_within_budget() -> None:
     """~25 s on a busy 2-core machine (one-shot qMFKG optimisation, tiny settings)."""
     res = _search(

@@ -74,6 +74,7 @@ def _run(tmp_path: Path, quick: bool = False) -> tuple[dict[str, Any], Counting,
     return summary, high, low
 
 
+@pytest.mark.slow  # a whole design study
 def test_design_study_end_to_end_and_resume(tmp_path: Path) -> None:
     summary, high, low = _run(tmp_path)
     out = tmp_path / "out"
@@ -98,6 +99,7 @@ def test_design_study_end_to_end_and_resume(tmp_path: Path) -> None:
     assert again["multi_fidelity"]["design"] == summary["multi_fidelity"]["design"]
 
 
+@pytest.mark.slow  # a whole design study
 def test_quick_is_labelled_reduced(tmp_path: Path) -> None:
     summary, _, _ = _run(tmp_path, quick=True)
     assert summary["reduced"] is True and summary["note"].startswith("REDUCED")

@@ -164,6 +164,7 @@ def finished_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[PolicyConfig
     return train_once(tmp_path_factory, "safe-run", _config)
 
 
+@pytest.mark.slow  # trains PPO (finished_run)
 def test_resume_point_holds_no_pickle(finished_run: tuple[PolicyConfig, Path]) -> None:
     _, run = finished_run
     names = sorted(p.name for p in run.iterdir())
@@ -175,6 +176,7 @@ def test_resume_point_holds_no_pickle(finished_run: tuple[PolicyConfig, Path]) -
     assert data["counters"]["num_timesteps"] == 256
 
 
+@pytest.mark.slow  # trains PPO (finished_run)
 @pytest.mark.parametrize("damage", ["truncate", "delete", "json"])
 def test_damaged_resume_point_is_refused_in_one_line_and_changes_nothing(
     finished_run: tuple[PolicyConfig, Path], tmp_path: Path, damage: str
@@ -197,6 +199,7 @@ def test_damaged_resume_point_is_refused_in_one_line_and_changes_nothing(
     assert _snapshot(run) == before
 
 
+@pytest.mark.slow  # trains PPO (finished_run)
 def test_resume_restores_rng_state_and_optimiser(finished_run: tuple[PolicyConfig, Path]) -> None:
     """The JSON / safetensors resume point carries everything the pickled one did."""
     import numpy as np
@@ -253,6 +256,7 @@ def _tethernet(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
     )
 
 
+@pytest.mark.slow  # a tethernet process per command
 def test_cli_refuses_crafted_files_on_every_command(tmp_path: Path) -> None:
     cfg = _config(tmp_path)
     marker = tmp_path / "pwned"
@@ -275,6 +279,7 @@ def test_cli_refuses_crafted_files_on_every_command(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------------------- one-line errors
+@pytest.mark.slow  # trains PPO (finished_run)
 def test_user_file_errors_are_one_line(
     finished_run: tuple[PolicyConfig, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

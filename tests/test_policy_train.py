@@ -318,6 +318,7 @@ def test_train_and_evaluate_commands(
     assert "unknown key 'total_step' in [train]" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # physics runs through the serial and batch runners
 def test_stochastic_rule_is_seeded_by_the_run(tmp_path: Path) -> None:
     from reliability.estimate import estimate
     from reliability.runners import make_runner
@@ -345,6 +346,7 @@ def test_stochastic_rule_is_seeded_by_the_run(tmp_path: Path) -> None:
     assert det_close == pytest.approx(0.5)  # deterministic: the threshold time
 
 
+@pytest.mark.slow  # trains PPO twice
 def test_several_seeds_train_in_their_own_run_dirs(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -392,6 +394,7 @@ def test_seeds_in_parallel_workers_equal_sequential(tmp_path: Path) -> None:
         assert all(torch.equal(wa[k], wb[k]) for k in wa)  # same seed, same bits
 
 
+@pytest.mark.slow  # physics runs for 5 rules
 def test_evaluate_prints_both_modes_and_the_state_blind_controls(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -14,6 +14,7 @@ from policy.env import CaptureEnv
 from policy.vec_env import BatchVecEnv, EpisodeRules
 
 
+@pytest.mark.slow  # 40 steps of 3 physics environments, twice
 @pytest.mark.parametrize(
     ("nthread", "objective", "decisions"),
     [

@@ -140,6 +140,7 @@ def test_interval_coverage_on_bernoulli_draws(p: float, n: int) -> None:
     assert abs(wilson_cover - exact_wilson) < 3.5 * se
 
 
+@pytest.mark.slow  # 2000 estimates
 def test_interval_coverage_through_estimate() -> None:
     p, n, reps = 0.5, 30, 2000
     sim = BernoulliSimulator(p)

@@ -180,6 +180,7 @@ _KILLED_STUDY = textwrap.dedent(
 )
 
 
+@pytest.mark.slow  # a study in a process that is killed
 def test_killed_study_resumes_to_the_same_records(
     tmp_path: Path, tiny_config: CaptureConfig
 ) -> None:

@@ -56,11 +56,13 @@ def mpl_result(small_config: CaptureConfig) -> RenderResult:
     return _render(small_config, n_frames=4, backend="matplotlib")
 
 
+@pytest.mark.slow  # renders a physics run
 def test_matplotlib_frames(mpl_result: RenderResult) -> None:
     assert mpl_result.backend == "matplotlib" and mpl_result.gl_platform is None
     _check_frames(mpl_result, 4)
 
 
+@pytest.mark.slow  # renders a physics run
 def test_rendered_run_is_the_simulated_run(
     mpl_result: RenderResult, small_config: CaptureConfig
 ) -> None:
@@ -71,6 +73,7 @@ def test_rendered_run_is_the_simulated_run(
     assert mpl_result.outcome.physics_fields() != other_seed.physics_fields()
 
 
+@pytest.mark.slow  # renders a physics run
 def test_explicit_times(small_config: CaptureConfig) -> None:
     res = _render(small_config, times_s=[0.0, 1.0, 1e3], backend="matplotlib")
     assert res.times_s[:2] == pytest.approx([0.0, 1.0])
@@ -79,6 +82,7 @@ def test_explicit_times(small_config: CaptureConfig) -> None:
         _render(small_config, times_s=[0.0], n_frames=2)
 
 
+@pytest.mark.slow  # renders a physics run
 def test_mujoco_backend(small_config: CaptureConfig, mpl_result: RenderResult) -> None:
     gl, reason = available_gl_platform()
     if gl is None:
@@ -89,6 +93,7 @@ def test_mujoco_backend(small_config: CaptureConfig, mpl_result: RenderResult) -
     assert res.outcome.physics_fields() == mpl_result.outcome.physics_fields()
 
 
+@pytest.mark.slow  # renders a physics run
 def test_auto_falls_back_to_matplotlib_without_gl(
     small_config: CaptureConfig, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -103,6 +108,7 @@ def test_auto_falls_back_to_matplotlib_without_gl(
         _render(small_config, n_frames=2, backend="mujoco")
 
 
+@pytest.mark.slow  # renders a physics run
 def test_auto_falls_back_when_gl_rendering_fails(
     small_config: CaptureConfig, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -117,6 +123,7 @@ def test_auto_falls_back_when_gl_rendering_fails(
     assert any("simulated GL failure" in r.getMessage() for r in caplog.records)
 
 
+@pytest.mark.slow  # renders a physics run
 def test_gif_and_filmstrip_files(mpl_result: RenderResult, tmp_path: Path) -> None:
     gif = save_animation(mpl_result.frames, tmp_path / "run.gif", fps=5)
     with Image.open(gif) as im:
@@ -141,6 +148,7 @@ def test_gif_and_filmstrip_files(mpl_result: RenderResult, tmp_path: Path) -> No
     assert strip[4 : 4 + label_h, 4 : 4 + W].min() < 128
 
 
+@pytest.mark.slow  # renders a physics run
 def test_writer_errors(mpl_result: RenderResult, tmp_path: Path) -> None:
     with pytest.raises(RenderError, match="unsupported render file type"):
         check_output_path(tmp_path / "run.bmp")
@@ -168,6 +176,7 @@ def _cli_args(model_toml: Path, out: Path) -> list[str]:
     )
 
 
+@pytest.mark.slow  # renders a physics run
 @pytest.mark.parametrize("suffix", [".gif", ".png"])
 def test_cli_render_writes_file(
     suffix: str, model_toml: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -207,6 +216,7 @@ def test_cli_bad_render_path_exits_2_before_simulating(
     assert err.startswith("tethernet: error: --render:") and message in err
 
 
+@pytest.mark.slow  # renders a physics run
 def test_the_deprecated_call_form_renders_the_same_run(small_config: CaptureConfig) -> None:
     new = _render(small_config, n_frames=2, backend="matplotlib")
     with pytest.warns(DeprecationWarning, match="pass a RunSpec"):

@@ -15,6 +15,8 @@ import pytest
 
 pytest.importorskip("joblib")
 
+pytestmark = pytest.mark.slow  # loky worker processes, and a parent process that is killed
+
 _PARENT = textwrap.dedent(
     """
     import os, sys, time

@@ -59,6 +59,7 @@ def _physics(records: Any) -> list[list[Any]]:
     return [[r["sample_index"], r["success"], r["cqi"]] for r in records]
 
 
+@pytest.mark.slow  # 4 processes, 20 rounds
 def test_processes_started_together_on_one_fresh_store(tmp_path: Path) -> None:
     script = tmp_path / "worker.py"
     script.write_text(_WORKER)

@@ -100,6 +100,7 @@ def test_writes_never_follow_a_symlink_in_the_folder(tmp_path: Path) -> None:
     assert victim.read_text() == "keep" and elsewhere.is_dir()
 
 
+@pytest.mark.slow  # a 60 s physics run (never closing)
 def test_strict_json(tiny_toml: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert json.loads(dumps({"a": math.nan, "b": [math.inf, 1.5]})) == {"a": None, "b": [None, 1.5]}
     # never closing: no run has a finite CQI mean -> null, not a bare NaN

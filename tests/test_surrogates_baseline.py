@@ -18,6 +18,7 @@ from surrogates.scenario_aware import ScenarioAwareCloseTime
 from surrogates.synthetic import ScenarioBumpSimulator
 
 
+@pytest.mark.slow  # 12 physics runs
 def test_grid_branching_matches_plain_estimates(
     small_config: CaptureConfig, tmp_path: Path
 ) -> None:

@@ -57,6 +57,7 @@ def _random_search(seed: int) -> float:
     return float(best_t)
 
 
+@pytest.mark.slow  # Bayesian optimisation (GP fits)
 def test_bo_beats_random_search_on_known_bump() -> None:
     seeds = range(10)
     bo_hits = rs_hits = 0
@@ -103,6 +104,7 @@ class _Interrupting(RunSimulator):
         return BUMP.simulate_run(run)
 
 
+@pytest.mark.slow  # Bayesian optimisation (GP fits)
 def test_resume_after_interruption_gives_same_answer(tmp_path: Path) -> None:
     reference = _bo(5, confirm_n=20)
     db = tmp_path / "bo.sqlite"

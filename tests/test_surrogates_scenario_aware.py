@@ -56,6 +56,7 @@ def _obs(t_s: float, distance_m: float) -> Observation:
     )
 
 
+@pytest.mark.slow  # 8 Bayesian optimisations (synthetic_fit)
 def test_rule_tracks_known_optimum_and_beats_fixed_time(synthetic_fit: ScenarioAwareFit) -> None:
     rule = synthetic_fit.rule
     assert len(synthetic_fit.results) == 8 and synthetic_fit.runs_used <= 8 * 240
@@ -82,6 +83,7 @@ def test_rule_tracks_known_optimum_and_beats_fixed_time(synthetic_fit: ScenarioA
     assert comp.p_a > comp.p_b + 0.1 and comp.mcnemar_pvalue < 0.01
 
 
+@pytest.mark.slow  # 8 Bayesian optimisations (synthetic_fit)
 def test_save_load_round_trip_is_bit_identical(
     synthetic_fit: ScenarioAwareFit, tmp_path: Path
 ) -> None:
@@ -107,6 +109,7 @@ def test_save_load_round_trip_is_bit_identical(
         ScenarioAwareCloseTime.load(tmp_path / "edited.json")
 
 
+@pytest.mark.slow  # physics runs
 def test_closes_at_predicted_time_in_small_physics_batch(
     small_config: CaptureConfig, tmp_path: Path
 ) -> None:

@@ -74,6 +74,7 @@ def small_runs(small_config: CaptureConfig) -> list[CaptureOutcome]:
     ]
 
 
+@pytest.mark.slow  # two 20-25 s physics runs (small_runs)
 def test_outcome_keeps_the_final_window(small_runs: list[CaptureOutcome]) -> None:
     out = small_runs[0]
     samples = out.window["samples"]
@@ -89,6 +90,7 @@ def test_outcome_keeps_the_final_window(small_runs: list[CaptureOutcome]) -> Non
     assert json.loads(json.dumps(out.to_dict()))["window"] == out.window
 
 
+@pytest.mark.slow  # two 20-25 s physics runs (small_runs)
 def test_default_rescoring_reproduces_the_live_verdict(small_runs: list[CaptureOutcome]) -> None:
     for out in small_runs:
         v = rescore(out.to_dict(), Convention())
@@ -99,6 +101,7 @@ def test_default_rescoring_reproduces_the_live_verdict(small_runs: list[CaptureO
         assert old.success == (out.cqi_only_success and out.target_contained)
 
 
+@pytest.mark.slow  # two 20-25 s physics runs (small_runs)
 def test_conventions_change_the_score_as_their_definition_says(
     small_runs: list[CaptureOutcome],
 ) -> None:
@@ -116,6 +119,7 @@ def test_conventions_change_the_score_as_their_definition_says(
     assert not worst.success or base.success
 
 
+@pytest.mark.slow  # two 20-25 s physics runs (small_runs)
 def test_rescoring_a_stored_study_simulates_nothing(
     tmp_path: Path, small_config: CaptureConfig, small_runs: list[CaptureOutcome], monkeypatch
 ) -> None:
@@ -144,6 +148,7 @@ def test_rescoring_a_stored_study_simulates_nothing(
     assert table.splitlines()[2].split()[1:3] == expect.split()
 
 
+@pytest.mark.slow  # two 20-25 s physics runs (small_runs)
 def test_schema_1_store_is_migrated_and_its_runs_say_they_cannot_be_rescored(
     tmp_path: Path, small_runs: list[CaptureOutcome]
 ) -> None:
