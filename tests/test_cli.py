@@ -11,7 +11,7 @@ import pytest
 
 from studies.cli import main
 
-from helpers import simulate_argv, write_capture_toml
+from helpers import cli_error, simulate_argv, write_capture_toml
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -63,18 +63,42 @@ def test_readable_summary(short_toml, capsys) -> None:
     assert "CQI" in text and "target enclosed" in text and "locked pairs" in text
 
 
-@pytest.mark.parametrize(
-    ("args", "match"),
-    [
-        (["--distance-m", "40"], "distance_m = 40.0 is outside seed Table 4's range"),
-        (["--distance-m", "nan"], "distance_m"),
-        (["--close-time-s", "61"], "--close-time-s = 61.0 is outside the allowed range [0, 60] s"),
-        (["--close-time-s", "-2"], "outside the allowed range"),
-        (["--angular-velocity-rad-s", "0", "1", "0"], "angular_velocity_rad_s[1] = 1.0"),
-        (["--config", "/nonexistent.toml"], "cannot read config file"),
-        (["--seed", "-1"], "--seed = -1"),
-    ],
+#: ``tethernet simulate`` arguments that are user errors, and a part of their one-line message
+USER_ERRORS = [
+    (["--distance-m", "40"], "distance_m = 40.0 is outside seed Table 4's range"),
+    (["--distance-m", "nan"], "distance_m"),
+    (["--close-time-s", "61"], "--close-time-s = 61.0 is outside the allowed range [0, 60] s"),
+    (["--close-time-s", "-2"], "outside the allowed range"),
+    (["--angular-velocity-rad-s", "0", "1", "0"], "angular_velocity_rad_s[1] = 1.0"),
+    (["--config", "/nonexistent.toml"], "cannot read config file"),
+    (["--seed", "-1"], "--seed = -1"),
+]
+
+#: every option ``tethernet simulate --help`` explains
+SIMULATE_OPTIONS = (
+    "--distance-m",
+    "--orientation-rad",
+    "--angular-velocity-rad-s",
+    "--close-time-s",
+    "--never-close",
+    "--seed",
+    "--no-noise",
+    "--json",
+    "--save-trajectory",
+    "--config",
+    "--preset",
+    "--allow-extrapolation",
 )
+
+
+@pytest.mark.parametrize(("args", "match"), USER_ERRORS)
+def test_user_errors_are_one_line_in_this_process(args: list[str], match: str, capsys) -> None:
+    """The messages, in this process; the slow test below runs each in its own process."""
+    assert match in cli_error(capsys, ["simulate", *args])
+
+
+@pytest.mark.slow  # a tethernet process per case
+@pytest.mark.parametrize(("args", "match"), USER_ERRORS)
 def test_user_errors_are_one_line_and_exit_2(args: list[str], match: str) -> None:
     proc = _run("simulate", *args)
     assert proc.returncode == 2
@@ -83,6 +107,13 @@ def test_user_errors_are_one_line_and_exit_2(args: list[str], match: str) -> Non
     assert lines[0].startswith("tethernet: error:") and match in lines[0]
 
 
+def test_malformed_toml_is_one_line_in_this_process(tmp_path, capsys) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[net\n")
+    assert "malformed TOML" in cli_error(capsys, ["simulate", "--config", str(bad)])
+
+
+@pytest.mark.slow  # a tethernet process
 def test_malformed_toml_is_one_line(tmp_path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text("[net\n")
@@ -91,23 +122,20 @@ def test_malformed_toml_is_one_line(tmp_path) -> None:
     assert len(proc.stderr.strip().splitlines()) == 1
 
 
+def test_help_explains_every_option_in_this_process(capsys) -> None:
+    for argv, wanted in ((["simulate", "--help"], SIMULATE_OPTIONS), (["--help"], ("simulate",))):
+        with pytest.raises(SystemExit) as done:
+            main(argv)
+        assert done.value.code == 0
+        text = capsys.readouterr().out
+        assert all(opt in text for opt in wanted), argv
+
+
+@pytest.mark.slow  # two tethernet processes
 def test_help_explains_every_option() -> None:
     proc = _run("simulate", "--help")
     assert proc.returncode == 0
-    for opt in (
-        "--distance-m",
-        "--orientation-rad",
-        "--angular-velocity-rad-s",
-        "--close-time-s",
-        "--never-close",
-        "--seed",
-        "--no-noise",
-        "--json",
-        "--save-trajectory",
-        "--config",
-        "--preset",
-        "--allow-extrapolation",
-    ):
+    for opt in SIMULATE_OPTIONS:
         assert opt in proc.stdout
     top = _run("--help")
     assert top.returncode == 0 and "simulate" in top.stdout

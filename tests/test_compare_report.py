@@ -500,6 +500,7 @@ def test_render_hook_uses_capture_render(
     assert not seen
 
 
+@pytest.mark.slow  # renders a physics run
 def test_fallback_filmstrip_draws_one_recorded_run(
     tmp_path: Path, small_config: CaptureConfig
 ) -> None:

@@ -107,6 +107,7 @@ def test_rbdo_single_fidelity_trades_reliability_for_launch_energy() -> None:
     assert res.to_dict()["meets_target"] is res.meets_target
 
 
+@pytest.mark.slow  # Bayesian optimisation (GP fits)
 def test_rbdo_reports_a_confirmation_that_misses_the_target() -> None:
     # P[success] <= 0.9 everywhere: with 100 confirmation runs the lower 95% Clopper-Pearson
     # bound cannot reach 0.89, and the result must say so.

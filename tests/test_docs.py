@@ -213,6 +213,7 @@ def test_entry_points_are_typed_documented_functions(dotted: str) -> None:
         assert f":param {p.name}:" in doc, f"{dotted}: parameter {p.name} not documented"
 
 
+@pytest.mark.slow  # a Python process importing the packages
 def test_importing_studies_and_policy_does_not_import_torch() -> None:
     import subprocess
 

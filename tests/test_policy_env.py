@@ -211,10 +211,8 @@ def test_policy_config(tmp_path: Path) -> None:
     assert PolicyConfig.from_dict(cfg.to_dict()) == cfg
 
 
-@pytest.mark.parametrize(
-    "kind",
-    ["dummy", pytest.param("subproc", marks=pytest.mark.slow)],  # subproc: 2 worker processes
-)
+@pytest.mark.slow  # PPO updates; subproc: 2 worker processes
+@pytest.mark.parametrize("kind", ["dummy", "subproc"])
 def test_stage_callback_switches_every_worker(short_config: CaptureConfig, kind: str) -> None:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv

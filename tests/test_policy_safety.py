@@ -93,6 +93,7 @@ def _snapshot(root: Path) -> dict[str, bytes]:
 
 
 # ---------------------------------------------------------------------------- Python API
+@pytest.mark.slow  # builds and saves a PPO model of the capture environment
 def test_crafted_zip_is_refused_by_load_rule_and_runs_nothing(tmp_path: Path) -> None:
     cfg = _config(tmp_path)
     marker = tmp_path / "pwned"

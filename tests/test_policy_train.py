@@ -205,6 +205,7 @@ def test_rule_decides_as_the_policy_in_the_env(tmp_path: Path) -> None:
     assert out.close_time_s == pytest.approx(env_close_s)
 
 
+@pytest.mark.slow  # physics episodes in the env and the simulator
 @pytest.mark.parametrize(("close_at_s", "expected_s"), [(1.6, 2.0), (50.0, 2.5)])
 def test_rule_decides_as_the_policy_in_the_env_with_a_decision_window(
     tmp_path: Path, close_at_s: float, expected_s: float

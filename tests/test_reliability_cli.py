@@ -81,6 +81,7 @@ def test_reliability_user_errors(
     assert match in cli_error(capsys, argv)
 
 
+@pytest.mark.slow  # a tethernet process that imports Dask
 def test_unreachable_scheduler_is_one_line_in_a_subprocess(tiny_toml: Path) -> None:
     pytest.importorskip("distributed")
     proc = subprocess.run(

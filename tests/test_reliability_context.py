@@ -119,6 +119,7 @@ def test_acquisition_is_a_parameter_of_the_optimiser() -> None:
     assert [p.close_time_s for p in custom.points] == [p.close_time_s for p in default.points]
 
 
+@pytest.mark.slow  # Bayesian optimisation in 3 scenarios, twice
 def test_scenario_aware_fit_is_the_same_through_the_new_api() -> None:
     sim = ScenarioBumpSimulator(peak_at_30m_s=16.0, slope_s_per_m=1.0, width_s=2.5)
     bo = BOSettings(

@@ -43,6 +43,7 @@ def test_bad_close_times() -> None:
         median_close_time([None, math.nan])
 
 
+@pytest.mark.slow  # 3 physics runs on the small net
 def test_control_closes_at_its_drawn_time_in_the_capture_code(small_config: CaptureConfig) -> None:
     rule, median = state_blind_controls([0.5, 1.0, 1.5])
     est = estimate(rule, Scenario(distance_m=30.0), 3, seed=11, config=small_config)

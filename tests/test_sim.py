@@ -81,6 +81,7 @@ def test_one_shot_noise_constant_and_step_noise_changes(small_config: CaptureCon
     assert not np.allclose(corner_noise[0], corner_noise[1])
 
 
+@pytest.mark.slow  # physics runs serially and in batches of 1 and 2 threads
 def test_serial_and_batch_threads_give_identical_outcomes(small_config: CaptureConfig) -> None:
     scenarios = [SPIN, Scenario(distance_m=25.0), Scenario(distance_m=33.0)]
     specs = [

@@ -244,6 +244,7 @@ _RO_CHECK = textwrap.dedent(
 )
 
 
+@pytest.mark.slow  # a second Python process in a read-only mount namespace
 def test_store_on_a_read_only_file_system(tmp_path: Path) -> None:
     """The real thing: a read-only bind mount (a private mount namespace, where allowed)."""
     import shutil

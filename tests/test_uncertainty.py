@@ -262,6 +262,7 @@ def _check_gaussian(x: np.ndarray, margin: np.ndarray) -> None:
     assert np.all(np.abs(x.mean(axis=0)) < 5 * sigma / math.sqrt(x.shape[0]))
 
 
+@pytest.mark.slow  # 20 000 noise draws (one_shot_samples)
 def test_one_shot_statistics(one_shot_samples: dict[str, np.ndarray]) -> None:
     m = UncertaintyModel()
     _check_gaussian(one_shot_samples["pos"], np.array(m.target_position_margin_m))
@@ -274,6 +275,7 @@ def test_one_shot_statistics(one_shot_samples: dict[str, np.ndarray]) -> None:
     assert math.sqrt(np.mean(delay**2)) == pytest.approx(sigma, rel=0.03)
 
 
+@pytest.mark.slow  # 20 000 noise draws (one_shot_samples)
 def test_one_shot_components_independent(one_shot_samples: dict[str, np.ndarray]) -> None:
     both = np.hstack([one_shot_samples["pos"], one_shot_samples["vel"]])
     corr = np.corrcoef(both, rowvar=False)
