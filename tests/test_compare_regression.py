@@ -56,12 +56,13 @@ def test_assert_pinned_fails_on_a_changed_value_and_passes_new_keys() -> None:
         assert_lines_in_order("one\nthree\ntwo", "one\ntwo\nthree")
 
 
+@pytest.mark.slow  # a whole comparison study with its sensitivity study
 def test_comparison_summary_equals_the_one_before_the_split(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     pytest.importorskip("SALib")
     reference = json.loads(REFERENCE.read_text())
-    got = json.loads(json.dumps(make_summary(tmp_path), sort_keys=True))
+    got = json.loads(json.dumps(make_summary(tmp_path, monkeypatch), sort_keys=True))
     for key in RESULT_KEYS:
         assert_pinned(got[key], reference[key], key)
     # the report's tables and captions (everything but provenance) keep their text

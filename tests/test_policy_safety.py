@@ -25,6 +25,8 @@ from policy.select import select_checkpoint
 from policy.serialization import UnsafeFileError, convert_legacy_model, load_policy
 from policy.train import _model_meta, make_vec_env, train
 
+from helpers import small_policy_config, train_once
+
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
@@ -39,15 +41,8 @@ class _Payload:
 
 
 def _config(tmp_path: Path) -> PolicyConfig:
-    toml = tmp_path / "capture.toml"
-    toml.write_text("[closing]\ncapture_window_s = 3.0\n", encoding="utf-8")
-    return PolicyConfig.from_dict(
-        {
-            "env": {"preset": "small", "capture_config": str(toml)},
-            "ppo": {"n_steps": 64},
-            "train": {"total_steps": 256, "n_envs": 1, "vec_env": "dummy"},
-        }
-    )
+    train_kw = {"total_steps": 256, "n_envs": 1, "vec_env": "dummy"}
+    return small_policy_config(tmp_path, {"n_steps": 64}, train_kw)
 
 
 def _legacy_meta(cfg: PolicyConfig) -> dict[str, Any]:
@@ -98,6 +93,7 @@ def _snapshot(root: Path) -> dict[str, bytes]:
 
 
 # ---------------------------------------------------------------------------- Python API
+@pytest.mark.slow  # builds and saves a PPO model of the capture environment
 def test_crafted_zip_is_refused_by_load_rule_and_runs_nothing(tmp_path: Path) -> None:
     cfg = _config(tmp_path)
     marker = tmp_path / "pwned"
@@ -166,12 +162,10 @@ def test_a_safetensors_file_holding_a_pickle_is_refused(tmp_path: Path) -> None:
 # ---------------------------------------------------------------------------- resume files
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[PolicyConfig, Path]:
-    tmp = tmp_path_factory.mktemp("safe-run")
-    cfg = _config(tmp)
-    train(cfg, tmp / "run", progress_bar=False)
-    return cfg, tmp / "run"
+    return train_once(tmp_path_factory, "safe-run", _config)
 
 
+@pytest.mark.slow  # trains PPO (finished_run)
 def test_resume_point_holds_no_pickle(finished_run: tuple[PolicyConfig, Path]) -> None:
     _, run = finished_run
     names = sorted(p.name for p in run.iterdir())
@@ -183,6 +177,7 @@ def test_resume_point_holds_no_pickle(finished_run: tuple[PolicyConfig, Path]) -
     assert data["counters"]["num_timesteps"] == 256
 
 
+@pytest.mark.slow  # trains PPO (finished_run)
 @pytest.mark.parametrize("damage", ["truncate", "delete", "json"])
 def test_damaged_resume_point_is_refused_in_one_line_and_changes_nothing(
     finished_run: tuple[PolicyConfig, Path], tmp_path: Path, damage: str
@@ -205,6 +200,7 @@ def test_damaged_resume_point_is_refused_in_one_line_and_changes_nothing(
     assert _snapshot(run) == before
 
 
+@pytest.mark.slow  # trains PPO (finished_run)
 def test_resume_restores_rng_state_and_optimiser(finished_run: tuple[PolicyConfig, Path]) -> None:
     """The JSON / safetensors resume point carries everything the pickled one did."""
     import numpy as np
@@ -261,6 +257,7 @@ def _tethernet(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
     )
 
 
+@pytest.mark.slow  # a tethernet process per command
 def test_cli_refuses_crafted_files_on_every_command(tmp_path: Path) -> None:
     cfg = _config(tmp_path)
     marker = tmp_path / "pwned"
@@ -283,6 +280,7 @@ def test_cli_refuses_crafted_files_on_every_command(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------------------- one-line errors
+@pytest.mark.slow  # trains PPO (finished_run)
 def test_user_file_errors_are_one_line(
     finished_run: tuple[PolicyConfig, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

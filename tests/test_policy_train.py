@@ -24,35 +24,29 @@ from policy.serialization import load_policy, save_policy
 from policy.train import PROGRESS_COLUMNS, capture_config_of, read_progress, train
 from studies.cli import main
 
+from helpers import small_policy_config, train_once
+
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
+#: 512 steps in 2 environments, checkpoints every 256 steps and at the stage boundaries
+TRAIN: dict[str, Any] = {
+    "total_steps": 512,
+    "n_envs": 2,
+    "vec_env": "dummy",
+    "checkpoint_interval": 256,
+    "stage_boundaries": [128, 300, 400],
+}
+
+
 def _config(tmp_path: Path, **train_over: Any) -> PolicyConfig:
-    toml = tmp_path / "capture.toml"
-    toml.write_text("[closing]\ncapture_window_s = 3.0\n", encoding="utf-8")
-    train_kw = {
-        "total_steps": 512,
-        "n_envs": 2,
-        "vec_env": "dummy",
-        "checkpoint_interval": 256,
-        "stage_boundaries": [128, 300, 400],
-    }
-    train_kw.update(train_over)
-    return PolicyConfig.from_dict(
-        {
-            "env": {"preset": "small", "capture_config": str(toml)},
-            "ppo": {"n_steps": 64, "initial_close_probability": 0.03},
-            "train": train_kw,
-        }
-    )
+    ppo = {"n_steps": 64, "initial_close_probability": 0.03}
+    return small_policy_config(tmp_path, ppo, {**TRAIN, **train_over})
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[PolicyConfig, Path]:
-    tmp = tmp_path_factory.mktemp("ppo")
-    cfg = _config(tmp)
-    train(cfg, tmp / "run", progress_bar=False)
-    return cfg, tmp / "run"
+    return train_once(tmp_path_factory, "ppo", _config)
 
 
 @pytest.mark.slow
@@ -211,6 +205,7 @@ def test_rule_decides_as_the_policy_in_the_env(tmp_path: Path) -> None:
     assert out.close_time_s == pytest.approx(env_close_s)
 
 
+@pytest.mark.slow  # physics episodes in the env and the simulator
 @pytest.mark.parametrize(("close_at_s", "expected_s"), [(1.6, 2.0), (50.0, 2.5)])
 def test_rule_decides_as_the_policy_in_the_env_with_a_decision_window(
     tmp_path: Path, close_at_s: float, expected_s: float
@@ -324,6 +319,7 @@ def test_train_and_evaluate_commands(
     assert "unknown key 'total_step' in [train]" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # physics runs through the serial and batch runners
 def test_stochastic_rule_is_seeded_by_the_run(tmp_path: Path) -> None:
     from reliability.estimate import estimate
     from reliability.runners import make_runner
@@ -351,6 +347,7 @@ def test_stochastic_rule_is_seeded_by_the_run(tmp_path: Path) -> None:
     assert det_close == pytest.approx(0.5)  # deterministic: the threshold time
 
 
+@pytest.mark.slow  # trains PPO twice
 def test_several_seeds_train_in_their_own_run_dirs(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -398,6 +395,7 @@ def test_seeds_in_parallel_workers_equal_sequential(tmp_path: Path) -> None:
         assert all(torch.equal(wa[k], wb[k]) for k in wa)  # same seed, same bits
 
 
+@pytest.mark.slow  # physics runs for 5 rules
 def test_evaluate_prints_both_modes_and_the_state_blind_controls(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
