@@ -29,7 +29,7 @@ test, and writes a report directory:
 ``--quick`` replaces the settings with the ``[quick]`` section (a 9x9 net, few runs): every
 output then says ``"reduced": true`` and the plot title says REDUCED.
 
-The console wiring lives in :mod:`studies.cli`; this module only provides :func:`add_parser`.
+The console command is :mod:`studies.cli.baseline`; this module is library code.
 """
 
 from __future__ import annotations

@@ -1,5 +1,6 @@
-"""The ``tethernet`` command line: one module per command, shared options in
-:mod:`studies.cli.options`.
+"""The ``tethernet`` command line: one module per command (its ``HELP``, ``DESCRIPTION``,
+``add_arguments`` and ``run``: :class:`studies.cli.options.Command`), registered from the table
+:data:`COMMANDS`; shared options in :mod:`studies.cli.options`.
 
 User errors (:class:`capture.validation.InputError` and its subclasses: bad values, unreadable
 or malformed settings files) end with a one-line ``tethernet: error: ...`` on stderr and exit
@@ -23,13 +24,22 @@ from studies.cli import (
     simulate,
     train,
 )
-from studies.cli.options import UserError
+from studies.cli.options import Command, UserError, add_command
 from studies.defaults import DEFAULT_CLOSE_TIME_S
 
-__all__ = ["DEFAULT_CLOSE_TIME_S", "UserError", "build_parser", "main"]
+__all__ = ["COMMANDS", "DEFAULT_CLOSE_TIME_S", "UserError", "build_parser", "main"]
 
-#: The commands, in ``--help`` order (each module has ``add_parser`` and ``run``).
-COMMANDS = (simulate, reliability, sensitivity, baseline, train, evaluate, report, design)
+#: The commands by name, in ``--help`` order.
+COMMANDS: dict[str, Command] = {
+    "simulate": simulate,
+    "reliability": reliability,
+    "sensitivity": sensitivity,
+    "baseline": baseline,
+    "train": train,
+    "evaluate": evaluate,
+    "report": report,
+    "design": design,
+}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -42,8 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for command in COMMANDS:
-        command.add_parser(sub)
+    for name, command in COMMANDS.items():
+        add_command(sub, name, command)
     return parser
 
 

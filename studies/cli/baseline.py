@@ -3,11 +3,23 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
-from studies.cli.options import add_command, add_settings_study_options, run_settings_study
+from studies.cli.options import add_settings_study_options, run_settings_study
 
-__all__ = ["add_parser", "run"]
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
+
+#: ``tethernet baseline --help``: the one-line summary and the description.
+HELP = "optimise the fixed close time by Bayesian optimisation and write a report"
+DESCRIPTION = (
+    "Reliability-based Bayesian optimisation of a fixed closing time for one scenario "
+    "(GP surrogate of P[success], qLogNoisyExpectedImprovement), a fresh confirmation "
+    "estimate, a ground-truth grid on the same runs, the optimised time over the DoE, "
+    "the scenario-aware baseline (BO on a Latin hypercube of DoE scenarios, a GP map "
+    "from the launch-time scenario estimate to the close time, compared with the fixed "
+    "time over the DoE on the same runs), and a report directory (history.json, "
+    "grid.json, summary.json, gp.png, scenario_aware.json, scenario_aware.png). Runs "
+    "are stored in OUT/runs.sqlite, so an interrupted study resumes."
+)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -17,25 +29,8 @@ def run(args: argparse.Namespace) -> int:
     return run_settings_study(args, "baseline", load_settings, run_baseline)
 
 
-def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Register ``tethernet baseline`` on an ``argparse`` subparsers object."""
-    p = add_command(
-        subparsers,
-        "baseline",
-        run,
-        help="optimise the fixed close time by Bayesian optimisation and write a report",
-        description=(
-            "Reliability-based Bayesian optimisation of a fixed closing time for one scenario "
-            "(GP surrogate of P[success], qLogNoisyExpectedImprovement), a fresh confirmation "
-            "estimate, a ground-truth grid on the same runs, the optimised time over the DoE, "
-            "the scenario-aware baseline (BO on a Latin hypercube of DoE scenarios, a GP map "
-            "from the launch-time scenario estimate to the close time, compared with the fixed "
-            "time over the DoE on the same runs), and a report directory (history.json, "
-            "grid.json, summary.json, gp.png, scenario_aware.json, scenario_aware.png). Runs "
-            "are stored in OUT/runs.sqlite, so an interrupted study resumes."
-        ),
-        formatter_class=argparse.HelpFormatter,
-    )
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``tethernet baseline``."""
     add_settings_study_options(
         p,
         "baseline TOML file (default: studies/baseline.toml)",
@@ -43,4 +38,3 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "labelled REDUCED",
         "./baseline, or ./baseline-quick with --quick",
     )
-    return p

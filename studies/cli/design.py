@@ -4,11 +4,10 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
-from studies.cli.options import add_command, add_settings_study_options, run_settings_study
+from studies.cli.options import add_settings_study_options, run_settings_study
 
-__all__ = ["DESCRIPTION", "HELP", "add_parser", "run"]
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
 
 #: One-line help and the description of ``tethernet design``.
 HELP = "reliability-based design optimisation of the launch and closing (multi-fidelity BO)"
@@ -29,13 +28,11 @@ def run(args: argparse.Namespace) -> int:
     return run_settings_study(args, "design", load_settings, run_design_study)
 
 
-def add_parser(sub: Any) -> argparse.ArgumentParser:
-    """Register ``tethernet design``."""
-    p = add_command(sub, "design", run, help=HELP, description=DESCRIPTION)
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``tethernet design``."""
     add_settings_study_options(
         p,
         "design TOML file (default: studies/design.toml)",
         "reduced settings from the [quick] section; outputs are labelled REDUCED",
         "./design, or ./design-quick with --quick",
     )
-    return p

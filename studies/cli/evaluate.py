@@ -11,7 +11,6 @@ from typing import Any
 
 from studies.cli.options import (
     UserError,
-    add_command,
     add_runner_options,
     add_scenario_options,
     add_trust_pickle,
@@ -23,7 +22,19 @@ from studies.cli.options import (
 )
 from studies.seed_reference import SEED_POLICY_MEAN_CQI, SEED_POLICY_P_SUCCESS
 
-__all__ = ["add_parser", "run"]
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
+
+#: ``tethernet evaluate --help``: the one-line summary and the description.
+HELP = "P[success] of a trained policy (both action modes) over the DoE or a scenario"
+DESCRIPTION = (
+    "Estimate the capture success probability of a trained policy as a closing rule, "
+    "on the capture model it was trained on and with the seed Table 5 noise. Runs "
+    "are common random numbers by (seed, index): --compare-fixed evaluates a fixed "
+    "close time on exactly the same runs and prints the paired test; the policy's "
+    "other action mode (deterministic / stochastic) always runs on them too, and "
+    "--controls adds its state-blind controls, with Holm-adjusted p-values. Stored in "
+    "RUN_DIR/evaluation.sqlite (or --store), so a rerun resumes."
+)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -185,43 +196,28 @@ def _controls(
     }
 
 
-def add_parser(sub: Any) -> None:
-    """Register ``tethernet evaluate``."""
-    e = add_command(
-        sub,
-        "evaluate",
-        run,
-        help="P[success] of a trained policy (both action modes) over the DoE or a scenario",
-        description=(
-            "Estimate the capture success probability of a trained policy as a closing rule, "
-            "on the capture model it was trained on and with the seed Table 5 noise. Runs "
-            "are common random numbers by (seed, index): --compare-fixed evaluates a fixed "
-            "close time on exactly the same runs and prints the paired test; the policy's "
-            "other action mode (deterministic / stochastic) always runs on them too, and "
-            "--controls adds its state-blind controls, with Holm-adjusted p-values. Stored in "
-            "RUN_DIR/evaluation.sqlite (or --store), so a rerun resumes."
-        ),
-    )
-    e.add_argument(
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``tethernet evaluate``."""
+    p.add_argument(
         "model", metavar="RUN_DIR_OR_MODEL", help="training run directory or model .safetensors"
     )
-    e.add_argument("--n", type=int, default=100, help="runs (confirmation set with --select)")
-    e.add_argument(
+    p.add_argument("--n", type=int, default=100, help="runs (confirmation set with --select)")
+    p.add_argument(
         "--seed",
         type=int,
         default=3_000_000,
         help="study seed of the runs (held out: training uses small seeds, checkpoint "
         "selection 1,000,000 and 2,000,000)",
     )
-    add_scenario_options(e, doe=True)
-    e.add_argument(
+    add_scenario_options(p, doe=True)
+    p.add_argument(
         "--compare-fixed",
         type=float,
         default=None,
         metavar="CLOSE_TIME_S",
         help="also evaluate this fixed close time (s) on the same runs; print the paired test",
     )
-    e.add_argument(
+    p.add_argument(
         "--select",
         action="store_true",
         help="first select the best checkpoint of RUN_DIR by P[success] on --n-eval DoE "
@@ -229,22 +225,22 @@ def add_parser(sub: Any) -> None:
         "the DoE that confirmation (seed 2,000,000) is the estimate printed, and --compare-fixed "
         "runs on its runs (--seed is then not used)",
     )
-    e.add_argument(
+    p.add_argument(
         "--controls",
         action="store_true",
         help="also evaluate the policy's two state-blind controls on the same runs (a close "
         "time drawn per run from its own close times, and their median as a fixed time) and "
         "print the paired tests (on by default with --select)",
     )
-    e.add_argument("--n-eval", type=int, default=50, help="runs per checkpoint for --select")
-    e.add_argument(
+    p.add_argument("--n-eval", type=int, default=50, help="runs per checkpoint for --select")
+    p.add_argument(
         "--actions",
         choices=("deterministic", "stochastic"),
         default="deterministic",
         help="the policy's most probable action, or actions sampled as in training with a "
         "generator seeded by each run (reproducible on any backend)",
     )
-    e.add_argument("--store", type=Path, default=None, help="SQLite result store to use")
-    e.add_argument("--json", action="store_true", help="print the estimate(s) as JSON")
-    add_trust_pickle(e, "an old stable-baselines3 .zip model")
-    add_runner_options(e, default_backend="batch")
+    p.add_argument("--store", type=Path, default=None, help="SQLite result store to use")
+    p.add_argument("--json", action="store_true", help="print the estimate(s) as JSON")
+    add_trust_pickle(p, "an old stable-baselines3 .zip model")
+    add_runner_options(p, default_backend="batch")

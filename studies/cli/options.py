@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 from capture.validation import MAX_RUNS, InputError
 from studies.defaults import DEFAULT_CLOSE_TIME_S
@@ -21,6 +21,7 @@ from studies.defaults import DEFAULT_CLOSE_TIME_S
 T = TypeVar("T")
 
 __all__ = [
+    "Command",
     "StudyHelpFormatter",
     "UserError",
     "add_command",
@@ -113,26 +114,39 @@ class StudyHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-def add_command(
-    sub: Any,
-    name: str,
-    run: Callable[[argparse.Namespace], int],
-    *,
-    help: str,
-    description: str,
-    formatter_class: type[argparse.HelpFormatter] = StudyHelpFormatter,
-) -> argparse.ArgumentParser:
-    """Register ``tethernet NAME`` on the subparsers ``sub``: its ``--help`` text and ``run``
-    (called with the parsed options, it returns the exit status)."""
+class Command(Protocol):
+    """What a ``tethernet`` command module provides (:data:`studies.cli.COMMANDS`)."""
+
+    HELP: str  #: one line, shown in ``tethernet --help``
+    DESCRIPTION: str  #: the paragraph at the top of ``tethernet NAME --help``
+
+    def add_arguments(self, p: argparse.ArgumentParser) -> None:
+        """Add the command's options to its parser."""
+
+    def run(self, args: argparse.Namespace) -> int:
+        """Carry out the command with the parsed options; return the exit status."""
+
+
+def add_command(sub: Any, name: str, command: Command) -> argparse.ArgumentParser:
+    """Register ``tethernet NAME`` on the subparsers ``sub``: its ``--help`` texts, options and
+    ``run`` (called with the parsed options, it returns the exit status)."""
     p: argparse.ArgumentParser = sub.add_parser(
-        name, help=help, description=description, formatter_class=formatter_class
+        name,
+        help=command.HELP,
+        description=command.DESCRIPTION,
+        formatter_class=StudyHelpFormatter,
     )
-    p.set_defaults(func=run)
+    command.add_arguments(p)
+    p.set_defaults(func=command.run)
     return p
 
 
 def add_settings_options(p: Any, config_help: str, quick_help: str) -> None:
-    """--config FILE and --quick of a study that reads a settings file (:func:`study_settings`)."""
+    """--config FILE and --quick of a study that reads a settings file (:func:`study_settings`).
+
+    Its ``--help`` leaves defaults out: most of them come from the settings file, and
+    argparse's placeholders would mislead."""
+    p.formatter_class = argparse.HelpFormatter
     p.add_argument("--config", type=Path, default=None, help=config_help)
     p.add_argument("--quick", action="store_true", help=quick_help)
 

@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
 
 from studies.cli.options import (
     UserError,
     add_close_time_option,
-    add_command,
     add_model_options,
     add_progress_option,
     add_runner_options,
@@ -24,25 +22,22 @@ from studies.cli.options import (
     show_progress,
 )
 
-__all__ = ["add_parser", "run"]
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
+
+#: ``tethernet reliability --help``: the one-line summary and the description.
+HELP = "estimate the capture success probability of a fixed close time"
+DESCRIPTION = (
+    "Monte Carlo estimate of P[success] (CQI < 2 with the target enclosed) of closing "
+    "at a fixed time, with 95% Clopper-Pearson and Wilson intervals, the CQI-only "
+    "rate, CQI statistics with bootstrap intervals and the locked-pair histogram. Run i "
+    "uses sample index i: its noise (and with --doe its scenario) is fixed by (seed, i), "
+    "so two close times with the same seed are evaluated on the same draws. With "
+    "--store, finished runs are saved as they complete and a re-run resumes."
+)
 
 
-def add_parser(sub: Any) -> None:
-    """Register ``tethernet reliability``."""
-    p = add_command(
-        sub,
-        "reliability",
-        run,
-        help="estimate the capture success probability of a fixed close time",
-        description=(
-            "Monte Carlo estimate of P[success] (CQI < 2 with the target enclosed) of closing "
-            "at a fixed time, with 95% Clopper-Pearson and Wilson intervals, the CQI-only "
-            "rate, CQI statistics with bootstrap intervals and the locked-pair histogram. Run i "
-            "uses sample index i: its noise (and with --doe its scenario) is fixed by (seed, i), "
-            "so two close times with the same seed are evaluated on the same draws. With "
-            "--store, finished runs are saved as they complete and a re-run resumes."
-        ),
-    )
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``tethernet reliability``."""
     add_close_time_option(p)
     add_scenario_options(p, doe=True)
     p.add_argument(

@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Any
 
 from studies.cli.options import (
-    add_command,
     add_output_options,
     add_runner_options,
     add_settings_options,
@@ -16,7 +15,18 @@ from studies.cli.options import (
 )
 from studies.compare.records import RULE_LABELS
 
-__all__ = ["add_parser", "run"]
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
+
+#: ``tethernet report --help``: the one-line summary and the description.
+HELP = "compare the learned policy with the fixed and scenario-aware close times; write the report"
+DESCRIPTION = (
+    "The comparison study: the PPO closing policy, the BO-optimised fixed close time "
+    "and the scenario-aware close time, on the same common-random-number runs, on the "
+    "baseline's scenario, over the seed Table 4 DoE and per DoE region. A policy or "
+    "baseline not given is produced first. Writes OUT/report.html (self-contained), "
+    "OUT/report.md with OUT/figures/, and OUT/summary.json; every run is stored in "
+    "OUT/runs.sqlite, so a rerun reuses them and gives the same numbers."
+)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,24 +75,8 @@ def _console_summary(res: Any) -> str:
     return "\n".join(lines)
 
 
-def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Register ``tethernet report`` on an ``argparse`` subparsers object."""
-    p = add_command(
-        subparsers,
-        "report",
-        run,
-        help="compare the learned policy with the fixed and scenario-aware close times; "
-        "write the report",
-        description=(
-            "The comparison study: the PPO closing policy, the BO-optimised fixed close time "
-            "and the scenario-aware close time, on the same common-random-number runs, on the "
-            "baseline's scenario, over the seed Table 4 DoE and per DoE region. A policy or "
-            "baseline not given is produced first. Writes OUT/report.html (self-contained), "
-            "OUT/report.md with OUT/figures/, and OUT/summary.json; every run is stored in "
-            "OUT/runs.sqlite, so a rerun reuses them and gives the same numbers."
-        ),
-        formatter_class=argparse.HelpFormatter,
-    )
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``tethernet report``."""
     add_settings_options(
         p,
         "compare TOML file (default: studies/compare.toml, full settings)",
@@ -111,4 +105,3 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--no-progress", action="store_true", help="no progress messages or bars on stderr"
     )
-    return p

@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import Any
 
 from studies.cli.options import (
     UserError,
     add_close_time_option,
-    add_command,
     add_model_options,
     add_progress_option,
     add_runner_options,
@@ -23,24 +21,21 @@ from studies.cli.options import (
     show_progress,
 )
 
-__all__ = ["add_parser", "run"]
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
+
+#: ``tethernet sensitivity --help``: the one-line summary and the description.
+HELP = "Sobol / Morris sensitivity of CQI and success to noise and scenario"
+DESCRIPTION = (
+    "Global sensitivity (SALib) of the CQI and of success, for a fixed close time, to "
+    "the seed Table 4 scenario variables (over their ranges) and the seed Table 5 noise "
+    "margins (scale factors on each margin group). Sobol gives first- and total-order "
+    "indices with 95% intervals; Morris is the cheap screen. The design's run count "
+    "is checked against --max-runs before anything runs."
+)
 
 
-def add_parser(sub: Any) -> None:
-    """Register ``tethernet sensitivity``."""
-    p = add_command(
-        sub,
-        "sensitivity",
-        run,
-        help="Sobol / Morris sensitivity of CQI and success to noise and scenario",
-        description=(
-            "Global sensitivity (SALib) of the CQI and of success, for a fixed close time, to "
-            "the seed Table 4 scenario variables (over their ranges) and the seed Table 5 noise "
-            "margins (scale factors on each margin group). Sobol gives first- and total-order "
-            "indices with 95% intervals; Morris is the cheap screen. The design's run count "
-            "is checked against --max-runs before anything runs."
-        ),
-    )
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``tethernet sensitivity``."""
     add_close_time_option(p)
     p.add_argument("--method", choices=("sobol", "morris"), default="sobol", help="SALib method")
     p.add_argument(

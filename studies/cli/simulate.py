@@ -11,7 +11,6 @@ from typing import Any
 from studies.cli.options import (
     UserError,
     add_close_time_option,
-    add_command,
     add_model_options,
     add_scenario_options,
     add_seed_option,
@@ -21,23 +20,20 @@ from studies.cli.options import (
     print_json,
 )
 
-__all__ = ["add_parser", "run"]
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
+
+#: ``tethernet simulate --help``: the one-line summary and the description.
+HELP = "run one capture and print its outcome"
+DESCRIPTION = (
+    "Run one tether-net capture: launch the net at a target on the +z axis, command "
+    "closing at a fixed time (or never), and report the Capture Quality Index (CQI) "
+    "20 s after closing starts. Success = CQI < 2 with at least 90% of the "
+    "target's volume inside the net's convex hull."
+)
 
 
-def add_parser(sub: Any) -> None:
-    """Register ``tethernet simulate``."""
-    p = add_command(
-        sub,
-        "simulate",
-        run,
-        help="run one capture and print its outcome",
-        description=(
-            "Run one tether-net capture: launch the net at a target on the +z axis, command "
-            "closing at a fixed time (or never), and report the Capture Quality Index (CQI) "
-            "20 s after closing starts. Success = CQI < 2 with at least 90% of the "
-            "target's volume inside the net's convex hull."
-        ),
-    )
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``tethernet simulate``."""
     add_scenario_options(p, doe=False)
     p.add_argument(
         "--allow-extrapolation",

@@ -7,9 +7,19 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from studies.cli.options import UserError, add_command, add_trust_pickle
+from studies.cli.options import UserError, add_trust_pickle
 
-__all__ = ["QUICK_OVERRIDES", "add_parser", "run"]
+__all__ = ["DESCRIPTION", "HELP", "QUICK_OVERRIDES", "add_arguments", "run"]
+
+#: ``tethernet train --help``: the one-line summary and the description.
+HELP = "train the closing policy with PPO (seed Table 6), resumable"
+DESCRIPTION = (
+    "Train the PPO closing policy on the capture environment (tethernet/Capture-v0) "
+    "with the seed's staged reward. Writes a run directory with checkpoints (at every "
+    "reward-stage boundary and every checkpoint_interval steps), progress.csv (one row "
+    "per episode), TensorBoard logs (RUN_DIR/tb) and a resume point rewritten every "
+    "rollout, so an interrupted run continues with --resume."
+)
 
 
 #: ``tethernet train --quick``: a few minutes on 2 cores; labelled reduced.
@@ -80,21 +90,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_parser(sub: Any) -> None:
-    """Register ``tethernet train``."""
-    p = add_command(
-        sub,
-        "train",
-        run,
-        help="train the closing policy with PPO (seed Table 6), resumable",
-        description=(
-            "Train the PPO closing policy on the capture environment (tethernet/Capture-v0) "
-            "with the seed's staged reward. Writes a run directory with checkpoints (at every "
-            "reward-stage boundary and every checkpoint_interval steps), progress.csv (one row "
-            "per episode), TensorBoard logs (RUN_DIR/tb) and a resume point rewritten every "
-            "rollout, so an interrupted run continues with --resume."
-        ),
-    )
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``tethernet train``."""
     p.add_argument(
         "--config",
         type=Path,

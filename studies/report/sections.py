@@ -57,6 +57,12 @@ def _figure(name: str, caption: str) -> Block:
     return Block("figure", caption, figure=name)
 
 
+def _figure_if(drawn: bool, name: str, caption: str, missing: str) -> Block:
+    """The figure ``figures/<name>`` with its caption if it was drawn, else the paragraph
+    ``missing``."""
+    return _figure(name, caption) if drawn else Block("p", missing)
+
+
 def _introduction(ctx: ReportContext) -> list[Block]:
     s = ctx.result.summary
     reduced = bool(ctx.result.reduced)
@@ -106,12 +112,8 @@ def _introduction(ctx: ReportContext) -> list[Block]:
 
 
 def _headline(ctx: ReportContext) -> list[Block]:
-    s = ctx.result.summary
-    labels = ctx.labels
-    fig_dir = ctx.fig_dir
-    result = ctx.result
-    b: list[Block] = []
-    b.append(Block("h2", "Headline"))
+    s, labels, fig_dir, result = ctx.result.summary, ctx.labels, ctx.fig_dir, ctx.result
+    b: list[Block] = [Block("h2", "Headline")]
     seed_ref = s["seed_reference"]
     seed_cells = {
         "policy": f"{seed_ref['policy']['p_success']:.0%} / {seed_ref['policy']['mean_cqi']:.3f}"
@@ -407,12 +409,8 @@ def _dependence(ctx: ReportContext) -> list[Block]:
 
 
 def _regions(ctx: ReportContext) -> list[Block]:
-    s = ctx.result.summary
-    labels = ctx.labels
-    fig_dir = ctx.fig_dir
-    result = ctx.result
-    b: list[Block] = []
-    b.append(Block("h2", "(c) Per region of the DoE"))
+    s, labels, fig_dir, result = ctx.result.summary, ctx.labels, ctx.fig_dir, ctx.result
+    b: list[Block] = [Block("h2", "(c) Per region of the DoE")]
     b.append(
         Block(
             "p",
@@ -461,33 +459,20 @@ def _regions(ctx: ReportContext) -> list[Block]:
 
 
 def _training(ctx: ReportContext) -> list[Block]:
-    s = ctx.result.summary
-    reduced = bool(ctx.result.reduced)
-    fig_dir = ctx.fig_dir
-    training = ctx.training
-    b: list[Block] = []
-    b.append(Block("h2", "Training curve"))
-    if training and fig_training(training, reduced, fig_dir / "training.png"):
-        b.append(
-            _figure(
-                "training.png",
-                f"Episodic reward R_A (the seed's mean reward per episode) and its 10-episode "
-                f"running mean per episode (as seed Fig. 4), from "
-                f"{s.get('training_log')}.",
-            )
-        )
-    else:
-        b.append(Block("p", "No training log (progress.csv) was found for this policy."))
-    return b
+    rows = ctx.training
+    path = ctx.fig_dir / "training.png"
+    drawn = bool(rows) and fig_training(rows or [], bool(ctx.result.reduced), path)
+    caption = (
+        "Episodic reward R_A (the seed's mean reward per episode) and its 10-episode running "
+        f"mean per episode (as seed Fig. 4), from {ctx.result.summary.get('training_log')}."
+    )
+    missing = "No training log (progress.csv) was found for this policy."
+    return [Block("h2", "Training curve"), _figure_if(drawn, "training.png", caption, missing)]
 
 
 def _distributions(ctx: ReportContext) -> list[Block]:
-    labels = ctx.labels
-    threshold = ctx.threshold
-    fig_dir = ctx.fig_dir
-    result = ctx.result
-    b: list[Block] = []
-    b.append(Block("h2", "CQI distributions"))
+    labels, threshold, fig_dir, result = ctx.labels, ctx.threshold, ctx.fig_dir, ctx.result
+    b: list[Block] = [Block("h2", "CQI distributions")]
     fig_cqi(result, labels, threshold, fig_dir / "cqi.png")
     b.append(
         _figure(
@@ -509,33 +494,25 @@ def _distributions(ctx: ReportContext) -> list[Block]:
 
 
 def _sensitivity(ctx: ReportContext) -> list[Block]:
-    s = ctx.result.summary
-    reduced = bool(ctx.result.reduced)
-    fig_dir = ctx.fig_dir
-    b: list[Block] = []
-    b.append(Block("h2", "Sensitivity"))
-    sens = s.get("sensitivity") or {}
+    sens = ctx.result.summary.get("sensitivity") or {}
+    b: list[Block] = [Block("h2", "Sensitivity")]
     if "skipped" in sens:
         b.append(Block("p", f"Sensitivity study {sens['skipped']}."))
-    elif fig_sensitivity(sens, reduced, fig_dir / "sensitivity.png"):
-        b.append(
-            _figure(
-                "sensitivity.png",
-                f"{sens.get('method')} indices (SALib) of the policy's CQI and success to the "
-                f"seed Table 4 scenario variables and Table 5 noise margins "
-                f"({sens.get('n_runs')} runs, {sens.get('n_base')} base samples).",
-            )
-        )
-    else:
-        b.append(Block("p", "No sensitivity indices."))
+        return b
+    path = ctx.fig_dir / "sensitivity.png"
+    drawn = fig_sensitivity(sens, bool(ctx.result.reduced), path)
+    caption = (
+        f"{sens.get('method')} indices (SALib) of the policy's CQI and success to the seed "
+        f"Table 4 scenario variables and Table 5 noise margins ({sens.get('n_runs')} runs, "
+        f"{sens.get('n_base')} base samples)."
+    )
+    b.append(_figure_if(drawn, "sensitivity.png", caption, "No sensitivity indices."))
     return b
 
 
 def _render(ctx: ReportContext) -> list[Block]:
-    s = ctx.result.summary
-    fig_dir = ctx.fig_dir
-    b: list[Block] = []
-    b.append(Block("h2", "One capture"))
+    s, fig_dir = ctx.result.summary, ctx.fig_dir
+    b: list[Block] = [Block("h2", "One capture")]
     ren = s.get("render") or {}
     if "skipped" in ren or not (fig_dir / "frames.png").is_file():
         b.append(Block("p", f"Frame strip not produced: {ren.get('skipped', 'no frames')}."))
@@ -556,10 +533,8 @@ def _render(ctx: ReportContext) -> list[Block]:
 
 
 def _provenance(ctx: ReportContext) -> list[Block]:
-    s = ctx.result.summary
-    reduced = bool(ctx.result.reduced)
-    b: list[Block] = []
-    b.append(Block("h2", "How this was produced"))
+    s, reduced = ctx.result.summary, bool(ctx.result.reduced)
+    b: list[Block] = [Block("h2", "How this was produced")]
     prov = s["provenance"]
     git = prov.get("git") or {}
     pol = s.get("policy") or {}
