@@ -15,7 +15,7 @@ import pytest
 
 from capture.config import CaptureConfig, preset
 from reliability import holm
-from studies.compare import CompareSettings, run
+from studies.compare import CompareSettings, ReportInputError, run
 from studies.report.sections import beats_sentence
 from surrogates.synthetic import ScenarioBumpSimulator
 
@@ -160,6 +160,69 @@ def test_holm_adjusted_across_the_reports_family_and_both_modes(
     text = _console_summary(res)
     assert "PPO policy (deterministic actions)" in text and "random state-blind" in text
     assert "policy vs random close control: ΔP = " in text and "Holm-adjusted" in text
+
+
+@pytest.mark.slow  # a whole comparison study
+def test_a_second_policy_runs_on_the_same_runs_with_its_own_controls(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--second-policy``: the state-reading policy first, a clock second (loaded from its
+    own folder, labelled with its objective)."""
+    model_toml = write_capture_toml(tmp_path / "model.toml")
+    config = CaptureConfig.from_toml(model_toml, preset("small"))
+
+    def load(path: Path, actions: str = "deterministic") -> Any:
+        if Path(path).name == "second":
+            clock = ClockPolicy(config, actions)
+            clock.meta = {"env": {"objective": "reliability"}}  # type: ignore[attr-defined]
+            return clock
+        return StateReadingPolicy(config, actions)
+
+    patch_compare_loaders(monkeypatch, load)
+    _baseline_dir(tmp_path, model_toml)
+    for name in ("policy", "second"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "best_model.zip").write_bytes(b"fake")
+    kw: dict[str, Any] = {
+        "policy_dir": tmp_path / "policy",
+        "baseline_dir": tmp_path / "baseline",
+        "out_dir": tmp_path / "out",
+        "progress": False,
+        "simulator": SIM,
+    }
+    res = run(_settings(model_toml), second_policy_dir=tmp_path / "second", **kw)
+    doe = res.estimates["doe"]
+    assert {"second_policy", "second_policy_random_close", "second_policy_median_close"} <= set(doe)
+    assert "second_policy" in res.estimates["scenario"]
+    # the same runs: every rule's records are the same (seed, index) scenarios
+    scen = [r["scenario"] for r in doe["policy"].records]
+    assert [r["scenario"] for r in doe["second_policy"].records] == scen
+    # its controls come from its own close times, not the first policy's
+    second_times = {r["close_time_s"] for r in doe["second_policy"].records}
+    ctrl_times = {r["close_time_s"] for r in doe["second_policy_random_close"].records}
+    assert ctrl_times <= second_times
+    assert res.summary["second_policy"]["controls"]["from_rule_id"] == doe["second_policy"].rule_id
+    names = set(res.comparisons["doe"])
+    want = {
+        "second_policy_vs_fixed",
+        "second_policy_vs_scenario_aware",
+        "second_policy_vs_second_policy_random_close",
+        "second_policy_vs_second_policy_median_close",
+        "policy_vs_second_policy",
+    }
+    assert want <= names
+    # 8 + 5 over the DoE, 6 + 3 on the baseline scenario: all in one Holm family
+    n = sum(len(v) for v in res.comparisons.values())
+    assert n == 22 and res.summary["holm"]["n_comparisons"] == n
+    c = res.comparisons["doe"]["policy_vs_second_policy"]
+    assert c.n_a_only > c.n_b_only  # reading the state beats the clock on the same runs
+    md = _md(res)
+    assert "second PPO policy (reliability objective, deterministic actions)" in md
+    assert "does not beat the random state-blind control of the second policy" in md
+    assert "second_policy" in res.dependence
+    # the same model twice is refused before anything runs
+    with pytest.raises(ReportInputError, match="same model as --policy"):
+        run(_settings(model_toml), second_policy_dir=tmp_path / "policy", **kw)
 
 
 def test_beats_sentence_verdicts_in_words() -> None:

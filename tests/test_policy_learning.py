@@ -30,12 +30,10 @@ import numpy as np
 import pytest
 import torch
 
-from capture.scenario import DoESampler
 from policy.config import PolicyConfig
 from policy.env import CaptureEnv, ScaledObservation
 from policy.rule import load_rule
 from policy.train import capture_config_of, stages_of, train
-from reliability.estimate import estimate
 
 pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings("ignore::DeprecationWarning")]
 
@@ -43,9 +41,9 @@ HELD_OUT_SEED = 5_000_000
 N_HELD_OUT = 4
 
 
-def _episode_return(env: ScaledObservation, model: object, index: int) -> float:
-    """Undiscounted return of held-out episode ``index``: a close time in s, None (never), or
-    a PPO model whose actions are sampled (torch seeded by the episode)."""
+def _episode(env: ScaledObservation, model: object, index: int) -> tuple[float, bool]:
+    """Undiscounted return and success of held-out episode ``index``: a close time in s, None
+    (never), or a PPO model whose actions are sampled (torch seeded by the episode)."""
     vec, _ = env.reset(seed=HELD_OUT_SEED, options={"sample_index": index})
     torch.manual_seed(index)
     total = 0.0
@@ -57,10 +55,10 @@ def _episode_return(env: ScaledObservation, model: object, index: int) -> float:
             action = int(t >= model - 1e-9)
         else:
             action = int(model.predict(vec, deterministic=False)[0])  # type: ignore[attr-defined]
-        vec, r, done, _, _ = env.step(action)
+        vec, r, done, _, info = env.step(action)
         total += float(r)
         if done:
-            return total
+            return total, bool(info["outcome"]["success"])
 
 
 def test_short_training_beats_never_closing_and_closing_at_2s(tmp_path: Path) -> None:
@@ -84,18 +82,15 @@ def test_short_training_beats_never_closing_and_closing_at_2s(tmp_path: Path) ->
 
     env = ScaledObservation(CaptureEnv(capture, stages=stages_of(cfg), reward_stage=3))
     model = rule._load()
-    returns = {
-        name: np.mean([_episode_return(env, r, i) for i in range(N_HELD_OUT)])
+    # One episode per (rule, held-out run) gives both measures: the return and, from the
+    # episode's capture outcome, the success (the same verdict as reliability.estimate).
+    episodes = {
+        name: [_episode(env, r, i) for i in range(N_HELD_OUT)]
         for name, r in (("policy", model), ("never", None), ("close_2s", 2.0))
     }
+    returns = {name: np.mean([ret for ret, _ in eps]) for name, eps in episodes.items()}
     assert returns["policy"] > returns["never"], returns
     assert returns["policy"] > returns["close_2s"], returns
-
-    doe = DoESampler("uniform")
-    est = {
-        name: estimate(r, doe, N_HELD_OUT, HELD_OUT_SEED, config=capture, n_bootstrap=0)
-        for name, r in (("policy", rule), ("never", None), ("close_2s", 2.0))
-    }
-    k = {name: e.k for name, e in est.items()}
+    k = {name: sum(ok for _, ok in eps) for name, eps in episodes.items()}
     assert k["never"] == k["close_2s"] == 0, k
     assert k["policy"] >= 1, k

@@ -38,6 +38,7 @@ def run(args: argparse.Namespace) -> int:
     res = run_study(
         settings,
         policy_dir=args.policy,
+        second_policy_dir=args.second_policy,
         baseline_dir=args.baseline,
         out_dir=args.out,
         progress=not args.no_progress,
@@ -63,13 +64,15 @@ def _console_summary(res: Any) -> str:
                 f"{est.cqi['mean'].value:.3f}"
             )
     doe = res.comparisons.get("doe", {})
-    for key in ("random_close", "median_close"):
-        c = doe.get(f"policy_vs_{key}")
-        if c is not None:
+    for name, c in doe.items():
+        a, b = name.split("_vs_")
+        control = b.endswith(("random_close", "median_close"))
+        if control or a == "second_policy":
+            what = f"{a} vs {b}{' control' if control else ''}".replace("_", " ")
             lines.append(
-                f"policy vs {key.replace('_', ' ')} control: ΔP = {c.diff_success:+.3f} "
+                f"{what}: ΔP = {c.diff_success:+.3f} "
                 f"[{c.diff_success_ci[0]:+.3f}, {c.diff_success_ci[1]:+.3f}] (Newcombe), "
-                f"Holm-adjusted McNemar p = {res.holm['doe'][f'policy_vs_{key}']:.3g}"
+                f"Holm-adjusted McNemar p = {res.holm['doe'][name]:.3g}"
             )
     lines.append(f"report: {res.report_html}")
     return "\n".join(lines)
@@ -90,6 +93,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="RUN_DIR",
         help="trained policy: a training run directory (best_model.safetensors, else its "
         "latest checkpoint) or a model .safetensors (default: train one into OUT/policy)",
+    )
+    p.add_argument(
+        "--second-policy",
+        type=Path,
+        default=None,
+        metavar="RUN_DIR",
+        help="a second trained policy (e.g. the other objective's), the same kinds of path as "
+        "--policy: run on the same runs as every rule, with state-blind controls of its own, "
+        "and compared (Holm-adjusted) with the fixed and scenario-aware rules, its controls "
+        "and the first policy",
     )
     add_trust_pickle(p, "a policy that is an old stable-baselines3 .zip")
     p.add_argument(

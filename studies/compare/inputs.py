@@ -250,11 +250,14 @@ def prepare(
     *,
     force: bool = False,
     trust_pickle: bool = False,
+    second_policy_dir: Path | None = None,
 ) -> Plan:
     """Validate every input; nothing long runs here (loading a given policy at most).
 
     ``trust_pickle`` allows a given (or previously selected) policy that is a legacy
-    stable-baselines3 ``.zip`` (unpickled on load).
+    stable-baselines3 ``.zip`` (unpickled on load).  ``second_policy_dir``: a second trained
+    policy to evaluate beside the first (same checks; a ``--seeds`` folder gives its chosen
+    seed).
     """
     try:
         claim_output_dir(out_dir, "tethernet report", force=force)
@@ -338,6 +341,9 @@ def prepare(
                     "no --policy given and this tethernet cannot train one: policy has no "
                     + ", ".join(missing)
                 )
+    second_path, second_rule = _second_policy(
+        second_policy_dir, settings, config, policy_rule, trust
+    )
     return Plan(
         settings=settings,
         config=config,
@@ -353,7 +359,30 @@ def prepare(
         policy_config=pconfig,
         seeds=seeds,
         chosen_seed=chosen,
+        second_policy_path=second_path,
+        second_policy_rule=second_rule,
     )
+
+
+def _second_policy(
+    path: Path | None, settings: CompareSettings, config: Any, first: Any, trust: dict[str, bool]
+) -> tuple[Path | None, Any]:
+    """The second policy's path (its chosen seed for a ``--seeds`` folder) and rule, checked
+    like the first; it must be another model than the first."""
+    if path is None:
+        return None, None
+    path = Path(path)
+    if _is_multi_seed(path):
+        path = path / f"seed_{read_seeds(path)[1]}"
+    model = find_policy_model(path)
+    rule = _load_policy_rule(path, settings.policy_actions, **trust)
+    _check_policy_rule(rule, config, model)
+    if first is not None and rule.rule_id == first.rule_id:
+        raise ReportInputError(
+            f"--second-policy {path} is the same model as --policy ({rule.rule_id}); give "
+            "another trained policy"
+        )
+    return path, rule
 
 
 def _is_multi_seed(path: Path) -> bool:

@@ -15,6 +15,8 @@ __all__ = [
     "CONTROL_KEYS",
     "RULE_KEYS",
     "RULE_LABELS",
+    "SECOND_CONTROL_KEYS",
+    "SECOND_POLICY",
     "STUDY_DOE",
     "STUDY_SCENARIO",
     "CompareResult",
@@ -46,6 +48,18 @@ RULE_LABELS.update(
     }
 )
 
+#: A second trained policy (``tethernet report --second-policy``, e.g. the other objective's),
+#: evaluated on the same runs and with state-blind controls of its own (these keys).
+SECOND_POLICY = "second_policy"
+SECOND_CONTROL_KEYS: tuple[str, ...] = tuple(f"{SECOND_POLICY}_{k}" for k in CONTROL_KEYS)
+RULE_LABELS.update(
+    {
+        SECOND_POLICY: "second PPO policy",
+        f"{SECOND_POLICY}_random_close": "random state-blind control of the second policy",
+        f"{SECOND_POLICY}_median_close": "median state-blind control of the second policy",
+    }
+)
+
 #: Paired comparisons reported: (name, rule a, rule b); differences are a - b.
 COMPARISONS: tuple[tuple[str, str, str], ...] = (
     ("policy_vs_fixed", "policy", "fixed"),
@@ -67,7 +81,8 @@ def other_policy_key(actions: str) -> str:
 def family(rule_keys: Any, actions: str) -> tuple[tuple[str, str, str], ...]:
     """Every paired comparison of a section whose rules are ``rule_keys``: :data:`COMPARISONS`,
     the policy against each state-blind control, the policy's other action mode against the
-    fixed and scenario-aware rules and against the policy."""
+    fixed and scenario-aware rules and against the policy, and a second policy (when given)
+    against the fixed and scenario-aware rules, its own controls and the policy."""
     alt = other_policy_key(actions)
     extra = (
         ("policy_vs_random_close", "policy", "random_close"),
@@ -75,6 +90,11 @@ def family(rule_keys: Any, actions: str) -> tuple[tuple[str, str, str], ...]:
         (f"{alt}_vs_fixed", alt, "fixed"),
         (f"{alt}_vs_scenario_aware", alt, "scenario_aware"),
         (f"{alt}_vs_policy", alt, "policy"),
+        *(
+            (f"{SECOND_POLICY}_vs_{b}", SECOND_POLICY, b)
+            for b in ("fixed", "scenario_aware", *SECOND_CONTROL_KEYS)
+        ),
+        (f"policy_vs_{SECOND_POLICY}", "policy", SECOND_POLICY),
     )
     keys = set(rule_keys)
     return tuple(c for c in (*COMPARISONS, *extra) if c[1] in keys and c[2] in keys)
@@ -107,6 +127,8 @@ class Plan:
     policy_config: Any
     seeds: Any = None
     chosen_seed: int | None = None
+    second_policy_path: Path | None = None
+    second_policy_rule: Any = None
 
 
 @dataclass

@@ -24,6 +24,7 @@ from studies.compare.provenance import describe_config, git_state, package_versi
 from studies.compare.records import (
     RULE_KEYS,
     RULE_LABELS,
+    SECOND_POLICY,
     STUDY_DOE,
     STUDY_SCENARIO,
     CompareResult,
@@ -55,6 +56,7 @@ def run(
     simulator: Any = None,
     force: bool = False,
     trust_pickle: bool = False,
+    second_policy_dir: str | Path | None = None,
 ) -> CompareResult:
     """Run the comparison study end to end and write the report.
 
@@ -75,6 +77,9 @@ def run(
         previous ``tethernet report`` output.
     :param trust_pickle: allow a given (or previously selected) policy that is a legacy
         stable-baselines3 ``.zip`` (unpickled on load: it can run code); refused otherwise.
+    :param second_policy_dir: a second trained policy (e.g. the other objective's), run on the
+        same runs as every rule, with state-blind controls of its own, and compared with the
+        fixed and scenario-aware rules, its controls and the first policy.
     :return: :class:`CompareResult`.
     :raises ReportInputError: on bad input, before any long work starts.
     """
@@ -99,6 +104,7 @@ def run(
         out,
         force=force,
         trust_pickle=trust_pickle,
+        second_policy_dir=None if second_policy_dir is None else Path(second_policy_dir),
     )
     wall: dict[str, float] = {}
     store = ResultStore(out / "runs.sqlite")
@@ -137,6 +143,17 @@ def run(
                 plan, alt_key, estimates, rule_ids, evaluate, say
             )
             rules = {**rules, **extra}
+            second_info = None
+            if plan.second_policy_rule is not None and plan.second_policy_path is not None:
+                control, second_controls = _evaluate_controls(
+                    SECOND_POLICY, estimates, rule_ids, evaluate, say
+                )
+                rules.update(control)
+                second_info = {
+                    **phases.policy_info(plan.second_policy_path),
+                    "path": str(plan.second_policy_path),
+                    "controls": second_controls,
+                }
             wall["evaluation_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
             sens = phases.sensitivity(plan, policy_rule, runner, simulator, progress)
@@ -167,6 +184,7 @@ def run(
         cells=cells,
         summary_b=summary_b,
         policy_info=policy_info,
+        second_info=second_info,
         progress_csv=progress_csv,
         sens=sens,
         render_info=render_info,
@@ -210,7 +228,7 @@ def _analysed(
     main_doe = {k: e for k, e in estimates["doe"].items() if k in RULE_KEYS}
     cells = regions(main_doe, settings, plan.config.cqi.threshold)
     dependence = state_dependence(
-        estimates["doe"], ("policy", alt_key, "scenario_aware", "random_close")
+        estimates["doe"], ("policy", alt_key, SECOND_POLICY, "scenario_aware", "random_close")
     )
     return comparisons, holm_family(comparisons), cells, dependence
 
@@ -252,12 +270,29 @@ def _evaluate_policy_extras(
     more: dict[str, Any] = {alt_key: controls.other_mode_rule(plan, plan.policy_path)}
     rule_ids[alt_key] = _rule_id(more[alt_key])
     _merge(estimates, evaluate(more, rule_ids))
-    control, control_info = controls.control_rules(estimates["doe"]["policy"])
-    if "skipped" in control_info:
-        say(f"state-blind controls: {control_info['skipped']}")
+    control, control_info = _evaluate_controls("policy", estimates, rule_ids, evaluate, say)
+    return {**more, **control}, control_info
+
+
+def _evaluate_controls(
+    key: str,
+    estimates: dict[str, dict[str, Any]],
+    rule_ids: dict[str, str],
+    evaluate: Callable[..., dict[str, dict[str, Any]]],
+    say: Callable[[str], None],
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The two state-blind controls of the policy ``key`` (from its DoE close times) on the
+    same DoE runs, merged into ``estimates``; keyed ``random_close`` / ``median_close`` for
+    the policy, ``<key>_random_close`` / ... for another.  Returns the rules and their
+    description."""
+    control, info = controls.control_rules(estimates["doe"][key])
+    if "skipped" in info:
+        say(f"state-blind controls of {RULE_LABELS[key]}: {info['skipped']}")
+    if key != "policy":
+        control = {f"{key}_{k}": r for k, r in control.items()}
     rule_ids.update({k: _rule_id(r) for k, r in control.items()})
     _merge(estimates, evaluate(control, rule_ids, sections=("doe",)))
-    return {**more, **control}, control_info
+    return control, info
 
 
 def _summary(
@@ -276,6 +311,7 @@ def _summary(
     cells: Any,
     summary_b: Any,
     policy_info: Any,
+    second_info: Any,
     progress_csv: Any,
     sens: Any,
     render_info: Any,
@@ -349,6 +385,7 @@ def _summary(
             "settings": summary_b.get("settings"),
         },
         "policy": policy_info,
+        "second_policy": second_info,
         "seeds": None
         if plan.seeds is None
         else {**plan.seeds.to_dict(), "chosen_seed": plan.chosen_seed},
@@ -389,6 +426,8 @@ def _rules(
     """The closing rules to compare (the scenario-aware one when the baseline has it), their
     stored-run ids and a note when the scenario-aware rule is missing."""
     rules: dict[str, Any] = {"policy": policy_rule, "fixed": fixed}
+    if plan.second_policy_rule is not None:
+        rules[SECOND_POLICY] = plan.second_policy_rule
     sa_path = plan.baseline_dir / "scenario_aware.json"
     sa_note = ""
     if sa_path.is_file():
@@ -412,8 +451,13 @@ def _label(key: str, actions: str, rule: Any) -> str:
         return f"{RULE_LABELS['policy']} ({actions} actions)"
     if key == other_policy_key(actions):
         return f"{RULE_LABELS['policy']} ({other_mode(actions)} actions)"
+    if key == SECOND_POLICY:
+        objective = (getattr(rule, "meta", None) or {}).get("env", {}).get("objective", "seed")
+        return f"{RULE_LABELS[key]} ({objective} objective, {actions} actions)"
     if key == "median_close":
         return f"{RULE_LABELS[key][:-1]}, {float(rule):.2f} s)"
+    if key == f"{SECOND_POLICY}_median_close":
+        return f"{RULE_LABELS[key]} ({float(rule):.2f} s)"
     return RULE_LABELS[key]
 
 

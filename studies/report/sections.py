@@ -10,7 +10,14 @@ from pathlib import Path
 from typing import Any
 
 from studies.compare.analysis import close_time_stats
-from studies.compare.records import CONTROL_KEYS, RULE_KEYS, RULE_LABELS, CompareResult
+from studies.compare.records import (
+    CONTROL_KEYS,
+    RULE_KEYS,
+    RULE_LABELS,
+    SECOND_CONTROL_KEYS,
+    SECOND_POLICY,
+    CompareResult,
+)
 from studies.report.figures import (
     fig_close_times,
     fig_cqi,
@@ -266,16 +273,26 @@ def beats_sentence(
 
 def _controls(ctx: ReportContext) -> list[Block]:
     s = ctx.result.summary
-    info = s.get("controls") or {}
-    labels = ctx.labels
+    second = s.get("second_policy") or {}
     b: list[Block] = [Block("h2", "State-blind controls")]
+    b += _controls_of(ctx, "policy", s.get("controls") or {}, CONTROL_KEYS)
+    if second:
+        b += _controls_of(ctx, SECOND_POLICY, second.get("controls") or {}, SECOND_CONTROL_KEYS)
+    return b
+
+
+def _controls_of(
+    ctx: ReportContext, key: str, info: dict[str, Any], control_keys: tuple[str, ...]
+) -> list[Block]:
+    """The paragraphs on the state-blind controls of the policy ``key``."""
+    labels = ctx.labels
     if "skipped" in info:
-        b.append(Block("p", f"Not evaluated: {info['skipped']}."))
-        return b
-    b.append(
+        whose = "" if key == "policy" else f"{labels[key]}: "
+        return [Block("p", f"{whose}Not evaluated: {info['skipped']}.")]
+    b = [
         Block(
             "p",
-            f"Does the {labels['policy']} read the state, or does it only close at a good spread "
+            f"Does the {labels[key]} read the state, or does it only close at a good spread "
             f"of times? Two rules blind to the state, built from the policy's own "
             f"{info.get('n_close_times')} close times over the DoE runs above "
             f"({info.get('n_never_closed')} never closed), run on the same DoE runs: "
@@ -283,16 +300,16 @@ def _controls(ctx: ReportContext) -> list[Block]:
             "numbers) from those close times; (2) close at their median, "
             f"{number(info.get('median_close_time_s'), 2)} s, in every run.",
         )
-    )
+    ]
     doe = ctx.result.comparisons.get("doe", {})
-    for key in CONTROL_KEYS:
-        name = f"policy_vs_{key}"
+    for control in control_keys:
+        name = f"{key}_vs_{control}"
         if name in doe:
             b.append(
                 Block(
                     "p",
                     beats_sentence(
-                        labels["policy"], labels[key], doe[name], ctx.result.holm["doe"][name]
+                        labels[key], labels[control], doe[name], ctx.result.holm["doe"][name]
                     ),
                 )
             )
