@@ -117,18 +117,12 @@ def run(
                 summary_b = phases.produce_baseline(plan, store, simulator, progress, say)
             wall["baseline_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            if plan.policy_rule is None:
-                policy_rule, policy_info = phases.produce_policy(plan, runner, store, progress, say)
-            else:
-                policy_rule = plan.policy_rule
-                policy_info = {"produced": False}
-            policy_info.update(phases.policy_info(plan.policy_path))
+            policy_rule, policy_info = _policy(plan, runner, store, progress, say)
             wall["policy_s"] = time.perf_counter() - t0
 
             fixed = float(summary_b["best_close_time_s"])
             rules, rule_ids, sa_note = _rules(plan, policy_rule, fixed, say)
             t0 = time.perf_counter()
-            estimates = _evaluate(plan, rules, rule_ids, runner, store, simulator, progress, say)
             evaluate = functools.partial(
                 _evaluate,
                 plan,
@@ -138,22 +132,12 @@ def run(
                 progress=progress,
                 say=say,
             )
+            estimates = evaluate(rules, rule_ids)
             alt_key = other_policy_key(settings.policy_actions)
-            extra, control_info = _evaluate_policy_extras(
+            extra, control_info, second_info = _evaluate_policy_extras(
                 plan, alt_key, estimates, rule_ids, evaluate, say
             )
             rules = {**rules, **extra}
-            second_info = None
-            if plan.second_policy_rule is not None and plan.second_policy_path is not None:
-                control, second_controls = _evaluate_controls(
-                    SECOND_POLICY, estimates, rule_ids, evaluate, say
-                )
-                rules.update(control)
-                second_info = {
-                    **phases.policy_info(plan.second_policy_path),
-                    "path": str(plan.second_policy_path),
-                    "controls": second_controls,
-                }
             wall["evaluation_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
             sens = phases.sensitivity(plan, policy_rule, runner, simulator, progress)
@@ -211,6 +195,18 @@ def run(
     return result
 
 
+def _policy(
+    plan: Plan, runner: Any, store: Any, progress: bool, say: Callable[[str], None]
+) -> tuple[Any, dict[str, Any]]:
+    """The policy given, or trained and selected now, and its summary entry."""
+    if plan.policy_rule is None:
+        rule, info = phases.produce_policy(plan, runner, store, progress, say)
+    else:
+        rule, info = plan.policy_rule, {"produced": False}
+    info.update(phases.policy_info(plan.policy_path))
+    return rule, info
+
+
 def _analysed(
     plan: Plan, estimates: dict[str, dict[str, Any]], alt_key: str
 ) -> tuple[dict[str, dict[str, Any]], Any, Any, Any]:
@@ -262,16 +258,34 @@ def _evaluate_policy_extras(
     rule_ids: dict[str, str],
     evaluate: Callable[..., dict[str, dict[str, Any]]],
     say: Callable[[str], None],
-) -> tuple[dict[str, Any], dict[str, Any]]:
+) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any] | None]:
     """The policy's other action mode on the same runs of both sections, then its two
-    state-blind controls (from its DoE close times) on the same DoE runs; their estimates are
-    merged into ``estimates`` and their ids into ``rule_ids``.  Returns the extra rules and
-    the controls' description."""
+    state-blind controls (from its DoE close times) on the same DoE runs, and a second
+    policy's controls; their estimates are merged into ``estimates`` and their ids into
+    ``rule_ids``.  Returns the extra rules, the controls' description and the second policy's
+    summary entry (None without one)."""
     more: dict[str, Any] = {alt_key: controls.other_mode_rule(plan, plan.policy_path)}
     rule_ids[alt_key] = _rule_id(more[alt_key])
     _merge(estimates, evaluate(more, rule_ids))
     control, control_info = _evaluate_controls("policy", estimates, rule_ids, evaluate, say)
-    return {**more, **control}, control_info
+    second, second_info = _second_policy_controls(plan, estimates, rule_ids, evaluate, say)
+    return {**more, **control, **second}, control_info, second_info
+
+
+def _second_policy_controls(
+    plan: Plan,
+    estimates: dict[str, dict[str, Any]],
+    rule_ids: dict[str, str],
+    evaluate: Callable[..., dict[str, dict[str, Any]]],
+    say: Callable[[str], None],
+) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """The second policy's state-blind controls (as :func:`_evaluate_controls`) and its
+    summary entry; nothing without a second policy."""
+    if plan.second_policy_rule is None or plan.second_policy_path is None:
+        return {}, None
+    control, info = _evaluate_controls(SECOND_POLICY, estimates, rule_ids, evaluate, say)
+    path = plan.second_policy_path
+    return control, {**phases.policy_info(path), "path": str(path), "controls": info}
 
 
 def _evaluate_controls(
