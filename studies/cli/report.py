@@ -13,7 +13,7 @@ from studies.cli.options import (
     add_trust_pickle,
     study_settings,
 )
-from studies.compare.records import RULE_LABELS
+from studies.compare.records import CONTROL_KEYS, RULE_LABELS, SECOND_POLICY
 
 __all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
 
@@ -66,8 +66,8 @@ def _console_summary(res: Any) -> str:
     doe = res.comparisons.get("doe", {})
     for name, c in doe.items():
         a, b = name.split("_vs_")
-        control = b.endswith(("random_close", "median_close"))
-        if control or a == "second_policy":
+        control = b.endswith(CONTROL_KEYS)
+        if control or a == SECOND_POLICY:
             what = f"{a} vs {b}{' control' if control else ''}".replace("_", " ")
             lines.append(
                 f"{what}: ΔP = {c.diff_success:+.3f} "

@@ -308,13 +308,8 @@ def prepare(
     ppath = Path(policy_dir) if policy_dir is not None else out_dir / "policy"
     trust = {"trust_pickle": True} if trust_pickle else {}
     seeds = chosen = None
-    if pgiven and _is_multi_seed(ppath):
-        seeds, chosen = read_seeds(ppath)
-        ppath = ppath / f"seed_{chosen}"
     if pgiven:
-        model = find_policy_model(ppath)
-        policy_rule = _load_policy_rule(ppath, settings.policy_actions, **trust)
-        _check_policy_rule(policy_rule, config, model)
+        ppath, policy_rule, seeds, chosen = _given_policy(ppath, settings, config, trust)
     else:
         pconfig = _policy_config(settings)
         selected = (ppath / "selection.json").is_file() and any(
@@ -364,19 +359,30 @@ def prepare(
     )
 
 
-def _second_policy(
-    path: Path | None, settings: CompareSettings, config: Any, first: Any, trust: dict[str, bool]
-) -> tuple[Path | None, Any]:
-    """The second policy's path (its chosen seed for a ``--seeds`` folder) and rule, checked
-    like the first; it must be another model than the first."""
-    if path is None:
-        return None, None
-    path = Path(path)
+def _given_policy(
+    path: Path, settings: CompareSettings, config: Any, trust: dict[str, bool]
+) -> tuple[Path, Any, Any, int | None]:
+    """A policy given by path, loaded and checked against the capture model: its path (the
+    chosen seed's run for a ``--seeds`` folder), rule, seeds record and chosen seed (None, None
+    for a single run)."""
+    seeds = chosen = None
     if _is_multi_seed(path):
-        path = path / f"seed_{read_seeds(path)[1]}"
+        seeds, chosen = read_seeds(path)
+        path = path / f"seed_{chosen}"
     model = find_policy_model(path)
     rule = _load_policy_rule(path, settings.policy_actions, **trust)
     _check_policy_rule(rule, config, model)
+    return path, rule, seeds, chosen
+
+
+def _second_policy(
+    path: Path | None, settings: CompareSettings, config: Any, first: Any, trust: dict[str, bool]
+) -> tuple[Path | None, Any]:
+    """The second policy's path and rule (:func:`_given_policy`); it must be another model
+    than the first."""
+    if path is None:
+        return None, None
+    path, rule, _, _ = _given_policy(Path(path), settings, config, trust)
     if first is not None and rule.rule_id == first.rule_id:
         raise ReportInputError(
             f"--second-policy {path} is the same model as --policy ({rule.rule_id}); give "

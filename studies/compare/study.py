@@ -268,24 +268,13 @@ def _evaluate_policy_extras(
     rule_ids[alt_key] = _rule_id(more[alt_key])
     _merge(estimates, evaluate(more, rule_ids))
     control, control_info = _evaluate_controls("policy", estimates, rule_ids, evaluate, say)
-    second, second_info = _second_policy_controls(plan, estimates, rule_ids, evaluate, say)
+    second: dict[str, Any] = {}
+    second_info = None
+    if plan.second_policy_path is not None:
+        second, info = _evaluate_controls(SECOND_POLICY, estimates, rule_ids, evaluate, say)
+        path = plan.second_policy_path
+        second_info = {**phases.policy_info(path), "path": str(path), "controls": info}
     return {**more, **control, **second}, control_info, second_info
-
-
-def _second_policy_controls(
-    plan: Plan,
-    estimates: dict[str, dict[str, Any]],
-    rule_ids: dict[str, str],
-    evaluate: Callable[..., dict[str, dict[str, Any]]],
-    say: Callable[[str], None],
-) -> tuple[dict[str, Any], dict[str, Any] | None]:
-    """The second policy's state-blind controls (as :func:`_evaluate_controls`) and its
-    summary entry; nothing without a second policy."""
-    if plan.second_policy_rule is None or plan.second_policy_path is None:
-        return {}, None
-    control, info = _evaluate_controls(SECOND_POLICY, estimates, rule_ids, evaluate, say)
-    path = plan.second_policy_path
-    return control, {**phases.policy_info(path), "path": str(path), "controls": info}
 
 
 def _evaluate_controls(
