@@ -50,10 +50,23 @@ class CheckpointSelection:
     confirmation: SuccessEstimate
 
     def to_dict(self) -> dict[str, Any]:
+        """What ``selection.json`` holds: each checkpoint's summary, the best one's name and
+        the confirmation with its run records (what a multi-seed report re-reads), less each
+        record's final-window series.  Every run, series included, stays in the run
+        directory's ``evaluation.sqlite``; with the series and the selection runs' records a
+        100-run selection file was 9.6 MB, without them 0.16 MB."""
+        confirmation = self.confirmation.to_dict()
+        confirmation["records"] = [
+            {key: value for key, value in record.items() if key != "window"}
+            for record in confirmation["records"]
+        ]
         return {
-            "checkpoints": [{"file": p.name, "estimate": e.to_dict()} for p, e in self.checkpoints],
+            "checkpoints": [
+                {"file": p.name, "estimate": e.to_dict(include_records=False)}
+                for p, e in self.checkpoints
+            ],
             "best": self.best.name,
-            "confirmation": self.confirmation.to_dict(),
+            "confirmation": confirmation,
         }
 
 

@@ -22,6 +22,7 @@ from policy.rule import PolicyClosingRule, load_rule
 from policy.select import select_checkpoint
 from policy.serialization import load_policy, save_policy
 from policy.train import PROGRESS_COLUMNS, capture_config_of, read_progress, train
+from reliability import SuccessEstimate
 from studies.cli import main
 
 from helpers import small_policy_config, train_once
@@ -298,6 +299,18 @@ def test_select_checkpoint_picks_the_capturing_policy(tmp_path: Path) -> None:
     sel_cqi = [r["cqi"] for r in l_est.records]
     conf_cqi = [r["cqi"] for r in sel.confirmation.records]
     assert sel_cqi != conf_cqi
+    # the file holds summaries and the confirmation's records, not the runs' series (those
+    # are in evaluation.sqlite); the records still rebuild the confirmation's estimate
+    assert all("records" not in c["estimate"] for c in data["checkpoints"])
+    assert all("window" not in r for r in data["confirmation"]["records"])
+    assert all("window" in r for r in sel.confirmation.records)
+    again = SuccessEstimate.from_outcomes(data["confirmation"]["records"], "again", n_bootstrap=0)
+    assert (again.k, again.n, again.n_diverged) == (
+        sel.confirmation.k,
+        sel.confirmation.n,
+        sel.confirmation.n_diverged,
+    )
+    assert [r["cqi"] for r in again.records] == conf_cqi
 
 
 @pytest.mark.slow
