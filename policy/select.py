@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from capture.scenario import DoESampler, Scenario
+from capture.validation import check_int
 from policy.config import PolicyConfigError
 from policy.rule import PolicyClosingRule
 from policy.serialization import copy_model, model_files
@@ -70,6 +71,11 @@ class CheckpointSelection:
         }
 
 
+def _step_of(path: Path) -> int:
+    """Environment steps of a checkpoint file ``step_<steps>.<suffix>``."""
+    return int(path.stem.split("_")[1])
+
+
 def _key(item: tuple[int, SuccessEstimate]) -> tuple[float, float, int]:
     step, est = item
     mean = est.cqi.get("mean")
@@ -89,6 +95,7 @@ def select_checkpoint(
     actions: str = "deterministic",
     progress: bool = False,
     trust_pickle: bool = False,
+    min_step: int = 0,
 ) -> CheckpointSelection:
     """Pick the best checkpoint of a run by P[success] over the DoE and confirm it.
 
@@ -104,13 +111,20 @@ def select_checkpoint(
     :param progress: draw progress bars.
     :param trust_pickle: allow legacy stable-baselines3 ``step_*.zip`` checkpoints (unpickled:
         they can run code); refused otherwise (:mod:`policy.serialization`).
-    :raises PolicyConfigError: if the run has no checkpoints or the seeds coincide.
+    :param min_step: only checkpoints at or after this many environment steps are candidates
+        (earlier ones, e.g. an untrained policy's, are not simulated).
+    :raises PolicyConfigError: if the run has no checkpoints at or after ``min_step`` or the
+        seeds coincide.
     """
     root = Path(run_dir)
-    files = model_files(root / "checkpoints")
+    min_step = check_int("min_step", min_step, minimum=0)
+    every = model_files(root / "checkpoints")
+    files = [p for p in every if _step_of(p) >= min_step]
     if not files:
+        steps = ", ".join(str(_step_of(p)) for p in every) or "none"
         raise PolicyConfigError(
-            f"{root} has no checkpoints (checkpoints/step_*.safetensors) to select"
+            f"{root} has no checkpoints (checkpoints/step_*.safetensors) at or after step "
+            f"{min_step} to select (its checkpoints' steps: {steps})"
         )
     # Every checkpoint is checked (a legacy one refused) before any run.
     rules = {path: PolicyClosingRule(path, actions, trust_pickle=trust_pickle) for path in files}
@@ -139,7 +153,7 @@ def select_checkpoint(
         )
 
     results = [(path, run(path, n_eval, eval_seed, "select")) for path in files]
-    steps = [int(p.stem.split("_")[1]) for p, _ in results]
+    steps = [_step_of(p) for p, _ in results]
     best_i = min(range(len(results)), key=lambda i: _key((steps[i], results[i][1])))
     best = results[best_i][0]
     confirmation = run(best, n_confirm, confirm_seed, "confirm")

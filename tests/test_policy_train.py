@@ -278,7 +278,9 @@ def test_bad_models_are_refused(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_select_checkpoint_picks_the_capturing_policy(tmp_path: Path) -> None:
+def test_select_checkpoint_picks_the_capturing_policy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     cfg = _config(tmp_path, total_steps=512)
     # the seed's 20 s capture window: a 16 s close needs it to wrap the target
     cfg = PolicyConfig.from_dict({"env": {"capture_config": ""}}, base=cfg)
@@ -311,6 +313,16 @@ def test_select_checkpoint_picks_the_capturing_policy(tmp_path: Path) -> None:
         sel.confirmation.n_diverged,
     )
     assert [r["cqi"] for r in again.records] == conf_cqi
+    # --from-step: only later checkpoints are candidates (their stored runs are reused)
+    later = select_checkpoint(
+        run, n_eval=2, n_confirm=2, scenarios=Scenario(distance_m=30.0), min_step=150
+    )
+    assert [p for p, _ in later.checkpoints] == [late] and later.best == late
+    assert later.confirmation.k == sel.confirmation.k
+    with pytest.raises(PolicyConfigError, match=r"at or after step 300 .*steps: 100, 200"):
+        select_checkpoint(run, n_eval=2, min_step=300)
+    assert main(["evaluate", str(run), "--from-step", "150"]) == 2
+    assert "give --select too" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -48,6 +48,9 @@ def run(args: argparse.Namespace) -> int:
 
     check_count("--n", args.n)
     check_count("--n-eval", args.n_eval)
+    check_count("--from-step", args.from_step, minimum=0, maximum=2**63 - 1)
+    if args.from_step and not args.select:
+        raise UserError(f"--from-step = {args.from_step} selects checkpoints: give --select too")
     check_count("--seed", args.seed, minimum=0, maximum=2**63 - 1)
     given = given_scenario_options(args)
     if args.doe and given:
@@ -68,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
                 actions=args.actions,
                 progress=not args.json and sys.stderr.isatty(),
                 trust_pickle=args.trust_pickle,
+                min_step=args.from_step,
             )
             rule = load_rule(sel.best, args.actions, trust_pickle=args.trust_pickle)
             if not given:
@@ -233,6 +237,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "print the paired tests (on by default with --select)",
     )
     p.add_argument("--n-eval", type=int, default=50, help="runs per checkpoint for --select")
+    p.add_argument(
+        "--from-step",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="with --select, only the checkpoints at or after this many environment steps "
+        "are candidates; earlier ones are not simulated (default 0: every checkpoint)",
+    )
     p.add_argument(
         "--actions",
         choices=("deterministic", "stochastic"),
