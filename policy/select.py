@@ -121,10 +121,10 @@ def select_checkpoint(
     every = model_files(root / "checkpoints")
     files = [p for p in every if _step_of(p) >= min_step]
     if not files:
-        steps = ", ".join(str(_step_of(p)) for p in every) or "none"
+        have = ", ".join(str(_step_of(p)) for p in every) or "none"
         raise PolicyConfigError(
             f"{root} has no checkpoints (checkpoints/step_*.safetensors) at or after step "
-            f"{min_step} to select (its checkpoints' steps: {steps})"
+            f"{min_step} to select (its checkpoints' steps: {have})"
         )
     # Every checkpoint is checked (a legacy one refused) before any run.
     rules = {path: PolicyClosingRule(path, actions, trust_pickle=trust_pickle) for path in files}
