@@ -135,6 +135,7 @@ def select_checkpoint(
     actions: str = "deterministic",
     progress: bool = False,
     trust_pickle: bool = False,
+    min_step: int = 0,
 ) -> CheckpointSelection:
     """Best checkpoint of a training run by P[success] over the DoE, confirmed on fresh runs
     (:func:`policy.select.select_checkpoint`).
@@ -150,9 +151,11 @@ def select_checkpoint(
     :param progress: draw progress bars.
     :param trust_pickle: allow legacy stable-baselines3 ``.zip`` checkpoints (they can run
         code when loaded); refused otherwise.
+    :param min_step: only checkpoints at or after this many environment steps are candidates.
     :return: a :class:`policy.select.CheckpointSelection`; the chosen model is copied to
         ``run_dir/best_model.safetensors``.
-    :raises PolicyConfigError: if the run has no checkpoints or the seeds coincide.
+    :raises PolicyConfigError: if the run has no checkpoints at or after ``min_step`` or the
+        seeds coincide.
     """
     from policy.select import select_checkpoint as _select
 
@@ -167,6 +170,7 @@ def select_checkpoint(
         actions=actions,
         progress=progress,
         trust_pickle=trust_pickle,
+        min_step=min_step,
     )
 
 
