@@ -466,10 +466,12 @@ def _truncate_progress(path: Path, episodes: int) -> None:
     lost (no model update saw them), and the resumed run replaces them."""
     if not path.exists():
         return
-    lines = path.read_text(encoding="utf-8").splitlines(keepends=True)
+    # Bytes, not text: the csv writer ends rows with \r\n, which a text round trip would turn
+    # into \n for the kept rows only (mixed line endings after every resume).
+    lines = path.read_bytes().splitlines(keepends=True)
     if len(lines) > episodes + 1:
         tmp = path.with_suffix(".tmp")
-        tmp.write_text("".join(lines[: episodes + 1]), encoding="utf-8")
+        tmp.write_bytes(b"".join(lines[: episodes + 1]))
         os.replace(tmp, path)
 
 

@@ -134,6 +134,8 @@ def test_resume_gives_same_steps_stage_and_checkpoints(
     # no episode is logged twice and the resumed episodes are new runs
     rows = read_progress(run)
     assert [r["episode"] for r in rows] == list(range(len(rows)))
+    raw = (run / "progress.csv").read_bytes()  # one line ending throughout (the csv writer's)
+    assert raw.count(b"\n") == raw.count(b"\r\n") == len(rows) + 1
     counters = got["env_counters"]
     assert all(idx >= 1 for _, idx in counters)
 
