@@ -272,8 +272,7 @@ def _evaluate_policy_extras(
     second_info = None
     if plan.second_policy_path is not None:
         second, info = _evaluate_controls(SECOND_POLICY, estimates, rule_ids, evaluate, say)
-        path = plan.second_policy_path
-        second_info = {**phases.policy_info(path), "path": str(path), "controls": info}
+        second_info = {**phases.policy_info(plan.second_policy_path), "controls": info}
     return {**more, **control, **second}, control_info, second_info
 
 
