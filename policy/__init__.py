@@ -107,14 +107,15 @@ def load_rule(
 
     :param path: a model ``.safetensors`` (with its ``.json`` description), or a training run
         directory (its ``best_model``, else its last ``checkpoints/step_*`` model).
-    :param actions: ``"deterministic"`` (the most probable action) or ``"stochastic"``
-        (actions sampled as in training, with a generator seeded by each run).
+    :param actions: ``"deterministic"`` (the most probable action), ``"stochastic"``
+        (actions sampled as in training, with a generator seeded by each run) or
+        ``"median"`` (close at the median of the sampled policy's close time in the run).
     :param trust_pickle: allow a legacy stable-baselines3 ``.zip``, which is unpickled on load
         and can run code (a warning is given); without it such a file is refused.
     :return: a :class:`policy.rule.PolicyClosingRule` (``rule_id`` ``"policy:<sha256[:12]>"``
-        of the model file, ``:stochastic`` appended for sampled actions; ``capture_config``
-        the model it was trained on).  The model is loaded and its observation shape checked
-        now.
+        of the model file, ``:stochastic`` / ``:median`` appended for those modes;
+        ``capture_config`` the model it was trained on).  The model is loaded and its
+        observation shape checked now.
     :raises PolicyConfigError: if there is no model there, it belongs to another
         environment, or it is a legacy ``.zip`` that was not trusted.
     """
@@ -147,7 +148,7 @@ def select_checkpoint(
     :param confirm_seed: study seed of the confirmation set (must differ from ``eval_seed``).
     :param runner: how runs are executed (default serial).
     :param scenarios: where to evaluate (default the seed Table 4 DoE, uniform).
-    :param actions: ``"deterministic"`` or ``"stochastic"`` policy actions.
+    :param actions: ``"deterministic"``, ``"stochastic"`` or ``"median"`` policy actions.
     :param progress: draw progress bars.
     :param trust_pickle: allow legacy stable-baselines3 ``.zip`` checkpoints (they can run
         code when loaded); refused otherwise.

@@ -9,8 +9,17 @@ if the policy was trained on scaled observations) and decides from it:
   training, with random numbers from ``SeedSequence(seed, spawn_key=(sample_index, 3))`` of
   the run, so a run's decisions are the same on any backend and worker count.  A PPO policy
   can learn a *hazard*: a small P[close] per 0.1 s decision that rises at the right time.
-  Sampled, it closes then; its most probable action may never be "close".  Both are honest
-  closing rules; reports say which one was evaluated.
+  Sampled, it closes then; its most probable action may never be "close".
+* ``actions="median"``: the deterministic rule of that hazard.  Closing is a stopping
+  decision, so the sampled policy defines, in each run, a distribution of close times:
+  P[closed by decision k] = 1 − Π_{j≤k} (1 − p_j), with p_j its P[close] at decision j (the
+  observations before a close do not depend on the actions, so this is exact).  This mode
+  closes at the first decision where that probability reaches 1/2: the median of the
+  policy's own close time in this run, read from the state it observed.  Where the most
+  probable action of every single decision is "wait" (p_j < 1/2), this still closes when the
+  policy's accumulated intent says so.
+
+All three are honest closing rules; reports say which one was evaluated.
 
 It decides at the instants the policy decided in training (:mod:`policy.decisions`: its
 ``env.decision_interval_s`` and ``env.close_window_s``, saved in the model's metadata): asked
@@ -62,7 +71,13 @@ from policy.serialization import (
     read_model_meta,
 )
 
-__all__ = ["PolicyClosingRule", "UnsafeFileError", "load_rule", "model_path_of"]
+__all__ = ["ACTION_MODES", "PolicyClosingRule", "UnsafeFileError", "load_rule", "model_path_of"]
+
+#: How a policy acts as a closing rule (see the module docstring).
+ACTION_MODES: tuple[str, ...] = ("deterministic", "stochastic", "median")
+
+#: ``actions="median"`` closes once P[closed by now] under the sampled policy reaches this.
+MEDIAN_CLOSE_PROBABILITY = 0.5
 
 
 def model_path_of(path: str | Path) -> Path:
@@ -120,11 +135,13 @@ class PolicyClosingRule:
 
     :param model_path: the weights file ``NAME.safetensors`` (with its ``NAME.json``), or a
         legacy stable-baselines3 ``.zip`` (only with ``trust_pickle``).
-    :param actions: ``"deterministic"`` (most probable action) or ``"stochastic"`` (sampled
-        with the run's own seeded generator; see the module docstring).
+    :param actions: ``"deterministic"`` (most probable action), ``"stochastic"`` (sampled
+        with the run's own seeded generator) or ``"median"`` (close at the median of the
+        sampled policy's close time in the run); see the module docstring.
     :param trust_pickle: allow a legacy ``.zip``, which is unpickled on load and so can run
         code (a warning is given); refused otherwise (:mod:`policy.serialization`).
-    :ivar rule_id: ``"policy:<sha256[:12]>"`` of the weights file (``:stochastic`` appended).
+    :ivar rule_id: ``"policy:<sha256[:12]>"`` of the weights file (``:stochastic`` or
+        ``:median`` appended for those modes).
     :ivar capture_config: the capture model the policy was trained on.
     :ivar normalize_observations: whether observations are scaled to [−1, 1].
     :ivar decisions: when it decides (:class:`~policy.decisions.DecisionSchedule`).
@@ -133,9 +150,9 @@ class PolicyClosingRule:
     def __init__(
         self, model_path: str | Path, actions: str = "deterministic", trust_pickle: bool = False
     ) -> None:
-        if actions not in ("deterministic", "stochastic"):
+        if actions not in ACTION_MODES:
             raise PolicyConfigError(
-                f"actions = {actions!r} must be 'deterministic' or 'stochastic'"
+                f"actions = {actions!r} must be one of {', '.join(map(repr, ACTION_MODES))}"
             )
         self.actions = actions
         self.model_path = Path(model_path)
@@ -161,7 +178,9 @@ class PolicyClosingRule:
             raise PolicyConfigError(f"{self.model_path}: {err}") from None
         self._deadline_s = self.capture_config.closing.close_deadline_s
         digest = file_sha256(self.model_path)
-        self.rule_id = f"policy:{digest[:12]}" + (":stochastic" if actions == "stochastic" else "")
+        self.rule_id = f"policy:{digest[:12]}" + (
+            "" if actions == "deterministic" else f":{actions}"
+        )
         self._policy: Any = None
 
     def _load(self) -> Any:
@@ -195,8 +214,8 @@ class PolicyClosingRule:
         return float(probs[0, 1])
 
     def __call__(self, obs: Observation) -> bool:
-        """Deterministic action: close iff P[close] > P[wait] (in either mode: a stochastic
-        rule is asked through :meth:`new_episode` by the capture code), at the policy's
+        """Deterministic action: close iff P[close] > P[wait] (in every mode: a stochastic or
+        median rule is asked through :meth:`new_episode` by the capture code), at the policy's
         decision instants (see the module docstring)."""
         what = self.decisions.action_at(obs.time_s, self._deadline_s)
         if what != "ask":
@@ -210,6 +229,8 @@ class PolicyClosingRule:
         (:class:`~capture.sim.EpisodicClosingRule`)."""
         if self.actions == "deterministic":
             return self
+        if self.actions == "median":
+            return self._median_episode()
         rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sample_index, 3)))
 
         def decide(obs: Observation) -> bool:
@@ -217,6 +238,21 @@ class PolicyClosingRule:
             if what != "ask":
                 return what == "close"
             return bool(rng.random() < self.close_probability(obs))
+
+        return decide
+
+    def _median_episode(self) -> Callable[[Observation], bool]:
+        """One run's ``actions="median"`` decisions: close at the first decision where the
+        sampled policy would have closed by now with probability >= 1/2."""
+        survival = 1.0  # P[the sampled policy has not closed yet]
+
+        def decide(obs: Observation) -> bool:
+            nonlocal survival
+            what = self.decisions.action_at(obs.time_s, self._deadline_s)
+            if what != "ask":
+                return what == "close"
+            survival *= 1.0 - self.close_probability(obs)
+            return 1.0 - survival >= MEDIAN_CLOSE_PROBABILITY
 
         return decide
 
@@ -238,7 +274,7 @@ def load_rule(
     """The closing rule of a model file or a training run directory (see
     :func:`model_path_of`); checks the model's observation shape now, not mid-study.
 
-    :param actions: ``"deterministic"`` or ``"stochastic"`` (see :class:`PolicyClosingRule`).
+    :param actions: one of :data:`ACTION_MODES` (see :class:`PolicyClosingRule`).
     :param trust_pickle: allow a legacy stable-baselines3 ``.zip`` (unpickled: it can run
         code); without it such a file is refused with :class:`UnsafeFileError`.
     """

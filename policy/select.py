@@ -106,7 +106,7 @@ def select_checkpoint(
     :param confirm_seed: study seed of the confirmation set (must differ from ``eval_seed``).
     :param runner: how runs are executed (default serial).
     :param scenarios: where to evaluate (default the seed Table 4 DoE, uniform).
-    :param actions: ``"deterministic"`` or ``"stochastic"`` policy actions
+    :param actions: ``"deterministic"``, ``"stochastic"`` or ``"median"`` policy actions
         (:class:`~policy.rule.PolicyClosingRule`).
     :param progress: draw progress bars.
     :param trust_pickle: allow legacy stable-baselines3 ``step_*.zip`` checkpoints (unpickled:

@@ -56,6 +56,34 @@ def small_policy_config(folder: Path, ppo: dict[str, Any], train: dict[str, Any]
     return PolicyConfig.from_dict({"env": env, "ppo": ppo, "train": train})
 
 
+def zeroed_policy(cfg: Any) -> Any:
+    """An untrained stable-baselines3 PPO of ``cfg``'s environment (net [4, 4]) whose policy
+    net and action head have all weights and biases zero: P[close] = 1/2 whatever it sees
+    until a test sets some of them."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from policy.train import make_vec_env
+
+    venv = make_vec_env(cfg, n_envs=1)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=64,
+        batch_size=64,
+        seed=0,
+        device="cpu",
+        policy_kwargs={"net_arch": [4, 4]},
+    )
+    venv.close()
+    with torch.no_grad():
+        for layer in (*model.policy.mlp_extractor.policy_net, model.policy.action_net):
+            if isinstance(layer, torch.nn.Linear):
+                layer.weight.zero_()
+                layer.bias.zero_()
+    return model
+
+
 def train_once(
     tmp_path_factory: Any, name: str, make_config: Callable[[Path], Any]
 ) -> tuple[Any, Path]:

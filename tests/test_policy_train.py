@@ -25,7 +25,7 @@ from policy.train import PROGRESS_COLUMNS, capture_config_of, read_progress, tra
 from reliability import SuccessEstimate
 from studies.cli import main
 
-from helpers import small_policy_config, train_once
+from helpers import small_policy_config, train_once, zeroed_policy
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -148,33 +148,16 @@ def test_resume_refuses_a_missing_run_and_another_config(tmp_path: Path) -> None
 def _time_threshold_policy(cfg: PolicyConfig, path: Path, close_at_s: float) -> Path:
     """Save a PPO policy whose deterministic action is 'close' iff the time >= close_at_s,
     as train() saves its checkpoints (weights + JSON description)."""
-    from policy.train import _model_meta, make_vec_env
+    from policy.train import _model_meta
 
-    venv = make_vec_env(cfg, n_envs=1)
-    model = PPO(
-        "MlpPolicy",
-        venv,
-        n_steps=64,
-        batch_size=64,
-        seed=0,
-        device="cpu",
-        policy_kwargs={"net_arch": [4, 4]},
-    )
-    venv.close()
+    model = zeroed_policy(cfg)
     t_scaled = 2.0 * close_at_s / 120.0 - 1.0
     with torch.no_grad():
-        for layer in model.policy.mlp_extractor.policy_net:
-            if isinstance(layer, torch.nn.Linear):
-                layer.weight.zero_()
-                layer.bias.zero_()
         l1, l2 = model.policy.mlp_extractor.policy_net[0], model.policy.mlp_extractor.policy_net[2]
         l1.weight[0, 0] = 50.0  # h1 = tanh(50 (t_scaled - threshold)) ~ sign
         l1.bias[0] = -50.0 * (t_scaled - 0.0005)
         l2.weight[0, 0] = 3.0  # h2 = tanh(3 h1) ~ sign
-        head = model.policy.action_net
-        head.weight.zero_()
-        head.bias.zero_()
-        head.weight[1, 0] = 10.0  # logit(close) - logit(wait) = 10 h2
+        model.policy.action_net.weight[1, 0] = 10.0  # logit(close) - logit(wait) = 10 h2
     return save_policy(model.policy, path, _model_meta(cfg, 0))
 
 
@@ -423,7 +406,7 @@ def test_seeds_in_parallel_workers_equal_sequential(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow  # physics runs for 5 rules
-def test_evaluate_prints_both_modes_and_the_state_blind_controls(
+def test_evaluate_prints_every_mode_and_the_state_blind_controls(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     cfg = _config(tmp_path)
@@ -439,13 +422,19 @@ def test_evaluate_prints_both_modes_and_the_state_blind_controls(
     assert set(out["controls"]) == {"random_close", "median_close"}
     assert out["controls"]["median_close"]["rule_id"] == f"fixed:{min(policy_times)!r}"
     seeds = [r["seed"] for r in out["policy"]["records"]]
-    for est in (*out["controls"].values(), out["other_mode"]["estimate"]):
+    assert list(out["other_modes"]) == ["stochastic", "median"]
+    others = [m["estimate"] for m in out["other_modes"].values()]
+    for est in (*out["controls"].values(), *others):
         assert [r["seed"] for r in est["records"]] == seeds
+    # P[close] jumps from ~5e-5 to ~1 at 0.5 s: the median of its close time is 0.5 s too
+    median_times = {r["close_time_s"] for r in out["other_modes"]["median"]["estimate"]["records"]}
+    assert median_times == policy_times
     paired = out["paired_all"]
     assert set(paired) == {
         "policy_vs_random_close",
         "policy_vs_median_close",
         "stochastic_vs_deterministic",
+        "median_vs_deterministic",
     }
     from reliability import holm
 
@@ -460,5 +449,6 @@ def test_evaluate_prints_both_modes_and_the_state_blind_controls(
     assert main([*args, "--controls"]) == 0
     text = capsys.readouterr().out
     assert "with stochastic actions, on the same runs" in text
+    assert "with median actions, on the same runs" in text
     assert "closed by its own decision in 3/3 runs" in text
-    assert text.count("Holm-adjusted McNemar p (across the 3 comparisons)") == 3
+    assert text.count("Holm-adjusted McNemar p (across the 4 comparisons)") == 4

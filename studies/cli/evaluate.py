@@ -25,13 +25,13 @@ from studies.seed_reference import SEED_POLICY_MEAN_CQI, SEED_POLICY_P_SUCCESS
 __all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
 
 #: ``tethernet evaluate --help``: the one-line summary and the description.
-HELP = "P[success] of a trained policy (both action modes) over the DoE or a scenario"
+HELP = "P[success] of a trained policy (every action mode) over the DoE or a scenario"
 DESCRIPTION = (
     "Estimate the capture success probability of a trained policy as a closing rule, "
     "on the capture model it was trained on and with the seed Table 5 noise. Runs "
     "are common random numbers by (seed, index): --compare-fixed evaluates a fixed "
     "close time on exactly the same runs and prints the paired test; the policy's "
-    "other action mode (deterministic / stochastic) always runs on them too, and "
+    "other action modes (deterministic / stochastic / median) always run on them too, and "
     "--controls adds its state-blind controls, with Holm-adjusted p-values. Stored in "
     "RUN_DIR/evaluation.sqlite (or --store), so a rerun resumes."
 )
@@ -40,7 +40,7 @@ DESCRIPTION = (
 def run(args: argparse.Namespace) -> int:
     """``tethernet evaluate``; returns the exit status."""
     from capture.scenario import DoESampler
-    from policy.rule import load_rule
+    from policy.rule import ACTION_MODES, load_rule
     from policy.select import DEFAULT_CONFIRM_SEED, select_checkpoint
     from reliability.compare import compare, holm
     from reliability.estimate import estimate
@@ -98,9 +98,14 @@ def run(args: argparse.Namespace) -> int:
         fixed = None
         if args.compare_fixed is not None:
             fixed = estimate(args.compare_fixed, scenarios, args.n, seed, **kwargs)
-        # the other action mode, on the same runs (deterministic and sampled side by side)
-        other = load_rule(rule.model_path, other_mode(args.actions))
-        other_est = estimate(other, scenarios, args.n, seed, **kwargs)
+        # the other action modes, on the same runs (deterministic and sampled side by side);
+        # other_mode's first, as reports show it
+        modes = sorted(
+            (m for m in ACTION_MODES if m != args.actions),
+            key=lambda m: m != other_mode(args.actions),
+        )
+        others = [load_rule(rule.model_path, m) for m in modes]
+        other_ests = [estimate(o, scenarios, args.n, seed, **kwargs) for o in others]
         controls: dict[str, Any] = {}
         if args.controls or args.select:
             controls = _controls(est, scenarios, args.n, seed, kwargs)
@@ -109,15 +114,23 @@ def run(args: argparse.Namespace) -> int:
         pairs["policy_vs_fixed"] = compare(est, fixed)
     for key, ctl in controls.items():
         pairs[f"policy_vs_{key}"] = compare(est, ctl)
-    pairs[f"{other.actions}_vs_{args.actions}"] = compare(other_est, est)
+    for other, other_est in zip(others, other_ests, strict=True):
+        pairs[f"{other.actions}_vs_{args.actions}"] = compare(other_est, est)
     adjusted = dict(zip(pairs, holm([c.mcnemar_pvalue for c in pairs.values()]), strict=True))
-    decisions = {m.actions: _decisions(m, e) for m, e in ((rule, est), (other, other_est))}
+    decisions = {
+        m.actions: _decisions(m, e) for m, e in ((rule, est), *zip(others, other_ests, strict=True))
+    }
     if args.json:
         out: dict[str, Any] = {
             "policy": est.to_dict(),
             "model": str(rule.model_path),
             "actions": args.actions,
-            "other_mode": {"actions": other.actions, "estimate": other_est.to_dict()},
+            # other_mode: the first of other_modes (the one reports show beside the policy)
+            "other_mode": {"actions": others[0].actions, "estimate": other_ests[0].to_dict()},
+            "other_modes": {
+                o.actions: {"rule_id": o.rule_id, "estimate": e.to_dict()}
+                for o, e in zip(others, other_ests, strict=True)
+            },
             "decisions": decisions,
             "paired_all": {
                 k: {**c.to_dict(), "mcnemar_pvalue_holm": float(adjusted[k])}
@@ -138,9 +151,10 @@ def run(args: argparse.Namespace) -> int:
         f"  seed (Vortex Studio, full model, DoE): P[success] = {SEED_POLICY_P_SUCCESS:.2f}, "
         f"mean CQI = {SEED_POLICY_MEAN_CQI:.3f}"
     )
-    print(f"the same policy with {other.actions} actions, on the same runs ({other.rule_id}):")
-    print(other_est)
-    _print_decisions(decisions[other.actions])
+    for other, other_est in zip(others, other_ests, strict=True):
+        print(f"the same policy with {other.actions} actions, on the same runs ({other.rule_id}):")
+        print(other_est)
+        _print_decisions(decisions[other.actions])
     if fixed is not None:
         print(fixed)
     for key, ctl in controls.items():
@@ -247,10 +261,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--actions",
-        choices=("deterministic", "stochastic"),
+        choices=("deterministic", "stochastic", "median"),
         default="deterministic",
-        help="the policy's most probable action, or actions sampled as in training with a "
-        "generator seeded by each run (reproducible on any backend)",
+        help="deterministic: the policy's most probable action; stochastic: actions sampled "
+        "as in training with a generator seeded by each run (reproducible on any backend); "
+        "median: close at the first decision where the sampled policy would have closed by "
+        "then with probability >= 1/2 (the median of its own close time in the run). The "
+        "other modes run on the same runs too",
     )
     p.add_argument("--store", type=Path, default=None, help="SQLite result store to use")
     p.add_argument("--json", action="store_true", help="print the estimate(s) as JSON")

@@ -13,8 +13,8 @@ __all__ = ["control_rules", "other_mode_rule"]
 
 
 def other_mode_rule(plan: Plan, policy_path: Any) -> Any:
-    """The policy loaded with its other action mode (deterministic <-> stochastic), checked as
-    the first one was."""
+    """The policy loaded with its other action mode (:func:`~studies.compare.records.other_mode`),
+    checked as the first one was."""
     rule = inputs._load_policy_rule(policy_path, other_mode(plan.settings.policy_actions))
     inputs._check_policy_rule(rule, plan.config, policy_path)
     return rule

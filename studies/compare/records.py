@@ -69,8 +69,10 @@ COMPARISONS: tuple[tuple[str, str, str], ...] = (
 
 
 def other_mode(actions: str) -> str:
-    """The policy's other action mode (``"deterministic"`` <-> ``"stochastic"``)."""
-    return "stochastic" if actions == "deterministic" else "deterministic"
+    """The policy's other action mode, shown beside it: ``"deterministic"`` <->
+    ``"stochastic"``, and ``"median"`` -> ``"stochastic"`` (the sampled policy whose close
+    time it is the median of)."""
+    return "deterministic" if actions == "stochastic" else "stochastic"
 
 
 def other_policy_key(actions: str) -> str:

@@ -46,7 +46,8 @@ class CompareSettings(HasRunner):
     :param select_n_confirm: fresh runs confirming the selected checkpoint.
     :param select_seed: seed of the selection runs.
     :param policy_actions: how the policy acts when evaluated: ``"deterministic"`` (most
-        probable action) or ``"stochastic"`` (sampled, seeded by the run; see
+        probable action), ``"stochastic"`` (sampled, seeded by the run) or ``"median"``
+        (close at the median of the sampled policy's close time in the run; see
         :mod:`policy.rule`).
     :param sensitivity: run a SALib sensitivity study of the policy.
     :param sensitivity_method: ``"morris"`` or ``"sobol"``.
@@ -132,9 +133,10 @@ class CompareSettings(HasRunner):
         self.runner  # noqa: B018  (validates the [runner] fields)
         if self.preset not in ("full", "small"):
             raise ReportInputError(f"preset = {self.preset!r} must be 'full' or 'small'")
-        if self.policy_actions not in ("deterministic", "stochastic"):
+        if self.policy_actions not in ("deterministic", "stochastic", "median"):
             raise ReportInputError(
-                f"policy.actions = {self.policy_actions!r} must be 'deterministic' or 'stochastic'"
+                f"policy.actions = {self.policy_actions!r} must be 'deterministic', "
+                "'stochastic' or 'median'"
             )
         if self.render_backend not in ("auto", "mujoco", "matplotlib"):
             raise ReportInputError(

@@ -32,6 +32,7 @@ _COLOURS = {
     "scenario_aware": "C2",
     "policy_deterministic": "C9",
     "policy_stochastic": "C9",
+    "policy_median": "C9",
     "random_close": "C7",
     "median_close": "C5",
 }
