@@ -213,13 +213,20 @@ class PolicyClosingRule:
             probs = policy.get_distribution(x).distribution.probs
         return float(probs[0, 1])
 
+    def _scheduled(self, obs: Observation) -> bool | None:
+        """What the decision schedule says at this instant without asking the policy: wait
+        (False) before the window and between decisions, close (True) at a forced last
+        decision; None at a decision the policy takes."""
+        what = self.decisions.action_at(obs.time_s, self._deadline_s)
+        return None if what == "ask" else what == "close"
+
     def __call__(self, obs: Observation) -> bool:
         """Deterministic action: close iff P[close] > P[wait] (in every mode: a stochastic or
         median rule is asked through :meth:`new_episode` by the capture code), at the policy's
         decision instants (see the module docstring)."""
-        what = self.decisions.action_at(obs.time_s, self._deadline_s)
-        if what != "ask":
-            return what == "close"
+        scheduled = self._scheduled(obs)
+        if scheduled is not None:
+            return scheduled
         policy = self._load()
         action, _ = policy.predict(self.vector(obs), deterministic=True)
         return bool(int(np.asarray(action).item()) == 1)
@@ -234,9 +241,9 @@ class PolicyClosingRule:
         rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sample_index, 3)))
 
         def decide(obs: Observation) -> bool:
-            what = self.decisions.action_at(obs.time_s, self._deadline_s)
-            if what != "ask":
-                return what == "close"
+            scheduled = self._scheduled(obs)
+            if scheduled is not None:
+                return scheduled
             return bool(rng.random() < self.close_probability(obs))
 
         return decide
@@ -248,9 +255,9 @@ class PolicyClosingRule:
 
         def decide(obs: Observation) -> bool:
             nonlocal survival
-            what = self.decisions.action_at(obs.time_s, self._deadline_s)
-            if what != "ask":
-                return what == "close"
+            scheduled = self._scheduled(obs)
+            if scheduled is not None:
+                return scheduled
             survival *= 1.0 - self.close_probability(obs)
             return 1.0 - survival >= MEDIAN_CLOSE_PROBABILITY
 

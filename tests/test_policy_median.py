@@ -135,5 +135,16 @@ def test_report_settings_take_the_median_mode_and_name_the_allowed_ones() -> Non
         match=r"policy\.actions = 'mode' must be 'deterministic', 'stochastic' or 'median'",
     ):
         CompareSettings(policy_actions="mode")
+    # the report's and tethernet evaluate's lists of modes are the rule's (kept apart so that
+    # neither imports the policy package to read its options)
+    import argparse
+
+    from studies.cli import evaluate
+    from studies.compare.records import POLICY_ACTIONS
+
+    parser = argparse.ArgumentParser()
+    evaluate.add_arguments(parser)
+    choices = next(a.choices for a in parser._actions if a.dest == "actions")
+    assert tuple(choices) == POLICY_ACTIONS == ACTION_MODES
     # the report shows the sampled policy beside the median rule (what it is the median of)
     assert [other_mode(m) for m in ACTION_MODES] == ["stochastic", "deterministic", "stochastic"]

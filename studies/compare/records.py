@@ -13,6 +13,7 @@ from capture.validation import InputError
 __all__ = [
     "COMPARISONS",
     "CONTROL_KEYS",
+    "POLICY_ACTIONS",
     "RULE_KEYS",
     "RULE_LABELS",
     "SECOND_CONTROL_KEYS",
@@ -66,6 +67,12 @@ COMPARISONS: tuple[tuple[str, str, str], ...] = (
     ("policy_vs_scenario_aware", "policy", "scenario_aware"),
     ("scenario_aware_vs_fixed", "scenario_aware", "fixed"),
 )
+
+
+#: The policy action modes a report accepts: :data:`policy.rule.ACTION_MODES`, repeated here
+#: so that reading a settings file does not import the policy package (torch); a test keeps
+#: the two equal.
+POLICY_ACTIONS: tuple[str, ...] = ("deterministic", "stochastic", "median")
 
 
 def other_mode(actions: str) -> str:

@@ -13,7 +13,7 @@ from typing import Any
 from capture.settings import apply_quick as apply_quick_table
 from capture.settings import load_toml
 from capture.validation import MAX_RUNS, check_int
-from studies.compare.records import ReportInputError
+from studies.compare.records import POLICY_ACTIONS, ReportInputError
 from studies.runner import RUNNER_KEYS, HasRunner, field_label, runner_section
 
 __all__ = ["CompareSettings", "apply_quick", "load_settings"]
@@ -133,7 +133,7 @@ class CompareSettings(HasRunner):
         self.runner  # noqa: B018  (validates the [runner] fields)
         if self.preset not in ("full", "small"):
             raise ReportInputError(f"preset = {self.preset!r} must be 'full' or 'small'")
-        if self.policy_actions not in ("deterministic", "stochastic", "median"):
+        if self.policy_actions not in POLICY_ACTIONS:
             raise ReportInputError(
                 f"policy.actions = {self.policy_actions!r} must be 'deterministic', "
                 "'stochastic' or 'median'"
