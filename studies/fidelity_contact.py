@@ -6,7 +6,9 @@ Subcommands of ``python -m studies.fidelity`` (docs/fidelity.md, "Contact and ve
     bias         9x9 preset vs full net on >= 40 common DoE runs at 16 s and 20 s: paired ΔP, ΔCQI
     window       P[success] vs close time (8-40 s every 4 s, 20 runs a point, seed noise on,
                  nominal scenario) for the contact presets default / mujoco-default / bouncy
-    corners      the same curves at the two DoE corners (25 m and 35 m, largest spin)
+    corners      the same curves at the two DoE corners (25 m and 35 m, largest spin);
+                 both with ``default`` among the presets also give every other preset's
+                 paired difference to it per close time, and ``--plot`` draws the curves
     stiff        default vs the stiff reference (k = 1e6 N/m at dt = 0.25 ms), 20 paired runs
                  at close 16 s at each corner
     conventions  P[success] of a stored study under every named convention (re-scored from
@@ -276,10 +278,21 @@ def _curves(
     # the 16 s point of every model first (the headline), then the whole curve
     _grown(study, models, args.n, (16.0,))
     ests = _grown(study, models, args.n, CURVE_TIMES_S)
-    return {
+    out: dict[str, Any] = {
         name: [{"close_time_s": t, **_point(e)} for t, e in ests[name].items()]
         for name, *_ in models
     }
+    if "default" in args.presets:  # the same runs under each other preset, paired
+        out["paired_minus_default"] = {
+            f"fid-{where}-{name}": [
+                {"close_time_s": t, **_paired(e, ests[f"fid-{where}-default"][t])}
+                for t, e in ests[f"fid-{where}-{name}"].items()
+            ]
+            for where in scenarios
+            for name in args.presets
+            if name != "default"
+        }
+    return out
 
 
 def cmd_window(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
@@ -357,6 +370,12 @@ def add_parsers(sub: Any) -> None:
         )
         if name in ("window", "corners"):
             p.add_argument("--presets", nargs="+", default=list(PRESETS), choices=PRESETS)
+            p.add_argument(
+                "--plot",
+                type=Path,
+                default=None,
+                help="also draw the curves (P[success] with 95%% Wilson bars) to this PNG/SVG",
+            )
 
 
 def measure(
@@ -421,6 +440,11 @@ def main(args: argparse.Namespace, prog: str = "python -m studies.fidelity") -> 
     print(text)
     if args.out is not None:
         args.out.write_text(text + "\n", encoding="utf-8")
+    if getattr(args, "plot", None) is not None:
+        from studies.fidelity_plots import plot_curves
+
+        args.plot.parent.mkdir(parents=True, exist_ok=True)
+        plot_curves(summary, args.plot)
     return 0
 
 

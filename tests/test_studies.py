@@ -110,6 +110,10 @@ def test_contact_window_curves_are_resumable_and_conventions_need_series(
     lo, hi = out["fid-window-bouncy"][0]["wilson95"]
     assert lo < 2 / 3 < hi
     assert len(sim.calls) == 2 * len(times) * 3
+    # the same runs under the bouncy contact, paired with the default: only run 1 differs
+    paired = out["paired_minus_default"]["fid-window-bouncy"]
+    assert [p["close_time_s"] for p in paired] == times
+    assert {(p["n_pairs"], p["dP"], p["mcnemar_p"]) for p in paired} == {(3, -1 / 3, 1.0)}
     # a rerun loads every run from the store
     assert fidelity_contact.measure("window", store, progress=False, **kw) == out
     assert len(sim.calls) == 2 * len(times) * 3
@@ -125,6 +129,16 @@ def test_contact_window_curves_are_resumable_and_conventions_need_series(
     assert fidelity.main(["conventions", "--store", str(store), "--study", "nope"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(line.startswith("python -m studies.fidelity ") for line in err)
+    # the figure: one panel per scenario, one curve per preset; drawn from the summary alone
+    from studies.fidelity_plots import curve_panels, plot_curves
+
+    panels = curve_panels(out)
+    assert list(panels) == ["window"] and sorted(panels["window"]) == ["bouncy", "default"]
+    png = tmp_path / "curves.png"
+    plot_curves(out, png)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(ValueError, match="no close-time curves"):
+        plot_curves({"paired_minus_default": {}}, png)
 
 
 def test_contact_study_extends_a_store_made_by_the_old_script_only_when_asked(
