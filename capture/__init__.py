@@ -11,6 +11,7 @@ single runs (:mod:`capture.sim`), many runs in ``mujoco.batch`` threads
 
 from capture.batch import simulate_batch
 from capture.config import (
+    PRESETS,
     CaptureConfig,
     ChaserConfig,
     ClosingConfig,
@@ -22,6 +23,7 @@ from capture.config import (
     TargetConfig,
     TetherConfig,
     contact_preset,
+    is_reduced_preset,
     preset,
 )
 from capture.cqi import (
@@ -59,6 +61,7 @@ from capture.uncertainty import UncertaintyModel
 __all__ = [
     "CONVENTIONS",
     "DOE_BOUNDS",
+    "PRESETS",
     "CQIConfig",
     "CQIResult",
     "CQIWeights",
@@ -88,6 +91,7 @@ __all__ = [
     "compute_cqi",
     "contact_preset",
     "is_premature_closing",
+    "is_reduced_preset",
     "preset",
     "render_frames",
     "rescore",

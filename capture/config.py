@@ -26,6 +26,8 @@ from capture.uncertainty import UncertaintyModel
 from capture.validation import InputError
 
 __all__ = [
+    "PRESETS",
+    "PRESET_NODES_PER_SIDE",
     "CQIConfig",
     "CaptureConfig",
     "ChaserConfig",
@@ -37,6 +39,7 @@ __all__ = [
     "TargetConfig",
     "TetherConfig",
     "contact_preset",
+    "is_reduced_preset",
     "preset",
 ]
 
@@ -587,15 +590,32 @@ class CaptureConfig:
         return dataclasses.replace(self, **sections)
 
 
+#: Preset name -> nodes per side of its net (same size, mass and everything else).  Only
+#: ``"full"`` is the seed's model; the others are reduced models for tests, ``--quick`` and
+#: cheap fidelities, and every output made with one says so (:func:`is_reduced_preset`).
+PRESET_NODES_PER_SIDE: dict[str, int] = {"full": 17, "small": 9, "tiny": 7}
+
+#: The preset names, full model first.
+PRESETS: tuple[str, ...] = tuple(PRESET_NODES_PER_SIDE)
+
+
+def is_reduced_preset(name: str) -> bool:
+    """Whether preset ``name`` is a reduced model (anything but ``"full"``)."""
+    return name != "full"
+
+
 def preset(name: str) -> CaptureConfig:
-    """Named configurations.
+    """Named configurations (:data:`PRESETS`).
 
     - ``"full"``: seed Table 1 net (17x17 nodes), the default.
     - ``"small"``: a 9x9-node net of the same size and mass, for tests and quick checks; its
       results are not the full model's and reports label them as reduced.
+    - ``"tiny"``: a 7x7-node net (about 0.6 of a 9x9 run's cost): the cheap fidelity of
+      ``tethernet design --quick``.  Reduced like ``"small"``; a 5x5 net was tried and holds
+      at most about 80% of the target's volume, so it never passes the 90% volume guard.
     """
     if name == "full":
         return CaptureConfig()
-    if name == "small":
-        return CaptureConfig(net=NetConfig(nodes_per_side=9))
-    raise ConfigError(f"unknown preset {name!r}; choose 'full' or 'small'")
+    if name in PRESET_NODES_PER_SIDE:
+        return CaptureConfig(net=NetConfig(nodes_per_side=PRESET_NODES_PER_SIDE[name]))
+    raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(map(repr, PRESETS))}")

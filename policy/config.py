@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from capture.config import PRESETS
 from capture.settings import check_keys, plain_table, read_config_file
 from capture.validation import InputError
 from policy.decisions import MAX_WINDOW_S, DecisionSchedule, DecisionScheduleError
@@ -133,7 +134,7 @@ class EnvSettings:
             raise PolicyConfigError(
                 f"env.premature_overrules = {self.premature_overrules!r} must be a bool"
             )
-        _choice("env.preset", self.preset, ("full", "small"))
+        _choice("env.preset", self.preset, PRESETS)
         _choice(
             "env.position_mode", self.position_mode, ("distance_over_length", "magnitude_ratio")
         )

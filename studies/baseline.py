@@ -41,6 +41,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from capture.config import PRESETS, is_reduced_preset
 from capture.settings import apply_quick, load_toml
 from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
 from studies.baseline_plots import plot_gp, plot_scenario_aware
@@ -93,8 +94,8 @@ class BaselineSettings(HasRunner):
 
     def __post_init__(self) -> None:
         _validate(self)
-        # The small net is a reduced model whatever the budgets: say so in every output.
-        if self.preset == "small":
+        # A reduced net is a reduced model whatever the budgets: say so in every output.
+        if is_reduced_preset(self.preset):
             object.__setattr__(self, "reduced", True)
 
     def to_dict(self) -> dict[str, Any]:
@@ -157,7 +158,7 @@ _COUNTS: tuple[tuple[str, int, int], ...] = (
 
 def _validate(s: BaselineSettings) -> None:
     """Every field checked, each message naming its ``[section] key`` (before any work)."""
-    check_choice(_name("preset"), s.preset, ("full", "small"))
+    check_choice(_name("preset"), s.preset, PRESETS)
     for name, lo, hi in _COUNTS:
         check_int(_name(name), getattr(s, name), minimum=lo, maximum=hi)
     check_float(_name("distance_m"), s.distance_m, minimum=0.0, exclusive_minimum=True)

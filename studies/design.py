@@ -18,7 +18,9 @@ confirms each answer and the seed-default design on the same fresh full-net DoE 
 
 Runs persist in ``OUT/runs.sqlite``: an interrupted study resumes (the searches are
 deterministic given their data and replay from the store).  ``--quick`` applies the
-``[quick]`` section and labels every output REDUCED (a file without one is refused).
+``[quick]`` section and labels every output REDUCED (a file without one is refused); the
+default file's ``[quick]`` makes the 9x9 net the target fidelity and the 7x7 net
+(``preset("tiny")``) the cheap one, so "full net" above reads "9x9 net" there.
 
 Settings are read by :func:`load_settings` (:mod:`studies.study_settings`: one TOML loader and
 ``[quick]`` overlay) and validated whole at load time (every field, with its file, section,
@@ -35,6 +37,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from capture.config import PRESETS, is_reduced_preset
 from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
 from studies.design_plots import plot_convergence, plot_slice
 from studies.outputs import claim_output_dir, dumps, progress_printer, write_text
@@ -81,7 +84,7 @@ class DesignStudySettings(HasRunner):
 
     def __post_init__(self) -> None:
         _validate(self)
-        if self.high == "small":  # the small net as the target is a reduced model
+        if is_reduced_preset(self.high):  # a reduced net as the target: a reduced study
             object.__setattr__(self, "reduced", True)
 
     def bo_settings(self, method: str) -> Any:
@@ -148,7 +151,7 @@ def _validate(s: DesignStudySettings) -> None:
     from surrogates.design import DesignSpace
 
     for name in ("high", "low"):
-        check_choice(_name(name), getattr(s, name), ("full", "small"))
+        check_choice(_name(name), getattr(s, name), PRESETS)
     if s.low == s.high:
         raise InputError(f"{_name('low')} = {s.low!r}: expected a model other than high")
     if s.model_config is not None and not isinstance(s.model_config, str):
@@ -177,7 +180,7 @@ def _validate(s: DesignStudySettings) -> None:
     if budget < n_high * s.runs_per_point:
         raise InputError(
             f"{_name('budget_runs')} = {budget:g} is smaller than the initial design's "
-            f"{n_high} x {s.runs_per_point} full-net runs = {n_high * s.runs_per_point}"
+            f"{n_high} x {s.runs_per_point} {s.high}-net runs = {n_high * s.runs_per_point}"
         )
     s.runner  # noqa: B018  (validates the [runner] fields)
 
@@ -276,7 +279,10 @@ def _search(study: _Study, method: str, prefix: str) -> Any:
     from surrogates.multifidelity import optimise_design
 
     s, say = study.settings, study.say
-    say(f"{study.label}design: {method} BO ({s.form}), {s.budget_runs:g} full-net-equivalent runs")
+    say(
+        f"{study.label}design: {method} BO ({s.form}), {s.budget_runs:g} equivalent runs "
+        f"of the {s.high!r} net"
+    )
     return optimise_design(
         study.space,
         DoESampler(),
@@ -329,15 +335,16 @@ def _summary(
     summary: dict[str, Any] = {
         "reduced": s.reduced,
         "note": (
-            f"REDUCED settings (--quick): {s.confirm_n} confirmation runs, tiny budgets"
+            f"REDUCED (--quick or a reduced target net): target fidelity {s.high!r}, "
+            f"{s.confirm_n} confirmation runs a design"
             if s.reduced
             else "full settings"
         ),
         "problem": s.form,
         "target": s.target if s.form == "rbdo" else None,
         "cost": "launch kinetic energy of the four corner masses, 4 * 1/2 m_c |v|^2 (J)",
-        "equivalent_runs": f"runs at '{s.low}' count cost_per_run_s[low] / "
-        f"cost_per_run_s[{s.high!r}] full-net runs",
+        "equivalent_runs": f"runs at {s.low!r} count cost_per_run_s[{s.low!r}] / "
+        f"cost_per_run_s[{s.high!r}] runs at {s.high!r} (the target fidelity)",
         "confirmation_runs": f"fresh {s.high}-net DoE runs, seed {s.seed + 1}; "
         "the same runs for every design (common random numbers)",
         **{method: _method_summary(res, s.target, s.form) for method, res in results.items()},

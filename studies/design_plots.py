@@ -14,7 +14,8 @@ __all__ = ["plot_convergence", "plot_slice"]
 
 def plot_convergence(results: dict[str, Any], settings: DesignStudySettings, path: Path) -> None:
     """``convergence.png``: per method the recommendation's posterior P[success] (95% band)
-    and its launch energy against full-net-equivalent runs, with the final confirmations."""
+    and its launch energy against target-fidelity-equivalent runs (full-net runs unless the
+    target is a reduced net), with the final confirmations."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -46,12 +47,13 @@ def plot_convergence(results: dict[str, Any], settings: DesignStudySettings, pat
     if settings.form == "rbdo":
         ax.axhline(settings.target, color="C3", ls="--", label=f"target {settings.target:g}")
     tag = "REDUCED " if settings.reduced else ""
-    ax.set_xlabel("full-net-equivalent runs")
+    runs_label = f"equivalent runs of the target fidelity ({settings.high!r} net)"
+    ax.set_xlabel(runs_label)
     ax.set_ylabel("recommended design's P[success] over the DoE")
     ax.set_ylim(-0.02, 1.02)
     ax.set_title(f"{tag}{settings.form}: best design per iteration", fontsize="medium")
     ax.legend(fontsize="x-small", loc="lower right")
-    ax_c.set_xlabel("full-net-equivalent runs")
+    ax_c.set_xlabel(runs_label)
     ax_c.set_ylabel("launch kinetic energy of the recommended design (J)")
     ax_c.set_title(f"{tag}cost of the recommendation", fontsize="medium")
     ax_c.legend(fontsize="small")
@@ -85,14 +87,18 @@ def plot_slice(res: Any, settings: DesignStudySettings, path: Path) -> None:
         cs = ax.contourf(
             xs, ys, mean.reshape(gx.shape), levels=np.linspace(0, 1, 11), cmap="viridis"
         )
-        fig.colorbar(cs, ax=ax, label="GP P[success], full-net fidelity")
+        fig.colorbar(cs, ax=ax, label=f"GP P[success], {settings.high!r}-net fidelity")
         if settings.form == "rbdo":
             ax.contour(xs, ys, mean.reshape(gx.shape), levels=[settings.target], colors="C3")
         pts = np.array([p.design.to_vector()[list(space.active)][:2] for p in res.points])
         is_high = np.array([p.s == 1.0 for p in res.points])
         ax.scatter(*pts[~is_high].T, marker=".", color="w", label="cheap-fidelity points")
         ax.scatter(
-            *pts[is_high].T, marker="o", facecolors="none", edgecolors="k", label="full-net points"
+            *pts[is_high].T,
+            marker="o",
+            facecolors="none",
+            edgecolors="k",
+            label=f"{settings.high!r}-net points",
         )
         d = res.design.to_vector()[list(space.active)]
         ax.plot(d[0], d[1], "*", color="C3", ms=14, label="chosen design")

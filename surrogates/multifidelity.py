@@ -87,6 +87,7 @@ Example::
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -201,7 +202,11 @@ class _Search:
     def _sobol(self, seed: int, n: int) -> NDArray[np.float64]:
         from scipy.stats import qmc
 
-        return np.asarray(qmc.Sobol(d=self.space.dim, scramble=True, seed=seed).random(n))
+        # The first n points of the 2^m-point draw are random(n)'s, without SciPy's warning
+        # that n is not a power of 2 (the initial designs are 4-10 points).
+        m = max(0, math.ceil(math.log2(max(n, 1))))
+        sobol = qmc.Sobol(d=self.space.dim, scramble=True, seed=seed)
+        return np.asarray(sobol.random_base2(m)[:n])
 
     def snap(self, u: ArrayLike) -> tuple[float, ...]:
         r = self.s.resolution

@@ -124,3 +124,22 @@ def test_restitution_damping_ratio_is_the_spring_damper_rebound(e: float) -> Non
     zeta = restitution_damping_ratio(e)
     assert math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2)) == pytest.approx(e, rel=1e-12)
     assert restitution_damping_ratio(0.0) == 1.0
+
+
+def test_presets_differ_only_in_the_mesh_and_all_but_full_are_reduced() -> None:
+    from capture.config import PRESETS, is_reduced_preset, preset
+
+    assert PRESETS[0] == "full" and set(PRESETS) == {"full", "small", "tiny"}
+    assert [preset(n).net.nodes_per_side for n in PRESETS] == [17, 9, 7]
+    full = preset("full").to_dict()
+    for name in PRESETS:
+        d = preset(name).to_dict()
+        assert {k: v for k, v in d["net"].items() if k != "nodes_per_side"} == {
+            k: v for k, v in full["net"].items() if k != "nodes_per_side"
+        }
+        assert {k: v for k, v in d.items() if k != "net"} == {
+            k: v for k, v in full.items() if k != "net"
+        }
+    assert [is_reduced_preset(n) for n in PRESETS] == [False, True, True]
+    with pytest.raises(ConfigError, match="unknown preset 'huge'; choose one of 'full', 'small'"):
+        preset("huge")

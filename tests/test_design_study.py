@@ -125,6 +125,12 @@ def test_default_config_loads() -> None:
     assert s.form == "rbdo" and s.target == 0.9 and s.confirm_n == 100 and not s.reduced
     q = load_settings(quick=True)
     assert q.reduced and q.budget_runs < s.budget_runs
+    # --quick cannot afford the full net: the 9x9 net is its target, the 7x7 its cheap model,
+    # and it searches two variables (the other two at the seed's values)
+    assert (s.high, s.low, q.high, q.low) == ("full", "small", "small", "tiny")
+    assert q.design["launch_angle_deg"] == pytest.approx(34.056, abs=1e-3)
+    assert q.design["close_force_n"] == 50.0
+    assert isinstance(q.design["speed_scale"], list) and isinstance(q.design["close_time_s"], list)
 
 
 @pytest.mark.parametrize(

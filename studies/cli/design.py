@@ -33,6 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_settings_study_options(
         p,
         "design TOML file (default: studies/design.toml)",
-        "reduced settings from the [quick] section; outputs are labelled REDUCED",
+        "reduced settings from the [quick] section (default file: the 9x9 net as the target "
+        "fidelity, the 7x7 net as the cheap one, two design variables, tiny budgets; about "
+        "10 min on 2 cores); outputs are labelled REDUCED",
         "./design, or ./design-quick with --quick",
     )

@@ -15,6 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
+from capture.config import PRESETS
 from capture.validation import MAX_RUNS, InputError
 from studies.defaults import DEFAULT_CLOSE_TIME_S
 
@@ -251,10 +252,11 @@ def add_model_options(p: Any) -> None:
     )
     p.add_argument(
         "--preset",
-        choices=("full", "small"),
+        choices=PRESETS,
         default="full",
         help="model preset the config file starts from: 'full' = seed Table 1 17x17 net, "
-        "'small' = 9x9 net for quick checks (not the paper's model)",
+        "'small' = 9x9 net for tests and quick checks, 'tiny' = 7x7 net (the cheap fidelity "
+        "of `design --quick`); both reduced models, not the paper's",
     )
     p.add_argument(
         "--no-noise",

@@ -88,6 +88,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``tethernet reliability``: a Monte Carlo estimate; returns the exit status."""
+    from capture.config import PRESET_NODES_PER_SIDE, is_reduced_preset
     from capture.scenario import DoESampler
     from reliability.context import MonteCarlo
     from reliability.estimate import estimate
@@ -135,6 +136,7 @@ def run(args: argparse.Namespace) -> int:
         print_json(est.to_dict(include_records=args.records))
     else:
         print(est)
-        if args.preset == "small":
-            print("  (small 9x9 preset: a reduced model, not the paper's)")
+        if is_reduced_preset(args.preset):
+            n = PRESET_NODES_PER_SIDE[args.preset]
+            print(f"  ({args.preset} {n}x{n} preset: a reduced model, not the paper's)")
     return 0

@@ -42,11 +42,11 @@ def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def describe_config(config: Any) -> str:
     """``"preset 'small'"`` for a preset, else which fields differ from the nearest one."""
-    from capture.config import preset
+    from capture.config import PRESETS, preset
 
     best: tuple[int, str, list[str]] | None = None
     mine = _flatten(config.to_dict())
-    for name in ("full", "small"):
+    for name in PRESETS:
         ref = _flatten(preset(name).to_dict())
         diff = sorted(k for k in set(mine) | set(ref) if mine.get(k) != ref.get(k))
         if not diff:

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from capture.config import PRESETS, is_reduced_preset
 from capture.settings import apply_quick as apply_quick_table
 from capture.settings import load_toml
 from capture.validation import MAX_RUNS, check_int
@@ -131,8 +132,10 @@ class CompareSettings(HasRunner):
             if getattr(self, name) is not None:
                 check_int(_name(name), getattr(self, name), minimum=1, maximum=10**10)
         self.runner  # noqa: B018  (validates the [runner] fields)
-        if self.preset not in ("full", "small"):
-            raise ReportInputError(f"preset = {self.preset!r} must be 'full' or 'small'")
+        if self.preset not in PRESETS:
+            raise ReportInputError(
+                f"preset = {self.preset!r} must be one of {', '.join(map(repr, PRESETS))}"
+            )
         if self.policy_actions not in POLICY_ACTIONS:
             raise ReportInputError(
                 f"policy.actions = {self.policy_actions!r} must be 'deterministic', "
@@ -150,7 +153,7 @@ class CompareSettings(HasRunner):
             raise ReportInputError(
                 f"baseline overrides must be a table, got {self.baseline_overrides!r}"
             )
-        if self.preset == "small" and not self.reduced:
+        if is_reduced_preset(self.preset) and not self.reduced:
             object.__setattr__(self, "reduced", True)
 
     def to_dict(self) -> dict[str, Any]:
