@@ -13,6 +13,9 @@ Subcommands of ``python -m studies.fidelity`` (docs/fidelity.md, "Contact and ve
                  at close 16 s at each corner
     conventions  P[success] of a stored study under every named convention (re-scored from
                  the final-window series; nothing is simulated)
+    opening      one nominal run, recorded: the fraction of the target's volume inside the
+                 *open* net's convex hull, and the hull's volume, before and after the close
+                 (why a late close fails: :func:`open_net_hull`)
 
 Every point is a :func:`reliability.estimate` (DoE studies) or a :func:`surrogates.grid_search`
 (one scenario, close-time curves: with one worker each run flies once and branches into every
@@ -41,7 +44,7 @@ import numpy as np
 
 from capture.config import CaptureConfig, contact_preset, preset
 from capture.scenario import DoESampler, Scenario
-from capture.validation import MAX_RUNS, InputError, check_choice, check_int
+from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
 from studies.runner import MAX_WORKERS, RunnerSettings
 
 #: Runs added per model and close time before moving on to the next (balance on interruption).
@@ -67,6 +70,8 @@ __all__ = [
     "add_parsers",
     "main",
     "measure",
+    "open_net_hull",
+    "opening",
 ]
 
 #: Study seed (and DoE seed) of the DoE studies; the one-scenario studies use seed 0.
@@ -340,6 +345,83 @@ def cmd_conventions(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
     return {"study": args.study, "runs": {r: len(v) for r, v in records.items()}, "table": table}
 
 
+def open_net_hull(trajectory: Any, config: CaptureConfig) -> list[dict[str, float]]:
+    """Per recorded sample of a run: the fraction of the target's volume inside the convex
+    hull of the net's nodes (open or closed), the hull's volume and the distance from the
+    nodes' mean to the target's centre.
+
+    :param trajectory: a :class:`capture.records.Trajectory` (``simulate_recorded``).
+    :return: one ``{"time_s", "held_fraction", "hull_volume_m3", "node_mean_distance_m"}``
+        per sample (0 and NaN where the nodes span no volume).
+    """
+    from scipy.spatial import ConvexHull, QhullError
+    from scipy.spatial.transform import Rotation
+
+    from capture.cqi import contained_fraction, cylinder_interior_points
+
+    body_points = cylinder_interior_points(config.target.radius_m, config.target.length_m)
+    rows = []
+    for t, nodes, centre, quat in zip(
+        trajectory.time_s,
+        trajectory.node_positions_m,
+        trajectory.target_position_m,
+        trajectory.target_quaternion_wxyz,
+        strict=True,
+    ):
+        nodes, centre = np.asarray(nodes, dtype=np.float64), np.asarray(centre, dtype=np.float64)
+        points = Rotation.from_quat(np.asarray(quat)[[1, 2, 3, 0]]).apply(body_points) + centre
+        try:
+            hull = ConvexHull(nodes)
+        except QhullError:  # a flat or degenerate node set holds nothing
+            hull = None
+        rows.append(
+            {
+                "time_s": float(t),
+                "held_fraction": contained_fraction(hull, points),
+                "hull_volume_m3": float(hull.volume) if hull is not None else math.nan,
+                "node_mean_distance_m": float(np.linalg.norm(nodes.mean(axis=0) - centre)),
+            }
+        )
+    return rows
+
+
+def opening(
+    contact: str = "default",
+    close_time_s: float = 40.0,
+    sample_index: int = 0,
+    *,
+    seed: int = 0,
+    record_interval_s: float = 1.0,
+    config: CaptureConfig | None = None,
+) -> dict[str, Any]:
+    """One nominal run (seed Table 5 noise, run ``sample_index`` of study seed ``seed``: the
+    same run as the ``window`` curves' at that close time), recorded every
+    ``record_interval_s`` seconds; its outcome and :func:`open_net_hull` of its samples."""
+    from capture.sim import simulate_recorded
+
+    check_choice("--contact", contact, PRESETS)
+    close_time_s = check_float("--close-time-s", close_time_s, minimum=0.0, maximum=120.0)
+    sample_index = check_int("--sample", sample_index, minimum=0, maximum=MAX_RUNS)
+    every = check_float(
+        "--every-s", record_interval_s, minimum=0.0, maximum=10.0, exclusive_minimum=True
+    )
+    base = config if config is not None else CaptureConfig()
+    cfg = base.replace(contact=contact_preset(contact))
+    out, trajectory, _ = simulate_recorded(
+        None, close_time_s, seed, sample_index, config=cfg, record_interval_s=every
+    )
+    assert trajectory is not None  # a record interval was given
+    return {
+        "contact": contact,
+        "close_time_s": close_time_s,
+        "sample_index": sample_index,
+        "success": out.success,
+        "cqi": out.cqi,
+        "contained_fraction": out.contained_fraction,
+        "samples": open_net_hull(trajectory, cfg),
+    }
+
+
 #: Subcommand -> (function, default runs, help).
 COMMANDS: dict[str, tuple[Callable[[_Study, argparse.Namespace], dict[str, Any]], int, str]] = {
     "penetration": (cmd_penetration, 20, "thread penetration on DoE runs at 16 s and 20 s"),
@@ -353,6 +435,15 @@ COMMANDS: dict[str, tuple[Callable[[_Study, argparse.Namespace], dict[str, Any]]
 
 def add_parsers(sub: Any) -> None:
     """Add the subcommands of :data:`COMMANDS` to ``python -m studies.fidelity``'s parser."""
+    p = sub.add_parser(
+        "opening", help="one recorded nominal run: how much of the target the net's hull holds"
+    )
+    p.set_defaults(contact_cmd="opening")
+    p.add_argument("--contact", default="default", choices=PRESETS, help="contact preset")
+    p.add_argument("--close-time-s", type=float, default=40.0, help="close time (s)")
+    p.add_argument("--sample", type=int, default=0, help="run (sample index) of study seed 0")
+    p.add_argument("--every-s", type=float, default=1.0, help="record interval (s)")
+    p.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     for name, (_, n_default, text) in COMMANDS.items():
         p = sub.add_parser(name, help=text)
         p.set_defaults(contact_cmd=name)
@@ -424,15 +515,20 @@ def main(args: argparse.Namespace, prog: str = "python -m studies.fidelity") -> 
     """Run the subcommand ``args.contact_cmd``; print (and with ``--out`` write) its JSON.
     A bad value is one line on stderr and exit status 2."""
     try:
-        summary = measure(
-            args.contact_cmd,
-            args.store,
-            n=getattr(args, "n", None),
-            workers=getattr(args, "workers", 1),
-            presets=getattr(args, "presets", PRESETS),
-            study=getattr(args, "study", "fid-full-doe"),
-            script_store=getattr(args, "script_store", False),
-        )
+        if args.contact_cmd == "opening":
+            summary = opening(
+                args.contact, args.close_time_s, args.sample, record_interval_s=args.every_s
+            )
+        else:
+            summary = measure(
+                args.contact_cmd,
+                args.store,
+                n=getattr(args, "n", None),
+                workers=getattr(args, "workers", 1),
+                presets=getattr(args, "presets", PRESETS),
+                study=getattr(args, "study", "fid-full-doe"),
+                script_store=getattr(args, "script_store", False),
+            )
     except InputError as err:
         print(f"{prog} {args.contact_cmd}: error: {err}", file=sys.stderr)
         return 2

@@ -171,3 +171,43 @@ def test_contact_study_extends_a_store_made_by_the_old_script_only_when_asked(
     assert (first["n"], first["successes"]) == (3, 2)  # runs 0, 1 stored; only run 2 is new
     assert sim.calls.count(0) == len(fidelity_contact.CURVE_TIMES_S) - 1
     assert sim.calls.count(2) == len(fidelity_contact.CURVE_TIMES_S)
+
+
+def test_open_net_hull_measures_what_the_nodes_enclose(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import itertools
+    import math
+
+    import numpy as np
+
+    from capture.config import CaptureConfig
+    from capture.records import Trajectory
+    from studies import fidelity_contact
+
+    target = CaptureConfig().target  # a cylinder of radius 1.95 m, 10.4 m long along its z
+    # a box 5 m wide and 12 m tall: the upright target fits; turned onto its side (axis
+    # along y) only the middle 5 m of its 10.4 m length does
+    box = np.array(list(itertools.product((-2.5, 2.5), (-2.5, 2.5), (-6.0, 6.0))))
+    flat = box * np.array([1.0, 1.0, 0.0])
+    upright = np.array([1.0, 0.0, 0.0, 0.0])
+    on_side = np.array([math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0])  # 90° about x
+    traj = Trajectory(
+        time_s=[0.0, 1.0, 2.0, 3.0],
+        node_positions_m=[box, box, box + 20.0, flat],
+        target_position_m=[np.zeros(3)] * 4,
+        target_quaternion_wxyz=[upright, on_side, upright, upright],
+    )
+    rows = fidelity_contact.open_net_hull(traj, CaptureConfig())
+    assert [r["time_s"] for r in rows] == [0.0, 1.0, 2.0, 3.0]
+    assert rows[0]["held_fraction"] == 1.0 and rows[0]["hull_volume_m3"] == pytest.approx(300.0)
+    assert rows[0]["node_mean_distance_m"] == pytest.approx(0.0, abs=1e-12)
+    assert rows[1]["held_fraction"] == pytest.approx(5.0 / target.length_m, abs=0.02)
+    assert rows[2]["held_fraction"] == 0.0
+    assert rows[2]["node_mean_distance_m"] == pytest.approx(20.0 * math.sqrt(3.0))
+    assert rows[3]["held_fraction"] == 0.0 and math.isnan(rows[3]["hull_volume_m3"])
+    # a bad value: one line, exit 2, nothing simulated
+    assert fidelity.main(["opening", "--every-s", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("python -m studies.fidelity opening: error: ")
+    assert "--every-s" in err[0]
