@@ -610,9 +610,10 @@ def preset(name: str) -> CaptureConfig:
     - ``"full"``: seed Table 1 net (17x17 nodes), the default.
     - ``"small"``: a 9x9-node net of the same size and mass, for tests and quick checks; its
       results are not the full model's and reports label them as reduced.
-    - ``"tiny"``: a 7x7-node net (about 0.6 of a 9x9 run's cost): the cheap fidelity of
-      ``tethernet design --quick``.  Reduced like ``"small"``; a 5x5 net was tried and holds
-      at most about 80% of the target's volume, so it never passes the 90% volume guard.
+    - ``"tiny"``: a 7x7-node net (about 0.6 of a 9x9 run's CPU time, 0.78 of its wall time
+      in ``design --quick``'s measured costs): the cheap fidelity of ``tethernet design
+      --quick``.  Reduced like ``"small"``; a 5x5 net was tried and held at most 81% of the
+      target's volume in six runs, so it would never pass the 90% volume guard.
     """
     if name == "full":
         return CaptureConfig()
