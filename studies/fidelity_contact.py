@@ -354,10 +354,9 @@ def open_net_hull(trajectory: Any, config: CaptureConfig) -> list[dict[str, floa
     :return: one ``{"time_s", "held_fraction", "hull_volume_m3", "node_mean_distance_m"}``
         per sample (0 and NaN where the nodes span no volume).
     """
-    from scipy.spatial import ConvexHull, QhullError
     from scipy.spatial.transform import Rotation
 
-    from capture.cqi import contained_fraction, cylinder_interior_points
+    from capture.cqi import contained_fraction, cylinder_interior_points, hull_of
 
     body_points = cylinder_interior_points(config.target.radius_m, config.target.length_m)
     rows = []
@@ -370,15 +369,12 @@ def open_net_hull(trajectory: Any, config: CaptureConfig) -> list[dict[str, floa
     ):
         nodes, centre = np.asarray(nodes, dtype=np.float64), np.asarray(centre, dtype=np.float64)
         points = Rotation.from_quat(np.asarray(quat)[[1, 2, 3, 0]]).apply(body_points) + centre
-        try:
-            hull = ConvexHull(nodes)
-        except QhullError:  # a flat or degenerate node set holds nothing
-            hull = None
+        hull, metrics = hull_of(nodes)  # the verdict's hull (joggled if the nodes are flat)
         rows.append(
             {
                 "time_s": float(t),
                 "held_fraction": contained_fraction(hull, points),
-                "hull_volume_m3": float(hull.volume) if hull is not None else math.nan,
+                "hull_volume_m3": math.nan if metrics.degenerate else metrics.volume_m3,
                 "node_mean_distance_m": float(np.linalg.norm(nodes.mean(axis=0) - centre)),
             }
         )
