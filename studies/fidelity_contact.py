@@ -6,9 +6,11 @@ Subcommands of ``python -m studies.fidelity`` (docs/fidelity.md, "Contact and ve
     bias         9x9 preset vs full net on >= 40 common DoE runs at 16 s and 20 s: paired ΔP, ΔCQI
     window       P[success] vs close time (8-40 s every 4 s, 20 runs a point, seed noise on,
                  nominal scenario) for the contact presets default / mujoco-default / bouncy
-    corners      the same curves at the two DoE corners (25 m and 35 m, largest spin);
+    corners      the same curves at the two DoE corners (25 m and 35 m, largest spin; at
+                 35 m also 18 s and 22 s, :data:`EXTRA_CURVE_TIMES_S`);
                  both with ``default`` among the presets also give every other preset's
-                 paired difference to it per close time, and ``--plot`` draws the curves
+                 paired difference to it per close time; ``--plot`` draws the curves and
+                 ``--markdown`` writes them as tables
     stiff        default vs the stiff reference (k = 1e6 N/m at dt = 0.25 ms), 20 paired runs
                  at close 16 s at each corner
     conventions  P[success] of a stored study under every named convention (re-scored from
@@ -68,6 +70,7 @@ __all__ = [
     "SCRIPT_SIMULATOR_ID",
     "ScriptSimulator",
     "add_parsers",
+    "curve_times_s",
     "main",
     "measure",
     "open_net_hull",
@@ -85,6 +88,18 @@ PRESETS = ("default", "mujoco-default", "bouncy")
 
 #: The close-time grid of the curves (s).
 CURVE_TIMES_S = tuple(float(t) for t in range(8, 41, 4))
+
+#: Close times (s) a scenario's curve adds to :data:`CURVE_TIMES_S`.  At the 35 m corner the
+#: 4 s grid found one capturing close time (20 s: 25 of 30 runs at 10 a preset; 16 s and
+#: 24 s: 0-3 of 10), so the window's edges there need the 2 s points the issue allows
+#: (measured 2026-12-21).  This refines where the curve is sampled, not how a run is scored.
+EXTRA_CURVE_TIMES_S: dict[str, tuple[float, ...]] = {"35m-spin": (18.0, 22.0)}
+
+
+def curve_times_s(scenario: str) -> tuple[float, ...]:
+    """The close times (s) of scenario ``scenario``'s curve, ascending."""
+    return tuple(sorted({*CURVE_TIMES_S, *EXTRA_CURVE_TIMES_S.get(scenario, ())}))
+
 
 #: The two DoE corners of issue 11: nearest and farthest, with the largest spin of Table 4.
 CORNERS = {
@@ -275,14 +290,20 @@ def cmd_bias(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
 def _curves(
     study: _Study, args: argparse.Namespace, scenarios: dict[str, Scenario], seed: int = 0
 ) -> dict[str, Any]:
-    models = [
-        (f"fid-{where}-{name}", CaptureConfig(contact=contact_preset(name)), scen, seed)
+    groups = {
+        where: [
+            (f"fid-{where}-{name}", CaptureConfig(contact=contact_preset(name)), scen, seed)
+            for name in args.presets
+        ]
         for where, scen in scenarios.items()
-        for name in args.presets
-    ]
+    }
+    models = [m for group in groups.values() for m in group]
     # the 16 s point of every model first (the headline), then the whole curve
     _grown(study, models, args.n, (16.0,))
     ests = _grown(study, models, args.n, CURVE_TIMES_S)
+    for where, group in groups.items():  # then a scenario's extra close times, if any
+        if EXTRA_CURVE_TIMES_S.get(where):
+            ests.update(_grown(study, group, args.n, curve_times_s(where)))
     out: dict[str, Any] = {
         name: [{"close_time_s": t, **_point(e)} for t, e in ests[name].items()]
         for name, *_ in models
@@ -311,12 +332,16 @@ def cmd_corners(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_stiff(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
-    """Default against the stiff reference at each corner, close 16 s, paired."""
-    base = CaptureConfig()
+    """Default against the stiff reference at each corner, close 16 s, paired.
+
+    The default side is the corner curve's own study (``fid-<corner>-default``: same config,
+    scenario and seed, so run ``i`` has the same draws as stiff run ``i``); where ``corners``
+    has run, its 16 s runs are reused and only the stiff runs are simulated."""
+    base = CaptureConfig(contact=contact_preset("default"))
     out: dict[str, Any] = {}
     for corner, scen in CORNERS.items():
         models = [
-            (f"fid-{corner}-default16", base, scen, 0),
+            (f"fid-{corner}-default", base, scen, 0),
             (f"fid-{corner}-stiff16", stiff_reference(base), scen, 0),
         ]
         ests = _grown(study, models, args.n, (16.0,))
@@ -463,6 +488,12 @@ def add_parsers(sub: Any) -> None:
                 default=None,
                 help="also draw the curves (P[success] with 95%% Wilson bars) to this PNG/SVG",
             )
+            p.add_argument(
+                "--markdown",
+                type=Path,
+                default=None,
+                help="also write the curves as Markdown tables (one per scenario) to this file",
+            )
 
 
 def measure(
@@ -537,6 +568,11 @@ def main(args: argparse.Namespace, prog: str = "python -m studies.fidelity") -> 
 
         args.plot.parent.mkdir(parents=True, exist_ok=True)
         plot_curves(summary, args.plot)
+    if getattr(args, "markdown", None) is not None:
+        from studies.fidelity_plots import curve_tables_markdown
+
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        args.markdown.write_text(curve_tables_markdown(summary), encoding="utf-8")
     return 0
 
 

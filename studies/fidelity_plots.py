@@ -1,12 +1,14 @@
-"""Figure of ``python -m studies.fidelity window|corners --plot``: P[success] against close
-time per contact preset, one panel per scenario (matplotlib, Agg)."""
+"""Figure and tables of ``python -m studies.fidelity window|corners``: P[success] against
+close time per contact preset, one panel (``--plot``, matplotlib, Agg) or one Markdown table
+(``--markdown``) per scenario, drawn from the command's summary alone."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
-__all__ = ["curve_panels", "plot_curves"]
+__all__ = ["curve_panels", "curve_tables_markdown", "plot_curves"]
 
 #: Panel titles of the scenarios the curves are measured at (studies.fidelity_contact).
 SCENARIO_TITLES = {
@@ -30,6 +32,76 @@ def curve_panels(summary: dict[str, Any]) -> dict[str, dict[str, list[dict[str, 
             continue
         panels.setdefault(scenario, {})[rest[len(scenario) + 1 :]] = points
     return panels
+
+
+#: Short labels of the contact presets in the tables' combined columns.
+_INITIAL = {"default": "d", "mujoco-default": "m", "bouncy": "b"}
+
+
+def _rate(point: dict[str, Any]) -> str:
+    lo, hi = point["wilson95"]
+    return f"{point['successes']}/{point['n']} [{lo:.2f}, {hi:.2f}]"
+
+
+def _pvalue(p: float | None) -> str:
+    if p is None:
+        return "n/a"
+    return "1" if p >= 0.995 else f"{p:.2g}"
+
+
+def _diff(pair: dict[str, Any]) -> str:
+    lo, hi = pair["dP_ci95"] if pair["dP_ci95"][0] is not None else (math.nan, math.nan)
+    return f"{pair['dP']:+.2f} [{lo:+.2f}, {hi:+.2f}], p = {_pvalue(pair['mcnemar_p'])}"
+
+
+def _mean(point: dict[str, Any], key: str) -> str:
+    value = point.get(key)
+    return "—" if value is None else f"{value:.2f}"
+
+
+def curve_tables_markdown(summary: dict[str, Any]) -> str:
+    """One Markdown table per scenario of a ``window`` / ``corners`` summary: per close time,
+    each preset's successes with the 95% Wilson interval, every other preset's paired ΔP
+    against ``default`` (Newcombe interval, exact McNemar p; where the summary has them),
+    and the mean contained fraction and mean CQI of every preset.
+
+    :raises ValueError: if the summary has no curves.
+    """
+    panels = curve_panels(summary)
+    if not panels:
+        raise ValueError("the summary has no close-time curves to tabulate")
+    paired = summary.get("paired_minus_default", {})
+    out: list[str] = []
+    for scenario, curves in panels.items():
+        presets = [p for p in _INITIAL if p in curves] + sorted(set(curves) - set(_INITIAL))
+        head = ["close"]
+        for name in presets:
+            head.append(f"`{name}`")
+            if name != "default" and f"fid-{scenario}-{name}" in paired:
+                head.append(f"ΔP {name} − default [95%], McNemar")
+        tags = " / ".join(_INITIAL.get(p, p) for p in presets)
+        head += [f"contained fraction ({tags})", f"mean CQI ({tags})"]
+        rows = [f"**{SCENARIO_TITLES[scenario]}**", "", "| " + " | ".join(head) + " |"]
+        rows.append("|" + "---|" * len(head))
+        by_time = {p: {pt["close_time_s"]: pt for pt in curves[p]} for p in presets}
+        pairs = {
+            p: {pt["close_time_s"]: pt for pt in paired.get(f"fid-{scenario}-{p}", [])}
+            for p in presets
+        }
+        for t in sorted({t for pts in by_time.values() for t in pts}):
+            cells = [f"{t:g} s"]
+            for name in presets:
+                point = by_time[name].get(t)
+                cells.append(_rate(point) if point else "—")
+                if name != "default" and f"fid-{scenario}-{name}" in paired:
+                    pair = pairs[name].get(t)
+                    cells.append(_diff(pair) if pair else "—")
+            for key in ("mean_contained_fraction", "mean_cqi"):
+                vals = [by_time[p].get(t) for p in presets]
+                cells.append(" / ".join(_mean(v, key) if v else "—" for v in vals))
+            rows.append("| " + " | ".join(cells) + " |")
+        out.append("\n".join(rows))
+    return "\n\n".join(out) + "\n"
 
 
 def plot_curves(summary: dict[str, Any], path: Path) -> None:

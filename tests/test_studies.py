@@ -139,6 +139,38 @@ def test_contact_window_curves_are_resumable_and_conventions_need_series(
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(ValueError, match="no close-time curves"):
         plot_curves({"paired_minus_default": {}}, png)
+    # the tables: one row per close time; bouncy 2/3 with the paired ΔP -1/3 beside it
+    from studies.fidelity_plots import curve_tables_markdown
+
+    table = curve_tables_markdown(out)
+    rows = [r for r in table.splitlines() if r.startswith("| 16 s |")]
+    assert len(rows) == 1 and len(table.splitlines()) == 4 + len(times)
+    cells = [c.strip() for c in rows[0].strip("|").split("|")]
+    assert cells[1].startswith("3/3 [") and cells[2].startswith("2/3 [")
+    assert cells[3].startswith("-0.33 [") and cells[3].endswith("p = 1")
+    assert cells[4:] == ["1.00 / 0.67", "1.50 / 1.50"]  # a synthetic failure holds nothing
+    with pytest.raises(ValueError, match="no close-time curves"):
+        curve_tables_markdown({})
+
+
+def test_corner_curves_sample_each_scenario_on_its_own_grid(tmp_path: Path) -> None:
+    from studies import fidelity_contact
+
+    sim = ContactSimulator([])
+    out = fidelity_contact.measure(
+        "corners",
+        tmp_path / "c.sqlite",
+        n=1,
+        workers=1,
+        presets=("default",),
+        simulator=sim,
+        progress=False,
+    )
+    base = list(fidelity_contact.CURVE_TIMES_S)
+    assert [p["close_time_s"] for p in out["fid-25m-spin-default"]] == base
+    assert [p["close_time_s"] for p in out["fid-35m-spin-default"]] == sorted([*base, 18.0, 22.0])
+    assert len(sim.calls) == 2 * len(base) + 2  # each extra close time is one more run
+    assert fidelity_contact.curve_times_s("window") == tuple(base)
 
 
 def test_contact_study_extends_a_store_made_by_the_old_script_only_when_asked(
