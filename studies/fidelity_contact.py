@@ -12,7 +12,7 @@ Subcommands of ``python -m studies.fidelity`` (docs/fidelity.md, "Contact and ve
                  paired difference to it per close time; ``--plot`` draws the curves and
                  ``--markdown`` writes them as tables
     stiff        default vs the stiff reference (k = 1e6 N/m at dt = 0.25 ms), 20 paired runs
-                 at close 16 s at each corner
+                 at close 16 s at each corner, and at 20 s at 35 m (:data:`STIFF_CLOSE_TIMES_S`)
     conventions  P[success] of a stored study under every named convention (re-scored from
                  the final-window series; nothing is simulated)
     opening      one nominal run, recorded: the fraction of the target's volume inside the
@@ -331,26 +331,38 @@ def cmd_corners(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
     return _curves(study, args, CORNERS)
 
 
+#: Close times (s) of the stiff-reference pairs at each corner: 16 s at both (the study's
+#: first point), and at 35 m also 20 s, the one close time of the 4 s grid that captures
+#: there (16 s captures 0-1 of 20 under every contact model, so a fidelity check at 16 s
+#: alone would compare two failures).
+STIFF_CLOSE_TIMES_S: dict[str, tuple[float, ...]] = {"25m-spin": (16.0,), "35m-spin": (16.0, 20.0)}
+
+
 def cmd_stiff(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
-    """Default against the stiff reference at each corner, close 16 s, paired.
+    """Default against the stiff reference at each corner and close time of
+    :data:`STIFF_CLOSE_TIMES_S`, paired; ``{corner: {"16": {...}, ...}}``.
 
     The default side is the corner curve's own study (``fid-<corner>-default``: same config,
     scenario and seed, so run ``i`` has the same draws as stiff run ``i``); where ``corners``
-    has run, its 16 s runs are reused and only the stiff runs are simulated."""
+    has run, its runs are reused and only the stiff runs are simulated."""
     base = CaptureConfig(contact=contact_preset("default"))
     out: dict[str, Any] = {}
     for corner, scen in CORNERS.items():
         models = [
             (f"fid-{corner}-default", base, scen, 0),
-            (f"fid-{corner}-stiff16", stiff_reference(base), scen, 0),
+            (f"fid-{corner}-stiff", stiff_reference(base), scen, 0),
         ]
-        ests = _grown(study, models, args.n, (16.0,))
-        a, b = ests[models[0][0]][16.0], ests[models[1][0]][16.0]
-        out[corner] = {
-            "default_minus_stiff": _paired(a, b),
-            "default": _point(a),
-            "stiff": _point(b),
-        }
+        out[corner] = {}
+        for t in STIFF_CLOSE_TIMES_S[corner]:
+            ests = _grown(study, models, args.n, (t,))
+            a, b = ests[models[0][0]][t], ests[models[1][0]][t]
+            pen = [_values(e.records, "max_thread_penetration_m") for e in (a, b)]
+            out[corner][f"{t:g}"] = {
+                "default_minus_stiff": _paired(a, b),
+                "default": _point(a),
+                "stiff": _point(b),
+                "max_thread_penetration_m": max((max(v) for v in pen if v), default=None),
+            }
     return out
 
 
@@ -449,7 +461,7 @@ COMMANDS: dict[str, tuple[Callable[[_Study, argparse.Namespace], dict[str, Any]]
     "bias": (cmd_bias, 40, "9x9 preset vs full net, paired, on DoE runs at 16 s and 20 s"),
     "window": (cmd_window, 20, "P[success] vs close time per contact preset (nominal)"),
     "corners": (cmd_corners, 20, "P[success] vs close time per contact preset (DoE corners)"),
-    "stiff": (cmd_stiff, 20, "default vs stiff reference at the DoE corners, 16 s"),
+    "stiff": (cmd_stiff, 20, "default vs stiff reference at the DoE corners (16 s; 35 m: 20 s)"),
     "conventions": (cmd_conventions, 1, "a stored study re-scored under every convention"),
 }
 

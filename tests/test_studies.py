@@ -171,6 +171,16 @@ def test_corner_curves_sample_each_scenario_on_its_own_grid(tmp_path: Path) -> N
     assert [p["close_time_s"] for p in out["fid-35m-spin-default"]] == sorted([*base, 18.0, 22.0])
     assert len(sim.calls) == 2 * len(base) + 2  # each extra close time is one more run
     assert fidelity_contact.curve_times_s("window") == tuple(base)
+    # the stiff pairs reuse the corner curves' default runs: only the stiff runs are new
+    n_before = len(sim.calls)
+    stiff = fidelity_contact.measure(
+        "stiff", tmp_path / "c.sqlite", n=1, workers=1, simulator=sim, progress=False
+    )
+    assert {c: sorted(v) for c, v in stiff.items()} == {
+        c: [f"{t:g}" for t in ts] for c, ts in fidelity_contact.STIFF_CLOSE_TIMES_S.items()
+    }
+    assert len(sim.calls) - n_before == sum(map(len, fidelity_contact.STIFF_CLOSE_TIMES_S.values()))
+    assert stiff["35m-spin"]["20"]["default_minus_stiff"]["n_pairs"] == 1
 
 
 def test_contact_study_extends_a_store_made_by_the_old_script_only_when_asked(
