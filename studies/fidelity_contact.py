@@ -423,16 +423,19 @@ def opening(
     close_time_s: float = 40.0,
     sample_index: int = 0,
     *,
+    scenario: str = "window",
     seed: int = 0,
     record_interval_s: float = 1.0,
     config: CaptureConfig | None = None,
 ) -> dict[str, Any]:
-    """One nominal run (seed Table 5 noise, run ``sample_index`` of study seed ``seed``: the
-    same run as the ``window`` curves' at that close time), recorded every
+    """One run (seed Table 5 noise, run ``sample_index`` of study seed ``seed``: the same run
+    as the ``window`` curves' (``scenario="window"``, the nominal scenario) or the
+    ``corners`` curves' (a key of :data:`CORNERS`) at that close time), recorded every
     ``record_interval_s`` seconds; its outcome and :func:`open_net_hull` of its samples."""
     from capture.sim import simulate_recorded
 
     check_choice("--contact", contact, PRESETS)
+    check_choice("--scenario", scenario, ("window", *CORNERS))
     close_time_s = check_float("--close-time-s", close_time_s, minimum=0.0, maximum=120.0)
     sample_index = check_int("--sample", sample_index, minimum=0, maximum=MAX_RUNS)
     every = check_float(
@@ -441,10 +444,16 @@ def opening(
     base = config if config is not None else CaptureConfig()
     cfg = base.replace(contact=contact_preset(contact))
     out, trajectory, _ = simulate_recorded(
-        None, close_time_s, seed, sample_index, config=cfg, record_interval_s=every
+        CORNERS.get(scenario),
+        close_time_s,
+        seed,
+        sample_index,
+        config=cfg,
+        record_interval_s=every,
     )
     assert trajectory is not None  # a record interval was given
     return {
+        "scenario": scenario,
         "contact": contact,
         "close_time_s": close_time_s,
         "sample_index": sample_index,
@@ -473,6 +482,12 @@ def add_parsers(sub: Any) -> None:
     )
     p.set_defaults(contact_cmd="opening")
     p.add_argument("--contact", default="default", choices=PRESETS, help="contact preset")
+    p.add_argument(
+        "--scenario",
+        default="window",
+        choices=("window", *CORNERS),
+        help="window: the nominal scenario (30 m, no spin); or a DoE corner of `corners`",
+    )
     p.add_argument("--close-time-s", type=float, default=40.0, help="close time (s)")
     p.add_argument("--sample", type=int, default=0, help="run (sample index) of study seed 0")
     p.add_argument("--every-s", type=float, default=1.0, help="record interval (s)")
@@ -556,7 +571,11 @@ def main(args: argparse.Namespace, prog: str = "python -m studies.fidelity") -> 
     try:
         if args.contact_cmd == "opening":
             summary = opening(
-                args.contact, args.close_time_s, args.sample, record_interval_s=args.every_s
+                args.contact,
+                args.close_time_s,
+                args.sample,
+                scenario=args.scenario,
+                record_interval_s=args.every_s,
             )
         else:
             summary = measure(

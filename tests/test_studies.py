@@ -253,3 +253,7 @@ def test_open_net_hull_measures_what_the_nodes_enclose(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("python -m studies.fidelity opening: error: ")
     assert "--every-s" in err[0]
+    from capture.validation import InputError
+
+    with pytest.raises(InputError, match="--scenario"):  # the API checks what the CLI's choices do
+        fidelity_contact.opening(scenario="40m-spin")
