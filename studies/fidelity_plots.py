@@ -135,7 +135,7 @@ def plot_curves(summary: dict[str, Any], path: Path) -> None:
         ax.set_title(SCENARIO_TITLES[scenario], fontsize="small")
         ax.set_xlabel("close time (s)")
         ax.set_ylim(-0.03, 1.08)
-        ax.legend(fontsize="x-small", loc="lower center")
+        ax.legend(fontsize="x-small", loc="best")  # the least-covered corner of each panel
     axes[0][0].set_ylabel("P[success] (CQI < 2, ≥ 90% of the volume held)")
     fig.suptitle("Full net: success against close time per contact model", fontsize="medium")
     fig.tight_layout()
