@@ -15,9 +15,10 @@ Subcommands of ``python -m studies.fidelity`` (docs/fidelity.md, "Contact and ve
                  at close 16 s at each corner, and at 20 s at 35 m (:data:`STIFF_CLOSE_TIMES_S`)
     conventions  P[success] of a stored study under every named convention (re-scored from
                  the final-window series; nothing is simulated)
-    opening      one nominal run, recorded: the fraction of the target's volume inside the
-                 *open* net's convex hull, and the hull's volume, before and after the close
-                 (why a late close fails: :func:`open_net_hull`)
+    opening      one run (nominal, or a corner with --scenario), recorded: the fraction of
+                 the target's volume inside the *open* net's convex hull, and the hull's
+                 volume, before and after the close (why a late close fails:
+                 :func:`open_net_hull`)
 
 Every point is a :func:`reliability.estimate` (DoE studies) or a :func:`surrogates.grid_search`
 (one scenario, close-time curves: with one worker each run flies once and branches into every
