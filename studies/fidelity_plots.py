@@ -4,9 +4,10 @@ close time per contact preset, one panel (``--plot``, matplotlib, Agg) or one Ma
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
+
+from studies.report.format import ci_text, number, signed
 
 __all__ = ["curve_panels", "curve_tables_markdown", "plot_curves"]
 
@@ -39,8 +40,7 @@ _INITIAL = {"default": "d", "mujoco-default": "m", "bouncy": "b"}
 
 
 def _rate(point: dict[str, Any]) -> str:
-    lo, hi = point["wilson95"]
-    return f"{point['successes']}/{point['n']} [{lo:.2f}, {hi:.2f}]"
+    return f"{point['successes']}/{point['n']} {ci_text(point['wilson95'], 2)}"
 
 
 def _pvalue(p: float | None) -> str:
@@ -50,13 +50,8 @@ def _pvalue(p: float | None) -> str:
 
 
 def _diff(pair: dict[str, Any]) -> str:
-    lo, hi = pair["dP_ci95"] if pair["dP_ci95"][0] is not None else (math.nan, math.nan)
-    return f"{pair['dP']:+.2f} [{lo:+.2f}, {hi:+.2f}], p = {_pvalue(pair['mcnemar_p'])}"
-
-
-def _mean(point: dict[str, Any], key: str) -> str:
-    value = point.get(key)
-    return "—" if value is None else f"{value:.2f}"
+    interval = ci_text(pair["dP_ci95"], 2, signed=True)
+    return f"{signed(pair['dP'], 2)} {interval}, p = {_pvalue(pair['mcnemar_p'])}"
 
 
 def curve_tables_markdown(summary: dict[str, Any]) -> str:
@@ -74,31 +69,32 @@ def curve_tables_markdown(summary: dict[str, Any]) -> str:
     out: list[str] = []
     for scenario, curves in panels.items():
         presets = [p for p in _INITIAL if p in curves] + sorted(set(curves) - set(_INITIAL))
+        by_time = {p: {pt["close_time_s"]: pt for pt in curves[p]} for p in presets}
+        pairs = {  # the presets whose paired difference to the default the summary has
+            p: {pt["close_time_s"]: pt for pt in paired[f"fid-{scenario}-{p}"]}
+            for p in presets
+            if p != "default" and f"fid-{scenario}-{p}" in paired
+        }
         head = ["close"]
         for name in presets:
             head.append(f"`{name}`")
-            if name != "default" and f"fid-{scenario}-{name}" in paired:
+            if name in pairs:
                 head.append(f"ΔP {name} − default [95%], McNemar")
         tags = " / ".join(_INITIAL.get(p, p) for p in presets)
         head += [f"contained fraction ({tags})", f"mean CQI ({tags})"]
         rows = [f"**{SCENARIO_TITLES[scenario]}**", "", "| " + " | ".join(head) + " |"]
         rows.append("|" + "---|" * len(head))
-        by_time = {p: {pt["close_time_s"]: pt for pt in curves[p]} for p in presets}
-        pairs = {
-            p: {pt["close_time_s"]: pt for pt in paired.get(f"fid-{scenario}-{p}", [])}
-            for p in presets
-        }
         for t in sorted({t for pts in by_time.values() for t in pts}):
             cells = [f"{t:g} s"]
             for name in presets:
                 point = by_time[name].get(t)
                 cells.append(_rate(point) if point else "—")
-                if name != "default" and f"fid-{scenario}-{name}" in paired:
+                if name in pairs:
                     pair = pairs[name].get(t)
                     cells.append(_diff(pair) if pair else "—")
             for key in ("mean_contained_fraction", "mean_cqi"):
                 vals = [by_time[p].get(t) for p in presets]
-                cells.append(" / ".join(_mean(v, key) if v else "—" for v in vals))
+                cells.append(" / ".join(number(v.get(key), 2) if v else "—" for v in vals))
             rows.append("| " + " | ".join(cells) + " |")
         out.append("\n".join(rows))
     return "\n\n".join(out) + "\n"
