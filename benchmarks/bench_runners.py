@@ -35,6 +35,7 @@ import mujoco
 from benchmark_machine import describe_machine  # benchmarks/ is on sys.path as the script's dir
 
 from capture.config import CaptureConfig, ClosingConfig, preset
+from capture.records import TIMING_FIELDS
 from capture.scenario import DoESampler, Scenario
 from capture.sim import CaptureOutcome, ClosingRule, simulate
 from capture.uncertainty import UncertaintyModel
@@ -183,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
 
     est, est_wall = timed_estimate()
     identical &= [
-        {k: v for k, v in r.items() if k != "wall_time_s"} for r in est.records
+        {k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in est.records
     ] == json.loads(json.dumps(direct, allow_nan=True))
     overhead = (est_wall - direct_wall) / direct_wall
     print(

@@ -136,7 +136,8 @@ def simulate_batch(
     :param uncertainty: noise model of runs without their own (default ``config.uncertainty``).
     :param nthread: threads for ``mujoco.batch`` (1 = all in the calling thread).
     :return: one :class:`~capture.sim.CaptureOutcome` per run; each run's ``wall_time_s`` is
-        the batch's wall time divided by the number of runs.
+        the batch's wall time divided by the number of runs, its ``cpu_time_s`` the process's
+        CPU time over the batch (every thread) divided by the number of runs.
     """
     if nthread < 1:
         raise ValueError(f"nthread = {nthread} must be >= 1")
@@ -146,7 +147,8 @@ def simulate_batch(
     uncertainty = uncertainty if uncertainty is not None else config.uncertainty
     model, index = compiled_model(config)
     nsim = len(runs)
-    wall0 = time.perf_counter()
+    # Process CPU time counts the batch's threads: per run, it is what a run costs a core.
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     batch = mujoco.batch.Batch(model, nsim=nsim, nthread=nthread)
     arrays = BatchRow.bind(batch)
     dt = float(model.opt.timestep)
@@ -170,8 +172,9 @@ def simulate_batch(
         run.start()
     advance_batch(batch, controllers, rows)
     wall = (time.perf_counter() - wall0) / nsim
+    cpu = (time.process_time() - cpu0) / nsim
     outcomes = []
     for run in controllers:
-        run.wall_time_s = wall
+        run.wall_time_s, run.cpu_time_s = wall, cpu
         outcomes.append(run.outcome())
     return outcomes

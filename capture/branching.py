@@ -13,8 +13,9 @@ capture window to the end, records the outcome, restores the saved state and fli
 Every outcome's :meth:`~capture.sim.CaptureOutcome.physics_fields` is bit-identical to
 :func:`capture.simulate` with the same close time, seed and sample index (tested in
 ``tests/test_branching.py``): events fall on integer step counts and ``mj_step`` is
-deterministic however the steps are chunked.  Only ``wall_time_s`` differs: a branch reports
-the wall time of its own capture window plus the shared flight up to its close time.
+deterministic however the steps are chunked.  Only the timings differ (``wall_time_s``,
+``cpu_time_s``): a branch reports those of its own capture window plus the shared flight up to
+its close time.
 
 Cost: a flight to ``max(T)`` plus one capture window per close time, instead of
 ``sum(T_i + window)``; ``benchmarks/bench_branching.py`` measures the saving.
@@ -105,12 +106,12 @@ class SharedFlight:
     ) -> None:
         self._sim = CaptureSim(config, uncertainty)
         self.config = self._sim.config
-        self._wall0 = time.perf_counter()
         self._sim.reset(scenario, seed, sample_index)
         self._physics = self._sim._physics
         self._run: CaptureRun = self._sim.run
-        #: wall time (s) spent flying (shared by every branch).
+        #: wall and CPU time (s) spent flying (shared by every branch).
         self.flight_wall_s = 0.0
+        self.flight_cpu_s = 0.0
         #: the outcome if the flight itself ended (diverged) before a close time.
         self._ended: CaptureOutcome | None = None
 
@@ -145,17 +146,18 @@ class SharedFlight:
     def _fly_to(self, step: int) -> None:
         """Advance the shared flight (no close commanded) to ``step``."""
         run, physics = self._run, self._physics
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         while not run.done and run.step < step:
             n = run.steps_to_next_event(step)
             if n:
                 physics.step(n)
             run.handle_events(n)
         self.flight_wall_s += time.perf_counter() - t0
+        self.flight_cpu_s += time.thread_time() - c0
         if run.done and self._ended is None:
             # The flight diverged before the close time: so would a plain run (it closes
             # only at its close step), with no close commanded.
-            run.wall_time_s = self.flight_wall_s
+            run.wall_time_s, run.cpu_time_s = self.flight_wall_s, self.flight_cpu_s
             self._ended = run.outcome()
 
     def _save(self) -> _Snapshot:
@@ -190,7 +192,7 @@ class SharedFlight:
             return self._ended
         run, physics = self._run, self._physics
         snap = self._save()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         run.command_close()
         while not run.done:
             n = run.steps_to_next_event()
@@ -198,6 +200,7 @@ class SharedFlight:
                 physics.step(n)
             run.handle_events(n)
         run.wall_time_s = self.flight_wall_s + (time.perf_counter() - t0)
+        run.cpu_time_s = self.flight_cpu_s + (time.thread_time() - c0)
         out = run.outcome()
         self._restore(snap)
         return out

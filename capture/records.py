@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from capture.config import CaptureConfig
 
 __all__ = [
+    "TIMING_FIELDS",
     "CaptureOutcome",
     "ClosingRule",
     "EpisodicClosingRule",
@@ -25,6 +26,10 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+#: The fields of an outcome record that measure the machine, not the physics: they differ
+#: between two runs of the same seed and are left out when records are compared.
+TIMING_FIELDS = ("wall_time_s", "cpu_time_s")
 
 
 @dataclass(frozen=True)
@@ -149,6 +154,11 @@ class CaptureOutcome:
     is the contact's own softness; without it, a large value means the target slipped
     between nodes).
 
+    ``wall_time_s`` is the run's elapsed time (s; in a :func:`capture.simulate_batch` batch, the
+    batch's elapsed time over its runs, which shrinks with its threads); ``cpu_time_s`` is
+    the CPU time it cost (s; a batch's process CPU time over its runs; NaN in records made
+    before it was kept): what a run costs a core, whatever the parallelism or the load.
+
     The verdict follows ``config.cqi``'s :class:`~capture.cqi.Convention`: ``success`` = CQI <
     threshold and the target held (default: ``contained_fraction`` >= 0.9, the fraction of
     the target's volume inside the net's hull); ``cqi`` is the CQI under that convention (the
@@ -183,6 +193,7 @@ class CaptureOutcome:
     wall_time_s: float
     contained_fraction: float = math.nan
     window: dict[str, Any] = field(default_factory=dict)
+    cpu_time_s: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict of every field, strict-JSON-serialisable: NaN (diverged runs) -> None."""
@@ -192,7 +203,6 @@ class CaptureOutcome:
         }
 
     def physics_fields(self) -> dict[str, Any]:
-        """Every field except wall time: what must be identical for the same seed."""
-        out = self.to_dict()
-        out.pop("wall_time_s")
-        return out
+        """Every field except the timings (:data:`TIMING_FIELDS`): what must be identical for
+        the same seed."""
+        return {k: v for k, v in self.to_dict().items() if k not in TIMING_FIELDS}

@@ -213,6 +213,7 @@ class CaptureRun:
         self.premature = False
         self.net_target_distance_at_close_m: float | None = None
         self.wall_time_s = 0.0
+        self.cpu_time_s = 0.0
         self._node_base = model.body_pos[index.node_body_ids].copy()
         self._qidx = index.node_qpos_index()
         self._pull_ids = index.pair_actuator_ids
@@ -565,6 +566,7 @@ class CaptureRun:
             wall_time_s=self.wall_time_s,
             contained_fraction=fraction,
             window=window,
+            cpu_time_s=self.cpu_time_s,
         )
 
 
@@ -596,7 +598,7 @@ class CaptureSim:
         self.model, self.index = compiled_model(self.config)
         self._physics = _SerialPhysics(self.model)
         self._run: CaptureRun | None = None
-        self._wall0 = 0.0
+        self._wall0 = self._cpu0 = 0.0
 
     @property
     def run(self) -> CaptureRun:
@@ -621,7 +623,7 @@ class CaptureSim:
             manual=True,
         )
         mujoco.mj_forward(self._physics.model, self._physics.data)
-        self._wall0 = time.perf_counter()
+        self._wall0, self._cpu0 = time.perf_counter(), time.thread_time()
         return self.run.observe()
 
     def advance(self, duration_s: float | None = None) -> Observation:
@@ -640,6 +642,7 @@ class CaptureSim:
             if run.end_step is None and run.step >= run.deadline_step:
                 run.done = True
         run.wall_time_s = time.perf_counter() - self._wall0
+        run.cpu_time_s = time.thread_time() - self._cpu0
         return run.observe()
 
     def trigger_close(self) -> None:
@@ -721,7 +724,7 @@ def run_serial(
     """
     model, index = compiled_model(config)
     physics = _SerialPhysics(model)
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.thread_time()
     run = CaptureRun(
         model,
         index,
@@ -745,6 +748,7 @@ def run_serial(
         if on_advance is not None:
             on_advance(run, physics)
     run.wall_time_s = time.perf_counter() - wall0
+    run.cpu_time_s = time.thread_time() - cpu0
     return run, model, index
 
 

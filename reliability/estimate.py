@@ -175,6 +175,18 @@ def _normalise(record: CaptureOutcome | Mapping[str, Any]) -> dict[str, Any]:
     raise TypeError(f"expected a CaptureOutcome or a dict, got {type(record).__name__}")
 
 
+def _total_cpu_time_s(records: Sequence[Mapping[str, Any]]) -> float:
+    """Summed ``cpu_time_s`` of the records (s); NaN if any lacks it (stored before it was
+    kept, or None there)."""
+    total = 0.0
+    for r in records:
+        value = r.get("cpu_time_s")
+        if value is None:
+            return math.nan
+        total += float(value)
+    return total
+
+
 @dataclass(frozen=True, eq=False)
 class SuccessEstimate:
     """Monte Carlo estimate of a closing rule's capture success probability.
@@ -196,6 +208,8 @@ class SuccessEstimate:
         percentile-bootstrap interval.
     :ivar n_locked_hist: (13,) counts of runs with N_L = 0..12 locked drawstring pairs.
     :ivar wall_time_s: total wall time of the runs (s; sum over runs, not elapsed).
+    :ivar cpu_time_s: total CPU time of the runs (s; what they cost the cores, whatever the
+        parallelism); NaN when a record lacks it (stored before it was kept).
     :ivar sim_time_s: total simulated time (s).
     :ivar sample_indices: sample index of each record, ascending.
     :ivar records: the outcome records (``CaptureOutcome.to_dict()`` form), by sample index.
@@ -220,6 +234,7 @@ class SuccessEstimate:
     cqi: dict[str, Statistic]
     n_locked_hist: tuple[int, ...]
     wall_time_s: float
+    cpu_time_s: float
     sim_time_s: float
     sample_indices: tuple[int, ...]
     records: tuple[dict[str, Any], ...] = field(repr=False)
@@ -290,6 +305,7 @@ class SuccessEstimate:
             cqi=_bootstrap_cqi(cqi_all[finite], n_bootstrap, confidence_level, bootstrap_seed),
             n_locked_hist=tuple(int(c) for c in hist),
             wall_time_s=float(sum(float(r["wall_time_s"]) for r in records)),
+            cpu_time_s=_total_cpu_time_s(records),
             sim_time_s=float(sum(float(r["end_time_s"]) for r in records)),
             sample_indices=indices,
             records=tuple(records),
@@ -332,6 +348,7 @@ class SuccessEstimate:
             "cqi": {name: s.to_dict() for name, s in self.cqi.items()},
             "n_locked_hist": list(self.n_locked_hist),
             "wall_time_s": self.wall_time_s,
+            "cpu_time_s": self.cpu_time_s if math.isfinite(self.cpu_time_s) else None,
             "sim_time_s": self.sim_time_s,
             "confidence_level": self.confidence_level,
             "cqi_threshold": self.cqi_threshold,

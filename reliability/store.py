@@ -27,10 +27,11 @@ never mixed.  Runs are only ever inserted, never replaced.
 **Several processes on one store** (issue 13): every write is an ``INSERT … ON CONFLICT DO
 NOTHING`` in a ``BEGIN IMMEDIATE`` transaction with a 60 s busy timeout, so studies started
 together register once, and a process that finds a run already stored by a twin process (the
-same study, rule and sample index) skips it when it is the same run (every field but
-``wall_time_s`` equal as canonical JSON, the contained fraction and final-window series
-included) and refuses it, naming what differs, when it is not.  A schema-1 store is migrated
-in the transaction that opens it for writing, so twin processes migrate it once.
+same study, rule and sample index) skips it when it is the same run (every field but the
+timings, :data:`capture.records.TIMING_FIELDS`, equal as canonical JSON, the contained
+fraction and final-window series included) and refuses it, naming what differs, when it is
+not.  A schema-1 store is migrated in the transaction that opens it for writing, so twin
+processes migrate it once.
 
 **Read-only stores**: an existing store is opened read-only (``mode=ro``; ``immutable=1`` in a
 folder that cannot be written) and switched to read-write only when something must be
@@ -64,6 +65,7 @@ from pathlib import Path
 from typing import Any
 
 from capture.config import CaptureConfig
+from capture.records import TIMING_FIELDS
 from capture.sim import CaptureOutcome
 from capture.uncertainty import UncertaintyModel
 from capture.validation import InputError
@@ -257,13 +259,13 @@ def _set_wal(conn: sqlite3.Connection, attempts: int = 200) -> None:
 
 
 def _same_run(a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:
-    """Two records of one run agree in every field but the wall time: the contained fraction
-    and the final-window series (schema 2) included, a field one lacks counting as a
-    difference.  Compared as canonical JSON text, so NaN (a diverged run's CQI, contained
-    fraction or window values) equals NaN and floats must agree to the bit."""
+    """Two records of one run agree in every field but the timings (wall and CPU time): the
+    contained fraction and the final-window series (schema 2) included, a field one lacks
+    counting as a difference.  Compared as canonical JSON text, so NaN (a diverged run's CQI,
+    contained fraction or window values) equals NaN and floats must agree to the bit."""
 
     def text(r: Mapping[str, Any]) -> str:
-        kept = {k: v for k, v in r.items() if k != "wall_time_s"}
+        kept = {k: v for k, v in r.items() if k not in TIMING_FIELDS}
         return json.dumps(kept, sort_keys=True, allow_nan=True)
 
     return text(a) == text(b)
@@ -598,7 +600,7 @@ class ResultStore(ClosesOnExit):
         """Insert runs in one transaction; returns how many were new.
 
         A run already stored (by a twin process running the same study) is skipped when it
-        is the same run (every field but ``wall_time_s``) and refused when it differs.
+        is the same run (every field but the timings) and refused when it differs.
 
         :raises ValueError: if a stored run differs from the new one, a sample index is
             repeated in the batch or the study is unknown; nothing of the batch is written.

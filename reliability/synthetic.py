@@ -55,7 +55,7 @@ def bernoulli_outcome(
 ) -> CaptureOutcome:
     """A run that succeeds with probability ``p`` if it closes (at ``close_time_s``; None:
     never, a failure), from ``u ~ U(0, 1)`` on child 3 of the run's seed sequence; its
-    declared wall time is ``wall_time_s`` (s).
+    declared wall and CPU time are ``wall_time_s`` (s).
 
     Success = ``u < p``; CQI = ``1 + u / p`` on success (in [1, 2)) and ``2 + (u - p) / (1 -
     p)`` otherwise (in [2, 3)); the target is enclosed exactly on success, all 12 pairs lock.
@@ -104,6 +104,7 @@ def synthetic_outcome(
         1 if the target is contained, else 0 (NaN for a diverged run).  No final-window series
         is made (``window`` is empty): a synthetic run cannot be re-scored under another
         convention (:func:`capture.cqi.rescore` says so).
+    :param wall_time_s: the run's declared wall and CPU time (s).
     """
     scenario = scenario if scenario is not None else Scenario()
     contained = success if target_contained is None else target_contained
@@ -137,6 +138,7 @@ def synthetic_outcome(
         diverged_reason="synthetic divergence" if diverged else "",
         wall_time_s=float(wall_time_s),
         contained_fraction=nan if diverged else float(contained_fraction),
+        cpu_time_s=float(wall_time_s),
     )
 
 

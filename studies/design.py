@@ -76,6 +76,7 @@ class DesignStudySettings(HasRunner):
     raw_samples: int = 64
     single_fidelity: bool = True
     seed_close_time_s: float = 16.0
+    cost_per_run_s: dict[str, float] | None = None
     backend: str = "batch"
     workers: int = 2
     scheduler: str | None = None
@@ -124,7 +125,10 @@ _KEYS: dict[tuple[str, str], str] = {
     ("model", "config"): "model_config",
     ("problem", "form"): "form",
     ("problem", "target"): "target",
-    **{("optimiser", k): k for k in (*_BO_FIELDS, "single_fidelity", "seed_close_time_s")},
+    **{
+        ("optimiser", k): k
+        for k in (*_BO_FIELDS, "single_fidelity", "seed_close_time_s", "cost_per_run_s")
+    },
     **{("runner", key): key for key in RUNNER_KEYS},
 }
 
@@ -174,6 +178,7 @@ def _validate(s: DesignStudySettings) -> None:
             f"{_name('single_fidelity')} = {s.single_fidelity!r}: expected true or false"
         )
     check_float(_name("seed_close_time_s"), s.seed_close_time_s, minimum=0.0, maximum=60.0)
+    _check_costs(s)
     # The target-fidelity part of each search's initial design must fit the budget (the
     # cheap part's cost is measured from its runs).
     n_high = max(4, space.dim + 2) if s.single_fidelity else 2
@@ -183,6 +188,27 @@ def _validate(s: DesignStudySettings) -> None:
             f"{n_high} x {s.runs_per_point} {s.high}-net runs = {n_high * s.runs_per_point}"
         )
     s.runner  # noqa: B018  (validates the [runner] fields)
+
+
+def _check_costs(s: DesignStudySettings) -> None:
+    """``[optimiser] cost_per_run_s``: None, or seconds of a core per run by model name."""
+    costs, label = s.cost_per_run_s, _name("cost_per_run_s")
+    if costs is None:
+        return
+    if not isinstance(costs, dict):
+        raise InputError(
+            f"{label} = {costs!r}: expected a table of seconds per run by model, "
+            f"e.g. {{ {s.high} = 36.0, {s.low} = 15.0 }}"
+        )
+    for name, value in costs.items():
+        if name not in (s.high, s.low):
+            raise InputError(
+                f"{label}: unknown model {name!r}; expected the study's models "
+                f"{s.high!r} (high) and {s.low!r} (low)"
+            )
+        check_float(
+            f"{label}.{name}", value, minimum=0.0, maximum=1_000_000, exclusive_minimum=True
+        )
 
 
 def load_settings(path: Path | None = None, *, quick: bool = False) -> DesignStudySettings:
@@ -210,7 +236,7 @@ def _method_summary(res: Any, target: float, form: str) -> dict[str, Any]:
         "spent_equivalent_runs": res.spent_equivalent_runs,
         "cost_per_run_s": dict(res.cost_per_run_s),
         "runs_per_hour": {k: 3600.0 / v for k, v in res.cost_per_run_s.items()},
-        "cost_measured": dict(res.cost_measured),
+        "cost_basis": dict(res.cost_basis),
         "stop_reason": res.stop_reason,
         "acquisition": res.settings["acquisition"],
     }
@@ -409,7 +435,9 @@ def run_design_study(
     :param simulators: per fidelity name (``settings.high``/``settings.low``) a stand-in
         simulator (tests: :class:`surrogates.synthetic_design.DesignBumpSimulator`); default
         physics.
-    :param costs_per_run_s: per fidelity name a given cost; default measured from wall times.
+    :param costs_per_run_s: per fidelity name a given cost (s of a core per run), over
+        ``settings.cost_per_run_s``; a fidelity given neither has its cost measured from the
+        CPU time of its initial-design runs.
     :param store: result store (or path); default ``out_dir / "runs.sqlite"`` (resumable).
     :param verbose: print progress lines.
     :param force: write into ``out_dir`` even when it is a non-empty folder that is not a
@@ -422,7 +450,8 @@ def run_design_study(
     say = progress_printer(verbose)
 
     out_dir = claim_output_dir(Path(out_dir), "tethernet design", force=force)
-    high, low = _fidelities(settings, simulators, costs_per_run_s)
+    costs = {**(settings.cost_per_run_s or {}), **(costs_per_run_s or {})}
+    high, low = _fidelities(settings, simulators, costs)
     label = "REDUCED " if settings.reduced else ""
     results: dict[str, Any] = {}
     wall: dict[str, float] = {}

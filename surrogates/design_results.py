@@ -25,7 +25,8 @@ class Fidelity:
     :param config: base configuration; a design replaces its launch velocity and closing force.
     :param simulator: what a run is (default :func:`capture.simulate`).
     :param cost_per_run_s: seconds of one core per run; None: measured from the initial
-        design's runs (their mean ``wall_time_s``).
+        design's runs (their mean ``cpu_time_s``, which neither the load on the machine nor
+        a batch's threads change; their mean ``wall_time_s`` where a run lacks it).
     """
 
     name: str
@@ -52,6 +53,7 @@ class DesignPoint:
     :ivar k: successes in ``n`` runs (sample indices 0..n-1 of the search seed).
     :ivar n: runs.
     :ivar wall_time_s: summed wall time of the runs (s).
+    :ivar cpu_time_s: summed CPU time of the runs (s; NaN where a run lacks it).
     """
 
     iteration: int
@@ -61,6 +63,7 @@ class DesignPoint:
     k: int
     n: int
     wall_time_s: float
+    cpu_time_s: float = math.nan
 
     @property
     def p_hat(self) -> float:
@@ -77,6 +80,7 @@ class DesignPoint:
             "n": self.n,
             "p_hat": self.p_hat,
             "wall_time_s": self.wall_time_s,
+            "cpu_time_s": self.cpu_time_s if math.isfinite(self.cpu_time_s) else None,
         }
 
 
@@ -134,7 +138,9 @@ class DesignResult:
     :ivar runs: runs spent per fidelity (confirmation excluded).
     :ivar spent_equivalent_runs: target-fidelity-equivalent runs spent.
     :ivar cost_per_run_s: seconds per run of each fidelity (given or measured).
-    :ivar cost_measured: per fidelity, whether its cost was measured (else given).
+    :ivar cost_basis: per fidelity, where its cost comes from: ``"given"``
+        (``Fidelity.cost_per_run_s``), ``"cpu time"`` or ``"wall time"`` (measured: the mean
+        over its initial-design runs).
     :ivar stop_reason: ``"budget"`` or ``"no new candidates"``.
     :ivar settings: the arguments that fix the search (JSON-able).
     :ivar model: the GP fitted to every point.
@@ -150,7 +156,7 @@ class DesignResult:
     runs: dict[str, int]
     spent_equivalent_runs: float
     cost_per_run_s: dict[str, float]
-    cost_measured: dict[str, bool]
+    cost_basis: dict[str, str]
     stop_reason: str
     settings: dict[str, Any]
     model: MultiFidelitySuccessGP = field(repr=False)
@@ -174,7 +180,7 @@ class DesignResult:
             "spent_equivalent_runs": self.spent_equivalent_runs,
             "cost_per_run_s": dict(self.cost_per_run_s),
             "runs_per_hour": {k: 3600.0 / v for k, v in self.cost_per_run_s.items()},
-            "cost_measured": dict(self.cost_measured),
+            "cost_basis": dict(self.cost_basis),
             "stop_reason": self.stop_reason,
             "points": [p.to_dict() for p in self.points],
             "iterations": [it.to_dict() for it in self.iterations],

@@ -64,8 +64,12 @@ with the target and a miss is reported (``DesignResult.meets_target`` False), ne
 
 **Cost accounting.**  Spend is counted in *target-fidelity-equivalent runs*: a run at fidelity
 ``f`` counts ``cost_per_run_s[f] / cost_per_run_s[target]``.  Each fidelity's cost per run is
-given (``Fidelity.cost_per_run_s``) or measured as the mean wall time of its initial-design
-runs (``runs_per_hour`` in the result).
+given (``Fidelity.cost_per_run_s``) or measured as the mean CPU time of its initial-design
+runs (``runs_per_hour`` in the result).  CPU time, not wall time: a batch's wall time per run
+shrinks with its threads and any run's grows with the load on the machine, and under a
+concurrent test suite a wall-time measure once put the 9x9 net's runs at 1.03 of the full
+net's where idle they cost 0.37 of it.  Runs stored before CPU time was kept fall back to
+wall time (``cost_basis`` in the result says which).
 
 Example::
 
@@ -194,7 +198,7 @@ class _Search:
         #: recommendation's candidate order, hence its last bits, must not depend on hashing).
         self.seen: dict[tuple[str, tuple[float, ...]], None] = {}
         self.cost_s: dict[str, float] = {}
-        self.measured: dict[str, bool] = {}
+        self.cost_basis: dict[str, str] = {}
         self.cost_of = cost_norm(space)
         self.study = mc.study_name("design")
         self.sobol_rec = self._sobol(settings.rng_seed + 7, N_RECOMMEND)
@@ -225,7 +229,16 @@ class _Search:
             n_bootstrap=0,
         )
         self.points.append(
-            DesignPoint(iteration, fname, self.s_of[fname], design, est.k, est.n, est.wall_time_s)
+            DesignPoint(
+                iteration,
+                fname,
+                self.s_of[fname],
+                design,
+                est.k,
+                est.n,
+                est.wall_time_s,
+                est.cpu_time_s,
+            )
         )
         self.seen[(fname, u)] = None
         log.info("design/eval it=%d fidelity=%s %s k=%d n=%d", iteration, fname, design.key,
@@ -244,16 +257,21 @@ class _Search:
             self.evaluate(self.high, self.snap(u), 0)
         for name, f in self.fids.items():
             if f.cost_per_run_s is not None:
-                self.cost_s[name], self.measured[name] = float(f.cost_per_run_s), False
+                self.cost_s[name], self.cost_basis[name] = float(f.cost_per_run_s), "given"
                 continue
             rs = [p for p in self.points if p.fidelity == name]
-            wall = sum(p.wall_time_s for p in rs) / max(1, sum(p.n for p in rs))
+            n = max(1, sum(p.n for p in rs))
+            cpu = sum(p.cpu_time_s for p in rs) / n  # NaN if a run lacks it
+            if math.isfinite(cpu) and cpu > 0:
+                self.cost_s[name], self.cost_basis[name] = cpu, "cpu time"
+                continue
+            wall = sum(p.wall_time_s for p in rs) / n
             if not wall > 0:
                 raise InputError(
-                    f"fidelity {name!r}: its runs report no wall time, so its cost "
-                    "cannot be measured; give Fidelity.cost_per_run_s"
+                    f"fidelity {name!r}: its runs report neither CPU nor wall time, so its "
+                    "cost cannot be measured; give Fidelity.cost_per_run_s"
                 )
-            self.cost_s[name], self.measured[name] = wall, True
+            self.cost_s[name], self.cost_basis[name] = wall, "wall time"
         if self.spent() > self.s.budget_runs + 1e-9:
             raise InputError(
                 f"budget_runs = {self.s.budget_runs:g} is smaller than the initial design's "
@@ -502,7 +520,7 @@ def optimise_design(
             runs=search.runs_by_fidelity(),
             spent_equivalent_runs=search.spent(),
             cost_per_run_s=dict(search.cost_s),
-            cost_measured=dict(search.measured),
+            cost_basis=dict(search.cost_basis),
             stop_reason=stop_reason,
             settings=_settings_record(space, s, fids, acquisition, search.study),
             model=gp,

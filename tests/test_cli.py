@@ -44,6 +44,7 @@ def test_simulate_json_and_trajectory(tmp_path, short_toml, capsys) -> None:
         "n_locked",
         "diverged",
         "wall_time_s",
+        "cpu_time_s",
         "contained_fraction",
         "window",
     ):

@@ -6,12 +6,17 @@ target-fidelity-equivalent cost than single-fidelity BO, averaged over 10 seeds.
 
 from __future__ import annotations
 
+import math
 import warnings
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
 
 from capture.config import preset
+from capture.records import CaptureOutcome
+from capture.runspec import RunSpec
+from reliability.synthetic import RunSimulator
 from surrogates.design import DesignSpace
 from surrogates.multifidelity import DesignBOSettings, Fidelity, optimise_design
 from surrogates.synthetic_design import DesignBumpSimulator, settled_cost
@@ -177,6 +182,45 @@ def test_acquisition_is_a_parameter() -> None:
     assert res.points[-1].iteration == 1
     assert res.points[-1].design.speed_scale == pytest.approx(1.0)
     assert res.settings["acquisition"] == "centre"
+
+
+@dataclass(frozen=True)
+class _Timed(RunSimulator):
+    """A bump simulator whose runs report the given wall and CPU time (None: no CPU time, as
+    in records stored before it was kept)."""
+
+    inner: DesignBumpSimulator
+    wall_s: float
+    cpu_s: float | None
+
+    @property
+    def simulator_id(self) -> str:
+        return f"timed({self.inner.simulator_id}, {self.wall_s}, {self.cpu_s})"
+
+    def simulate_run(self, run: RunSpec) -> CaptureOutcome:
+        cpu = math.nan if self.cpu_s is None else self.cpu_s
+        return replace(self.inner.simulate_run(run), wall_time_s=self.wall_s, cpu_time_s=cpu)
+
+
+def test_measured_cost_is_cpu_time_falling_back_to_wall_time() -> None:
+    """The cost per run is the runs' CPU time, which load and batch threads do not distort
+    (here the wall times say the cheap model is the dearer); without CPU time, wall time."""
+    high = Fidelity("high", preset("full"), simulator=_Timed(HIGH_SIM, 2.0, 8.0))
+    low = Fidelity("low", preset("full"), simulator=_Timed(LOW_SIM, 3.0, None))
+    settings = DesignBOSettings(budget_runs=40.0, runs_per_point=5, confirm_n=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = optimise_design(SPACE_2D, settings=settings, high=high, low=low)
+    assert res.cost_per_run_s == {"high": 8.0, "low": 3.0}
+    assert res.cost_basis == {"high": "cpu time", "low": "wall time"}
+    spent = res.runs["high"] + res.runs["low"] * 3.0 / 8.0
+    assert res.spent_equivalent_runs == pytest.approx(spent)
+    given = replace(low, cost_per_run_s=1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = optimise_design(SPACE_2D, settings=settings, high=high, low=given)
+    assert res.cost_basis == {"high": "cpu time", "low": "given"}
+    assert res.cost_per_run_s["low"] == 1.0
 
 
 @pytest.mark.parametrize(

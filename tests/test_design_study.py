@@ -85,9 +85,10 @@ def test_design_study_end_to_end_and_resume(tmp_path: Path) -> None:
     mf, sf = on_disk["multi_fidelity"], on_disk["single_fidelity"]
     assert mf["runs"]["small"] > 0 and "small" not in sf["runs"]
     assert mf["spent_equivalent_runs"] <= 90 + 1e-9 and sf["spent_equivalent_runs"] <= 90 + 1e-9
-    # Measured cost from the runs' wall time: the synthetic runs declare 4 s and 1 s.
+    # Measured cost from the runs' CPU time: the synthetic runs declare 4 s and 1 s.
     assert mf["cost_per_run_s"] == {"full": 4.0, "small": 1.0}
     assert mf["runs_per_hour"] == {"full": 900.0, "small": 3600.0}
+    assert mf["cost_basis"] == {"full": "cpu time", "small": "cpu time"}
     assert mf["confirmation"]["n"] == 30 and on_disk["seed_design"]["n"] == 30
     assert mf["confirmation"]["ci_exact"][0] <= mf["confirmation"]["p_success"]
     assert on_disk["seed_design"]["cost_j"] == pytest.approx(1493.744)
@@ -133,6 +134,18 @@ def test_default_config_loads() -> None:
     assert isinstance(q.design["speed_scale"], list) and isinstance(q.design["close_time_s"], list)
 
 
+def test_given_costs_are_read_and_passed_to_the_fidelities(tmp_path: Path) -> None:
+    from studies.design import _fidelities
+
+    assert load_settings().cost_per_run_s is None  # default: measured from CPU time
+    path = tmp_path / "d.toml"
+    path.write_text("[optimiser]\ncost_per_run_s = { full = 36.0, small = 15.0 }\n")
+    s = load_settings(path)
+    assert s.cost_per_run_s == {"full": 36.0, "small": 15.0}
+    high, low = _fidelities(s, None, s.cost_per_run_s)
+    assert (high.cost_per_run_s, low.cost_per_run_s) == (36.0, 15.0)
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [
@@ -150,6 +163,16 @@ def test_default_config_loads() -> None:
         ),
         ("[quick.optimiser]\nconfirm_n = -1\n", "(with [quick]) [optimiser] confirm_n = -1"),
         ("[optimiser]\nseed = 1\n", "{path} has no [quick] section"),
+        (
+            "[optimiser]\ncost_per_run_s = { full = 36.0, tiny = 9.0 }\n",
+            "[optimiser] cost_per_run_s: unknown model 'tiny'; expected the study's models "
+            "'full' (high) and 'small' (low)",
+        ),
+        (
+            "[optimiser]\ncost_per_run_s = { full = -1.0 }\n",
+            "[optimiser] cost_per_run_s.full = -1.0: expected a finite number in (0, 1000000]",
+        ),
+        ("[optimiser]\ncost_per_run_s = 36.0\n", "cost_per_run_s = 36.0: expected a table"),
     ],
 )
 def test_bad_settings_are_refused_at_load_time(

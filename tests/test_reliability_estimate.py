@@ -79,6 +79,12 @@ def test_success_estimate_counts_intervals_and_cqi_statistics() -> None:
     assert len(est.n_locked_hist) == 13
     assert est.sample_indices == tuple(range(10))  # sorted by sample index
     assert est.wall_time_s == pytest.approx(20.0) and est.sim_time_s == pytest.approx(360.0)
+    assert est.cpu_time_s == pytest.approx(20.0)  # synthetic runs declare CPU = wall time
+    # A record stored before CPU time was kept has none: the total is unknown, not low.
+    old = [o.to_dict() for o in outs]
+    del old[4]["cpu_time_s"]
+    est_old = SuccessEstimate.from_outcomes(old, "fixed:16.0", n_bootstrap=0)
+    assert math.isnan(est_old.cpu_time_s) and est_old.to_dict()["cpu_time_s"] is None
     d = est.to_dict()
     assert json.loads(json.dumps(d, allow_nan=True))["k"] == 6 and len(d["records"]) == 10
     text = str(est)

@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 
 from capture.config import CaptureConfig
+from capture.records import TIMING_FIELDS
 from capture.scenario import DoESampler, Scenario
 from capture.uncertainty import UncertaintyModel
 from reliability import estimate
@@ -52,6 +53,24 @@ def test_batch_runner_gives_the_serial_outcomes(tiny_config: CaptureConfig) -> N
         assert [o.physics_fields() for o in batch] == reference, f"batch nthread={nthread}"
 
 
+def test_runs_report_what_they_cost_a_core(tiny_config: CaptureConfig) -> None:
+    """``cpu_time_s`` is a run's CPU time: within a serial run's elapsed time, and in a
+    2-thread batch the batch's CPU time per run (about a serial run's; its wall time per run
+    is the elapsed time over the runs, which two threads halve)."""
+    tasks = _tasks(tiny_config)[:2]
+    serial = SerialRunner().run(tasks)
+    for o in serial:
+        assert 0.0 < o.cpu_time_s <= o.wall_time_s * 1.05 + 0.01
+        assert "cpu_time_s" in o.to_dict() and "cpu_time_s" not in o.physics_fields()
+    t0 = time.perf_counter()
+    batch = BatchRunner(2).run(tasks)
+    elapsed = time.perf_counter() - t0
+    cpu = sum(o.cpu_time_s for o in batch)
+    assert cpu <= 2.0 * elapsed * 1.05 + 0.01  # two threads cannot spend more
+    # Not the calling thread's CPU time alone (half of it), nor the elapsed time per run.
+    assert cpu >= 0.7 * sum(o.cpu_time_s for o in serial)
+
+
 @pytest.mark.slow  # starts loky worker processes and a 2-process Dask LocalCluster
 def test_process_runners_give_the_serial_outcomes(tiny_config: CaptureConfig) -> None:
     distributed = pytest.importorskip("distributed")
@@ -85,8 +104,8 @@ def test_runner_choice_does_not_change_an_estimate(tiny_config: CaptureConfig) -
     batch = estimate(
         0.3, DoESampler(), 3, seed=2, config=tiny_config, runner=BatchRunner(2), batch_size=2
     )
-    strip = [{k: v for k, v in r.items() if k != "wall_time_s"} for r in serial.records]
-    assert [{k: v for k, v in r.items() if k != "wall_time_s"} for r in batch.records] == strip
+    strip = [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in serial.records]
+    assert [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in batch.records] == strip
     assert (serial.k, serial.cqi["mean"].value) == (batch.k, batch.cqi["mean"].value)
 
 

@@ -15,6 +15,7 @@ from typing import Any
 import pytest
 
 from capture.config import CaptureConfig, NetConfig
+from capture.records import TIMING_FIELDS
 from capture.scenario import DoESampler, Scenario
 from reliability import ResultStore, StudyMismatchError, estimate
 from reliability.estimate import scenario_source
@@ -34,7 +35,7 @@ def _dump(path: Path) -> list[tuple[Any, ...]]:
 
 
 def _physics(records: Any) -> list[dict[str, Any]]:
-    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in records]
+    return [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in records]
 
 
 def _open(store: ResultStore, config: CaptureConfig, seed: int = 0) -> str:
@@ -71,8 +72,10 @@ def test_add_load_completed_and_no_overwrite(tmp_path: Path) -> None:
         ):
             store.add(sid, "fixed:16.0", again)
         assert _dump(path) == before
-        # The same run stored by a twin process (only its wall time differs) is skipped.
-        twin = dataclasses.replace(outs[2], wall_time_s=outs[2].wall_time_s + 1.0)
+        # The same run stored by a twin process (only its timings differ) is skipped.
+        twin = dataclasses.replace(
+            outs[2], wall_time_s=outs[2].wall_time_s + 1.0, cpu_time_s=outs[2].cpu_time_s + 2.0
+        )
         assert store.add(sid, "fixed:16.0", [twin, again[0]]) == 1
         assert store.completed(sid, "fixed:16.0") == {0, 1, 2, 3, 4}
         assert store.load(sid, "fixed:16.0", [2])[0] == outs[2].to_dict()
