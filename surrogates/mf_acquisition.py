@@ -24,6 +24,7 @@ the seconds of simulation of one evaluation at the point's fidelity) and
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -216,15 +217,20 @@ def _mf_knowledge_gradient(ctx: ProposalContext) -> Proposals:
         cost_aware_utility=_cost_utility(ctx),
         project=_project(dim),
     )
-    cand, _ = optimize_acqf_mixed(
-        acqf,
-        bounds=torch.tensor([[0.0] * (dim + 1), [1.0] * (dim + 1)], dtype=DTYPE),
-        q=ctx.q,
-        num_restarts=s.num_restarts,
-        raw_samples=s.raw_samples,
-        fixed_features_list=[{dim: f} for f in ctx.fidelities_s],
-        options={"seed": ctx.seed, "batch_limit": 4, "maxiter": 60},
-    )
+    with warnings.catch_warnings():
+        # Choosing between the fidelities, optimize_acqf_mixed re-evaluates qMFKG, whose
+        # value-function start points are Boltzmann-sampled from one value per batch; the
+        # std() of one value warns and BoTorch's standardize then uses unit scale, as meant.
+        warnings.filterwarnings("ignore", message=r"std\(\): degrees of freedom is <= 0")
+        cand, _ = optimize_acqf_mixed(
+            acqf,
+            bounds=torch.tensor([[0.0] * (dim + 1), [1.0] * (dim + 1)], dtype=DTYPE),
+            q=ctx.q,
+            num_restarts=s.num_restarts,
+            raw_samples=s.raw_samples,
+            fixed_features_list=[{dim: f} for f in ctx.fidelities_s],
+            options={"seed": ctx.seed, "batch_limit": 4, "maxiter": 60},
+        )
     return _rows(cand, dim)
 
 
