@@ -9,7 +9,9 @@ confirms each answer and the seed-default design on the same fresh full-net DoE 
   P[success] with the exact (Clopper–Pearson) and Wilson 95% intervals, for RBDO the lower
   bound against the target and ``meets_target`` (a miss is reported as such), the runs spent
   per fidelity and in full-net-equivalent runs, the measured cost per fidelity (s per run,
-  runs/h); the seed-default design on the same confirmation runs; settings;
+  runs/h), and the chosen design against the seed-default one paired on the same
+  confirmation runs (``vs_seed_design``: ΔP with Newcombe's interval, exact McNemar, ΔCQI);
+  the seed-default design's own estimate; settings;
 - ``history.json``: every evaluation and the recommendation per iteration, both methods;
 - ``convergence.png``: the recommendation's posterior P[success] (95% band) and its launch
   energy against full-net-equivalent runs, both methods, with the final confirmations;
@@ -248,6 +250,7 @@ def _method_summary(res: Any, target: float, form: str) -> dict[str, Any]:
             "ci_exact": list(conf.ci_exact),
             "ci_wilson": list(conf.ci_wilson),
             "n_diverged": conf.n_diverged,
+            "cqi_mean": _cqi_mean(conf),
         }
     if form == "rbdo":
         out["target"] = target
@@ -323,8 +326,9 @@ def _search(study: _Study, method: str, prefix: str) -> Any:
     )
 
 
-def _seed_design_summary(study: _Study) -> dict[str, Any] | None:
-    """The seed-default design on the same fresh confirmation runs (None without them)."""
+def _seed_design_estimate(study: _Study) -> tuple[dict[str, Any], Any] | None:
+    """The seed-default design on the same fresh confirmation runs: its summary and its
+    :class:`reliability.SuccessEstimate` (None without confirmation runs)."""
     from capture.scenario import DoESampler
     from surrogates.design import seed_design
     from surrogates.multifidelity import estimate_design
@@ -341,23 +345,48 @@ def _seed_design_summary(study: _Study) -> dict[str, Any] | None:
         s.seed + 1,
         mc=study.mc.replace(study=f"design:confirm-seed:{study.high.name}:{ref.key}"),
     )
-    return {
+    summary = {
         "design": ref.to_dict(),
         "cost_j": ref.cost_j(),
         "n": est.n,
         "k": est.k,
         "p_success": est.p_hat,
         "ci_exact": list(est.ci_exact),
+        "cqi_mean": _cqi_mean(est),
     }
+    return summary, est
+
+
+def _cqi_mean(est: Any) -> dict[str, float] | None:
+    """Mean CQI of an estimate's non-diverged runs with its bootstrap interval (None if none)."""
+    stat = est.cqi.get("mean")
+    if stat is None:
+        return None
+    return {"value": stat.value, "low": stat.low, "high": stat.high}
+
+
+def _vs_seed_design(res: Any, seed_est: Any) -> dict[str, Any] | None:
+    """The chosen design against the seed-default one, paired on the same confirmation runs
+    (:func:`reliability.compare`: ΔP with Newcombe's interval, exact McNemar, ΔCQI)."""
+    from reliability.compare import compare
+
+    if res.confirmation is None or seed_est is None:
+        return None
+    return compare(res.confirmation, seed_est).to_dict()
 
 
 def _summary(
     s: DesignStudySettings,
     results: dict[str, Any],
-    seed_summary: dict[str, Any] | None,
+    seed: tuple[dict[str, Any], Any] | None,
     wall: dict[str, float],
 ) -> dict[str, Any]:
     """The content of ``summary.json``."""
+    seed_summary, seed_est = seed if seed is not None else (None, None)
+    methods = {}
+    for method, res in results.items():
+        methods[method] = _method_summary(res, s.target, s.form)
+        methods[method]["vs_seed_design"] = _vs_seed_design(res, seed_est)
     summary: dict[str, Any] = {
         "reduced": s.reduced,
         "note": (
@@ -373,7 +402,7 @@ def _summary(
         f"cost_per_run_s[{s.high!r}] runs at {s.high!r} (the target fidelity)",
         "confirmation_runs": f"fresh {s.high}-net DoE runs, seed {s.seed + 1}; "
         "the same runs for every design (common random numbers)",
-        **{method: _method_summary(res, s.target, s.form) for method, res in results.items()},
+        **methods,
         "seed_design": seed_summary,
         "wall_time_s": wall,
         "settings": s.to_dict(),
@@ -466,8 +495,8 @@ def run_design_study(
             t0 = time.perf_counter()
             results[method] = _search(study, method, prefix)
             wall[f"{method}_s"] = time.perf_counter() - t0
-        seed_summary = _seed_design_summary(study)
-    summary = _summary(settings, results, seed_summary, wall)
+        seed = _seed_design_estimate(study)
+    summary = _summary(settings, results, seed, wall)
     _write_outputs(settings, results, summary, out_dir)
     _report(study, results, summary)
     say(f"{label}report written to {out_dir}")

@@ -92,6 +92,11 @@ def test_design_study_end_to_end_and_resume(tmp_path: Path) -> None:
     assert mf["confirmation"]["n"] == 30 and on_disk["seed_design"]["n"] == 30
     assert mf["confirmation"]["ci_exact"][0] <= mf["confirmation"]["p_success"]
     assert on_disk["seed_design"]["cost_j"] == pytest.approx(1493.744)
+    # The chosen design against the seed's, paired on the same 30 confirmation runs.
+    vs = mf["vs_seed_design"]
+    assert vs["n"] == 30 and vs["p_a"] == mf["confirmation"]["p_success"]
+    assert vs["p_b"] == on_disk["seed_design"]["p_success"]
+    assert vs["n_a_only"] - vs["n_b_only"] == round(30 * vs["diff_success"])
     # Resume: a second run finds every run in the store and simulates nothing.
     n_high, n_low = len(high.calls), len(low.calls)
     assert n_high > 0 and n_low > 0
