@@ -35,7 +35,7 @@ import mujoco
 from benchmark_machine import describe_machine  # benchmarks/ is on sys.path as the script's dir
 
 from capture.config import CaptureConfig, ClosingConfig, preset
-from capture.records import TIMING_FIELDS
+from capture.records import physics_record
 from capture.scenario import DoESampler, Scenario
 from capture.sim import CaptureOutcome, ClosingRule, simulate
 from capture.uncertainty import UncertaintyModel
@@ -183,9 +183,9 @@ def main(argv: list[str] | None = None) -> int:
             return est, time.perf_counter() - t0
 
     est, est_wall = timed_estimate()
-    identical &= [
-        {k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in est.records
-    ] == json.loads(json.dumps(direct, allow_nan=True))
+    identical &= [physics_record(r) for r in est.records] == json.loads(
+        json.dumps(direct, allow_nan=True)
+    )
     overhead = (est_wall - direct_wall) / direct_wall
     print(
         f"  estimate + store     : {est_wall:7.2f} s  overhead vs direct {100 * overhead:+.1f}% "

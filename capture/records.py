@@ -5,7 +5,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -23,6 +23,7 @@ __all__ = [
     "Observation",
     "Trajectory",
     "TrueState",
+    "physics_record",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -30,6 +31,12 @@ FloatArray = NDArray[np.float64]
 #: The fields of an outcome record that measure the machine, not the physics: they differ
 #: between two runs of the same seed and are left out when records are compared.
 TIMING_FIELDS = ("wall_time_s", "cpu_time_s")
+
+
+def physics_record(record: Mapping[str, Any]) -> dict[str, Any]:
+    """An outcome record (``CaptureOutcome.to_dict()`` form, or a stored one) without its
+    timings (:data:`TIMING_FIELDS`): what must be identical for the same seed."""
+    return {k: v for k, v in record.items() if k not in TIMING_FIELDS}
 
 
 @dataclass(frozen=True)
@@ -205,4 +212,4 @@ class CaptureOutcome:
     def physics_fields(self) -> dict[str, Any]:
         """Every field except the timings (:data:`TIMING_FIELDS`): what must be identical for
         the same seed."""
-        return {k: v for k, v in self.to_dict().items() if k not in TIMING_FIELDS}
+        return physics_record(self.to_dict())

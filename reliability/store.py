@@ -65,7 +65,7 @@ from pathlib import Path
 from typing import Any
 
 from capture.config import CaptureConfig
-from capture.records import TIMING_FIELDS
+from capture.records import physics_record
 from capture.sim import CaptureOutcome
 from capture.uncertainty import UncertaintyModel
 from capture.validation import InputError
@@ -265,8 +265,7 @@ def _same_run(a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:
     contained fraction or window values) equals NaN and floats must agree to the bit."""
 
     def text(r: Mapping[str, Any]) -> str:
-        kept = {k: v for k, v in r.items() if k not in TIMING_FIELDS}
-        return json.dumps(kept, sort_keys=True, allow_nan=True)
+        return json.dumps(physics_record(r), sort_keys=True, allow_nan=True)
 
     return text(a) == text(b)
 

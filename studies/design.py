@@ -360,9 +360,7 @@ def _seed_design_estimate(study: _Study) -> tuple[dict[str, Any], Any] | None:
 def _cqi_mean(est: Any) -> dict[str, float] | None:
     """Mean CQI of an estimate's non-diverged runs with its bootstrap interval (None if none)."""
     stat = est.cqi.get("mean")
-    if stat is None:
-        return None
-    return {"value": stat.value, "low": stat.low, "high": stat.high}
+    return None if stat is None else stat.to_dict()
 
 
 def _vs_seed_design(res: Any, seed_est: Any) -> dict[str, Any] | None:

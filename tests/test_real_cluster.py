@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from capture.records import TIMING_FIELDS
+from capture.records import physics_record
 
 pytestmark = pytest.mark.slow
 
@@ -84,7 +84,7 @@ def test_reliability_on_a_real_cluster_equals_serial(tiny_toml: Path) -> None:
                 p.kill()
                 p.wait(timeout=10)
     serial = _tethernet(*study, "--backend", "serial")
-    strip = lambda recs: [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in recs]  # noqa: E731
+    strip = lambda recs: [physics_record(r) for r in recs]  # noqa: E731
     assert strip(on_cluster.pop("records")) == strip(serial.pop("records"))
     for key in ("n", "k", "p_hat", "ci_exact", "ci_wilson", "n_locked_hist"):
         assert on_cluster[key] == serial[key], key

@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 
 from capture.config import CaptureConfig
-from capture.records import TIMING_FIELDS
+from capture.records import physics_record
 from capture.scenario import DoESampler, Scenario
 from capture.uncertainty import UncertaintyModel
 from reliability import estimate
@@ -104,8 +104,8 @@ def test_runner_choice_does_not_change_an_estimate(tiny_config: CaptureConfig) -
     batch = estimate(
         0.3, DoESampler(), 3, seed=2, config=tiny_config, runner=BatchRunner(2), batch_size=2
     )
-    strip = [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in serial.records]
-    assert [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in batch.records] == strip
+    strip = [physics_record(r) for r in serial.records]
+    assert [physics_record(r) for r in batch.records] == strip
     assert (serial.k, serial.cqi["mean"].value) == (batch.k, batch.cqi["mean"].value)
 
 

@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 
 from capture.config import CaptureConfig, NetConfig
-from capture.records import TIMING_FIELDS
+from capture.records import physics_record
 from capture.scenario import DoESampler, Scenario
 from reliability import ResultStore, StudyMismatchError, estimate
 from reliability.estimate import scenario_source
@@ -35,7 +35,7 @@ def _dump(path: Path) -> list[tuple[Any, ...]]:
 
 
 def _physics(records: Any) -> list[dict[str, Any]]:
-    return [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in records]
+    return [physics_record(r) for r in records]
 
 
 def _open(store: ResultStore, config: CaptureConfig, seed: int = 0) -> str:

@@ -11,7 +11,7 @@ import pytest
 
 from capture import Scenario
 from capture.config import CaptureConfig
-from capture.records import TIMING_FIELDS
+from capture.records import physics_record
 from studies.baseline import load_settings, run_baseline
 from studies.cli import baseline
 from studies.cli.options import add_command
@@ -39,9 +39,9 @@ def test_grid_branching_matches_plain_estimates(
     assert branched.branching and not plain.branching and stored.branching
     assert branched.close_times_s == (6.0, 9.0) and branched.runs == 4
     for a, b, c in zip(branched.estimates, plain.estimates, stored.estimates, strict=True):
-        strip = [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in a.records]
-        assert strip == [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in b.records]
-        assert strip == [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in c.records]
+        strip = [physics_record(r) for r in a.records]
+        assert strip == [physics_record(r) for r in b.records]
+        assert strip == [physics_record(r) for r in c.records]
     with pytest.raises(ValueError, match=r"close_times_s entry 70\.0 is outside"):
         grid_search(Scenario(), [70.0], 2, config=small_config)
 
