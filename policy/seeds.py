@@ -97,7 +97,9 @@ def train_seeds(
     :param total_steps: overrides ``train.total_steps`` of every seed.
     :param n_envs: overrides ``train.n_envs``.
     :param workers: seeds trained at once, each in its own process (1: one after another).
-    :param resume: continue the seeds that have a resume point (with their stored configs).
+    :param resume: continue the seeds that have a resume point (with their stored configs)
+        and start the others; with ``config=None`` the new seeds take the stored config of
+        the lowest existing seed, so ``k`` can grow after the first seeds are done.
     :param progress_bar: a progress bar per seed (sequential only).
     :param torch_threads: torch threads per seed.
     :param trust_pickle: allow resuming seeds from old pickled resume points
@@ -111,8 +113,12 @@ def train_seeds(
     for name, v in (("n_seeds", n_seeds), ("workers", workers)):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise PolicyConfigError(f"{name} = {v!r} must be an int >= 1")
-    base = _resolve_config(config, total_steps, n_envs)
     root = Path(run_dir)
+    if config is None and resume:
+        # Growing a multi-seed run (``--resume RUN_DIR --seeds K``): a new seed takes the stored
+        # config of the first seed, not the package default.
+        config = _stored_first_config(root)
+    base = _resolve_config(config, total_steps, n_envs)
     root.mkdir(parents=True, exist_ok=True)
     jobs: list[tuple[PolicyConfig | None, Path, bool]] = []
     for k in range(n_seeds):
@@ -134,6 +140,14 @@ def train_seeds(
         for c, p, r in jobs
     )
     return tuple(out)
+
+
+def _stored_first_config(root: Path) -> PolicyConfig | None:
+    """The ``config.toml`` of the lowest ``seed_<s>`` run in ``root`` (None if there is none)."""
+    for path in seed_dirs(root).values():
+        if (path / "config.toml").is_file():
+            return PolicyConfig.from_toml(path / "config.toml")
+    return None
 
 
 def select_seeds(run_dir: str | Path, **select_kwargs: Any) -> dict[int, Any]:

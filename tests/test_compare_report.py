@@ -199,6 +199,19 @@ def test_report_files_and_numbers_come_from_the_store(
     assert summary["sensitivity"] == {"skipped": "skipped in this REDUCED run"}
 
 
+#: The parts of a comparison's summary.json that say when and how long it ran, not what it found.
+RUN_STAMPS = ("wall_time_s",)
+PROVENANCE_STAMPS = ("created", "command", "git")
+
+
+def _without_run_stamps(summary: dict[str, Any]) -> dict[str, Any]:
+    out = {k: v for k, v in summary.items() if k not in RUN_STAMPS}
+    out["provenance"] = {
+        k: v for k, v in summary["provenance"].items() if k not in PROVENANCE_STAMPS
+    }
+    return out
+
+
 @pytest.mark.slow  # a whole comparison study
 def test_rerun_reuses_stored_runs_and_gives_identical_numbers(
     tmp_path: Path, model_toml: Path, study: dict[str, Any]
@@ -213,8 +226,9 @@ def test_rerun_reuses_stored_runs_and_gives_identical_numbers(
     _run(tmp_path, model_toml, again, **kw)
     assert again.calls == 0  # every run (and the sensitivity study) came from the out dir
     s2 = json.loads((tmp_path / "out" / "summary.json").read_text())
-    for key in ("sections", "regions", "rules", "sensitivity"):
-        assert s1[key] == s2[key], key
+    # the whole summary is reproduced, bar when and how long it ran (issue 14: regenerating the
+    # report from the committed stores reproduces summary.json exactly)
+    assert _without_run_stamps(s1) == _without_run_stamps(s2)
     assert s1["sensitivity"]["method"] == "morris" and s1["sensitivity"]["n_runs"] == morris
     assert "sensitivity.png" in (tmp_path / "out" / "report.md").read_text()
     # more runs per rule: only the new indices are simulated

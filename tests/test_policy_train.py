@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import tomli_w
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
@@ -367,6 +368,7 @@ def test_several_seeds_train_in_their_own_run_dirs(
 
     cfg = _config(tmp_path, total_steps=128, checkpoint_interval=128, stage_boundaries=[32, 64, 96])
     cfg = PolicyConfig.from_dict({"train": {"seed": 5}}, base=cfg)
+    (tmp_path / "c.toml").write_text(tomli_w.dumps(cfg.to_dict()))
     results = train_seeds(cfg, tmp_path / "multi", 2)
     dirs = seed_dirs(tmp_path / "multi")
     assert list(dirs) == [5, 6] and [r.run_dir for r in results] == list(dirs.values())
@@ -379,6 +381,21 @@ def test_several_seeds_train_in_their_own_run_dirs(
     assert "--seeds = 0 must be >= 1" in capsys.readouterr().err
     with pytest.raises(PolicyConfigError, match="already holds a training run"):
         train_seeds(cfg, tmp_path / "multi", 2)
+    # one seed now, a second later from the stored config (not the package default): the
+    # grown run's second seed is the two-seed run's, bit for bit
+    grow_args = ["train", "--config", str(tmp_path / "c.toml"), "--seeds", "1", "--no-progress"]
+    assert main([*grow_args, "--out", str(tmp_path / "grow")]) == 0
+    assert list(seed_dirs(tmp_path / "grow")) == [5]
+    grow = ["train", "--resume", str(tmp_path / "grow"), "--seeds", "2", "--no-progress"]
+    assert main(grow) == 0
+    assert list(seed_dirs(tmp_path / "grow")) == [5, 6]
+    grown = PolicyConfig.from_toml(tmp_path / "grow" / "seed_6" / "config.toml")
+    assert grown == PolicyConfig.from_dict({"train": {"seed": 6}}, base=cfg)
+    w_grown = load_policy(
+        tmp_path / "grow" / "seed_6" / results[1].checkpoints[-1].relative_to(results[1].run_dir)
+    ).state_dict()
+    w_multi = load_policy(results[1].checkpoints[-1]).state_dict()
+    assert all(torch.equal(w_grown[k], w_multi[k]) for k in w_multi)
     # the spread of the seeds' confirmed results, by hand: P 0.5 and 0.75, mean CQI 2 and 1
     ests = {}
     for seed, succ, cqi in ((5, [1, 0, 1, 0], 2.0), (6, [1, 1, 1, 0], 1.0)):

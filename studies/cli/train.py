@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         base = config if config is not None else PolicyConfig.from_toml()
         config = PolicyConfig.from_dict(QUICK_OVERRIDES, base=base)
     run_dir = args.resume if args.resume is not None else (args.out or Path("runs/policy"))
-    if args.seeds is not None and args.seeds > 1:
+    if args.seeds is not None:  # RUN_DIR/seed_<s> even for K = 1, so K can grow later
         from policy.seeds import train_seeds
 
         results = train_seeds(
@@ -133,7 +133,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="K",
         help="train K independent seeds (train.seed, +1, ...) of the config, one after "
-        "another, each in RUN_DIR/seed_<s> (policy.seeds)",
+        "another, each in RUN_DIR/seed_<s> (policy.seeds); with --resume RUN_DIR the seeds "
+        "there continue and any missing ones start with the first seed's stored config, so "
+        "K can be raised later",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_trust_pickle(p, "an old pickled resume point (resume.zip, resume_rng.pkl)")
