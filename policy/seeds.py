@@ -118,6 +118,11 @@ def train_seeds(
         # Growing a multi-seed run (``--resume RUN_DIR --seeds K``): a new seed takes the stored
         # config of the first seed, not the package default.
         config = _stored_first_config(root)
+        if config is None:
+            raise PolicyConfigError(
+                f"{root} holds no seed_<s> training run to resume; start one with "
+                "--out RUN_DIR --seeds K (or give --config)"
+            )
     base = _resolve_config(config, total_steps, n_envs)
     root.mkdir(parents=True, exist_ok=True)
     jobs: list[tuple[PolicyConfig | None, Path, bool]] = []

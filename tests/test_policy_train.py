@@ -386,6 +386,8 @@ def test_several_seeds_train_in_their_own_run_dirs(
     grow_args = ["train", "--config", str(tmp_path / "c.toml"), "--seeds", "1", "--no-progress"]
     assert main([*grow_args, "--out", str(tmp_path / "grow")]) == 0
     assert list(seed_dirs(tmp_path / "grow")) == [5]
+    with pytest.raises(PolicyConfigError, match="holds no seed_<s> training run to resume"):
+        train_seeds(None, tmp_path / "empty", 2, resume=True)  # not the package default
     grow = ["train", "--resume", str(tmp_path / "grow"), "--seeds", "2", "--no-progress"]
     assert main(grow) == 0
     assert list(seed_dirs(tmp_path / "grow")) == [5, 6]
