@@ -7,7 +7,8 @@ cd "$(dirname "$0")"
 find . -name '*.sqlite' -type f | sort | while read -r db; do
     tmp="$(mktemp "${db}.copy.XXXXXX")"
     sqlite3 "$db" ".backup '$tmp'"
+    n="$(sqlite3 "$tmp" 'select count(*) from runs')"   # what the .xz holds, not the live store
     xz -9 -T1 -c "$tmp" > "$db.xz.part" && mv "$db.xz.part" "$db.xz"
     rm -f "$tmp"
-    echo "$db.xz: $(sqlite3 "$db" 'select count(*) from runs') runs, $(du -h "$db.xz" | cut -f1)"
+    echo "$db.xz: $n runs, $(du -h "$db.xz" | cut -f1)"
 done
