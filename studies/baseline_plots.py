@@ -96,7 +96,7 @@ def plot_scenario_aware(fit: Any, loo: Any, settings: BaselineSettings, path: Pa
     feats = np.array([scenario_features(sc, rule.feature_labels) for sc in fit.scenarios])
     fitted = np.asarray(rule.predict_close_time_s(feats))
     bound = np.asarray(fit.on_bound())
-    fig, (ax, ax_d) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, (ax, ax_d) = plt.subplots(1, 2, figsize=(11, 5.0))
     ax.plot([lo, hi], [lo, hi], color="0.5", lw=1, label="predicted = optimised")
     ax.scatter(target, fitted, marker="x", color="0.4", label="in-sample fit")
     ax.scatter(
@@ -112,7 +112,8 @@ def plot_scenario_aware(fit: Any, loo: Any, settings: BaselineSettings, path: Pa
             label="LOO, optimum on a search bound",
         )
     ax.set_xlim(lo - 0.5, hi + 0.5)
-    ax.set_ylim(lo - 0.5, hi + 0.5)
+    # A leave-one-out prediction can fall outside the search bounds: keep it in view.
+    ax.set_ylim(min(lo, float(loo_pred.min())) - 0.5, max(hi, float(loo_pred.max())) + 0.5)
     ax.set_xlabel("BO-optimised close time of the training scenario (s)")
     ax.set_ylabel("predicted close time (s)")
     tag = "REDUCED (--quick or small net) " if settings.reduced else ""
@@ -121,7 +122,8 @@ def plot_scenario_aware(fit: Any, loo: Any, settings: BaselineSettings, path: Pa
         f"m = {loo.n}",
         fontsize="medium",
     )
-    ax.legend(fontsize="small", loc="upper left")
+    # Legends below the axes: inside, any corner can hide a training scenario's point.
+    ax.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     # Optimum vs distance, with the rule's prediction at the DoE centre of the other features.
     labels = list(rule.feature_labels)
     if "distance_m" in labels:
@@ -145,7 +147,7 @@ def plot_scenario_aware(fit: Any, loo: Any, settings: BaselineSettings, path: Pa
     ax_d.axhline(hi, color="0.6", ls=":", label="search bounds")
     ax_d.set_ylabel("close time (s)")
     ax_d.set_title(f"{tag}optimised close time over the DoE", fontsize="medium")
-    ax_d.legend(fontsize="small", loc="lower right")
+    ax_d.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
