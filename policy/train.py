@@ -626,8 +626,25 @@ def train(
             model.learn(remaining, callback=CallbackList(cbs), reset_num_timesteps=not resume)
             ckpt.save(final=True)
     finally:
-        venv.close()
+        _close_vec_env(venv)
     return _result(run)
+
+
+def _close_vec_env(venv: VecEnv) -> None:
+    """Close ``venv``; worker processes that are already gone are reaped, not an error.
+
+    Ctrl-C in a terminal sends SIGINT to the whole process group, so a ``SubprocVecEnv``'s
+    workers stop with the trainer and ``SubprocVecEnv.close`` then fails on their closed pipes
+    (``EOFError`` / ``BrokenPipeError``).  Raised from a ``finally`` block, that error would
+    replace the interrupt (or the worker's own error) the user needs to see.  Nothing is lost:
+    the resume point of the last finished rollout is already on disk.
+    """
+    try:
+        _close_vec_env(venv)
+    except (EOFError, BrokenPipeError, ConnectionResetError):
+        for process in getattr(venv, "processes", ()):
+            process.terminate()
+            process.join(timeout=10.0)
 
 
 def _result(run: _RunFiles) -> TrainResult:

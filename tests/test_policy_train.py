@@ -141,6 +141,53 @@ def test_resume_gives_same_steps_stage_and_checkpoints(
     assert all(idx >= 1 for _, idx in counters)
 
 
+@pytest.mark.slow  # a training process with two worker processes, interrupted, then resumed
+def test_ctrl_c_is_one_line_exit_130_and_the_run_resumes(tmp_path: Path) -> None:
+    """Ctrl-C reaches the whole process group: the SubprocVecEnv workers stop too, and closing
+    their pipes must not replace the interrupt with a traceback (it did: EOFError, exit 1)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cfg = _config(tmp_path, vec_env="subproc", total_steps=100_000)
+    (tmp_path / "c.toml").write_text(tomli_w.dumps(cfg.to_dict()))
+    run = tmp_path / "run"
+    argv = ["train", "--config", str(tmp_path / "c.toml"), "--out", str(run), "--seeds", "1"]
+    root = Path(__file__).resolve().parents[1]
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]),
+    }
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "studies.cli", *argv, "--no-progress"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a terminal's job is
+        env=env,
+    )
+    resume = run / "seed_0" / "resume.json"
+    deadline = time.monotonic() + 300.0
+    while not resume.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert resume.exists(), "no resume point written"
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert f"tethernet train --resume {run} --seeds 1" in err
+    step = json.loads(resume.read_text())["global_step"]
+    assert step >= 128 and step % 128 == 0  # whole rollouts of 64 steps x 2 environments
+    # the kept resume point continues, for one more rollout
+    more = ["--seeds", "1", "--total-steps", str(step + 128), "--no-progress"]
+    assert main(["train", "--resume", str(run), *more]) == 0
+    assert json.loads(resume.read_text())["global_step"] == step + 128
+    rows = read_progress(run / "seed_0")
+    assert [r["episode"] for r in rows] == list(range(len(rows)))
+
+
 def test_resume_refuses_a_missing_run_and_another_config(tmp_path: Path) -> None:
     with pytest.raises(PolicyConfigError, match="no resume point"):
         train(None, tmp_path / "nothing", resume=True, progress_bar=False)

@@ -36,7 +36,6 @@ QUICK_OVERRIDES: dict[str, Any] = {
 def run(args: argparse.Namespace) -> int:
     """``tethernet train``; returns the exit status."""
     from policy.config import PolicyConfig
-    from policy.train import train
 
     if args.resume is not None and args.out is not None:
         raise UserError("give either --resume RUN_DIR or --out RUN_DIR, not both")
@@ -54,6 +53,23 @@ def run(args: argparse.Namespace) -> int:
         base = config if config is not None else PolicyConfig.from_toml()
         config = PolicyConfig.from_dict(QUICK_OVERRIDES, base=base)
     run_dir = args.resume if args.resume is not None else (args.out or Path("runs/policy"))
+    try:
+        return _train(args, config, run_dir)
+    except KeyboardInterrupt:
+        if not any(run_dir.glob("resume.json")) and not any(run_dir.glob("seed_*/resume.json")):
+            raise  # interrupted before the first rollout: nothing to resume
+        seeds = "" if args.seeds is None else f" --seeds {args.seeds}"
+        print(
+            "tethernet: interrupted; the last finished rollout's resume point is kept: "
+            f"continue with tethernet train --resume {run_dir}{seeds}",
+            file=sys.stderr,
+        )
+        return 130
+
+
+def _train(args: argparse.Namespace, config: Any, run_dir: Path) -> int:
+    from policy.train import train
+
     if args.seeds is not None:  # RUN_DIR/seed_<s> even for K = 1, so K can grow later
         from policy.seeds import train_seeds
 
