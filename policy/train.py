@@ -640,7 +640,7 @@ def _close_vec_env(venv: VecEnv) -> None:
     the resume point of the last finished rollout is already on disk.
     """
     try:
-        _close_vec_env(venv)
+        venv.close()
     except (EOFError, BrokenPipeError, ConnectionResetError):
         for process in getattr(venv, "processes", ()):
             process.terminate()
