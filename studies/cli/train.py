@@ -56,7 +56,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         return _train(args, config, run_dir)
     except KeyboardInterrupt:
-        if not any(run_dir.glob("resume.json")) and not any(run_dir.glob("seed_*/resume.json")):
+        from policy.seeds import seed_dirs
+        from policy.serialization import RESUME_JSON
+
+        runs = [run_dir, *seed_dirs(run_dir).values()]
+        if not any((r / RESUME_JSON).exists() for r in runs):
             raise  # interrupted before the first rollout: nothing to resume
         seeds = "" if args.seeds is None else f" --seeds {args.seeds}"
         print(
