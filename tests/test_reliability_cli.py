@@ -172,3 +172,65 @@ def test_help_lists_the_study_options(capsys: pytest.CaptureFixture[str]) -> Non
     sens = sub["sensitivity"].format_help()
     for opt in ("--method", "--n-base", "--max-runs", "--factors", "--backend", "--second-order"):
         assert opt in sens
+
+
+def test_ctrl_c_keeps_the_stored_runs_and_names_the_command_that_continues(
+    tmp_path: Path,
+    tiny_toml: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import reliability.runners as runners
+
+    store = tmp_path / "r.sqlite"
+    argv = ["reliability", *_tiny(tiny_toml, "--backend", "serial", "--store", str(store))]
+    argv += ["--n", "4", "--json"]
+    real = runners.run_task
+    calls: list[int] = []
+
+    def interrupted_at_the_third(task: object, simulator: object) -> object:
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(task, simulator)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(runners, "run_task", interrupted_at_the_third)
+    assert main(argv) == 130
+    err = capsys.readouterr().err.strip()
+    rerun = "tethernet " + " ".join(argv)
+    kept = "the runs that finished are stored"
+    assert err == f"tethernet: interrupted; {kept}: continue with {rerun}"
+    con = sqlite3.connect(store)
+    assert con.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 2
+    con.close()
+    # The same command continues: only the two missing runs are simulated.
+    calls.clear()
+    assert main(argv) == 0
+    assert len(calls) == 2 and json.loads(capsys.readouterr().out)["n"] == 4
+    # Without a store nothing is kept, and the line does not pretend otherwise.
+    calls.clear()
+    no_store = ["reliability", *_tiny(tiny_toml, "--backend", "serial"), "--n", "4"]
+    assert main(no_store) == 130
+    assert capsys.readouterr().err.strip() == "tethernet: interrupted"
+
+
+def test_which_commands_say_that_a_rerun_continues(tmp_path: Path) -> None:
+    """``keeps_runs``: the commands that store every run (always, or with these options)."""
+    model = tmp_path / "model.safetensors"
+    model.touch()
+    cases = [
+        (["simulate"], None),
+        (["reliability"], False),
+        (["reliability", "--store", str(tmp_path / "r.sqlite")], True),
+        (["evaluate", str(model)], False),
+        (["evaluate", str(tmp_path)], True),  # RUN_DIR/evaluation.sqlite
+        (["evaluate", str(model), "--store", str(tmp_path / "e.sqlite")], True),
+        (["baseline"], True),
+        (["design"], True),
+        (["report"], True),
+    ]
+    parser = build_parser()
+    for argv, keeps in cases:
+        args = parser.parse_args(argv)
+        got = None if args.keeps_runs is None else args.keeps_runs(args)
+        assert got is keeps, argv

@@ -4,12 +4,15 @@
 
 User errors (:class:`capture.validation.InputError` and its subclasses: bad values, unreadable
 or malformed settings files) end with a one-line ``tethernet: error: ...`` on stderr and exit
-status 2; any other exception keeps its traceback.  Every option is described in ``--help``.
+status 2; Ctrl-C ends with one line and status 130, naming the command that continues where a
+command stores its runs (its optional ``keeps_runs``); any other exception keeps its
+traceback.  Every option is described in ``--help``.
 """
 
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from collections.abc import Sequence
 
@@ -70,5 +73,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"tethernet: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("tethernet: interrupted", file=sys.stderr)
+        if args.keeps_runs is not None and args.keeps_runs(args):
+            rerun = shlex.join(["tethernet", *(sys.argv[1:] if argv is None else argv)])
+            print(
+                f"tethernet: interrupted; the runs that finished are stored: continue with {rerun}",
+                file=sys.stderr,
+            )
+        else:
+            print("tethernet: interrupted", file=sys.stderr)
         return 130

@@ -6,7 +6,7 @@ import argparse
 
 from studies.cli.options import add_settings_study_options, run_settings_study
 
-__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "keeps_runs", "run"]
 
 #: ``tethernet baseline --help``: the one-line summary and the description.
 HELP = "optimise the fixed close time by Bayesian optimisation and write a report"
@@ -20,6 +20,11 @@ DESCRIPTION = (
     "grid.json, summary.json, gp.png, scenario_aware.json, scenario_aware.png). Runs "
     "are stored in OUT/runs.sqlite, so an interrupted study resumes."
 )
+
+
+def keeps_runs(args: argparse.Namespace) -> bool:
+    """Every run is stored in OUT/runs.sqlite as it finishes: a rerun continues."""
+    return True
 
 
 def run(args: argparse.Namespace) -> int:

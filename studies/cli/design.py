@@ -7,7 +7,7 @@ import argparse
 
 from studies.cli.options import add_settings_study_options, run_settings_study
 
-__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "keeps_runs", "run"]
 
 #: One-line help and the description of ``tethernet design``.
 HELP = "reliability-based design optimisation of the launch and closing (multi-fidelity BO)"
@@ -19,6 +19,11 @@ DESCRIPTION = (
     "writes summary.json, history.json, convergence.png and slice.png. Runs are stored in "
     "OUT/runs.sqlite, so an interrupted study resumes."
 )
+
+
+def keeps_runs(args: argparse.Namespace) -> bool:
+    """Every run is stored in OUT/runs.sqlite as it finishes: a rerun continues."""
+    return True
 
 
 def run(args: argparse.Namespace) -> int:

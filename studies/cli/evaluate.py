@@ -22,7 +22,7 @@ from studies.cli.options import (
 )
 from studies.seed_reference import SEED_POLICY_MEAN_CQI, SEED_POLICY_P_SUCCESS
 
-__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "keeps_runs", "run"]
 
 #: ``tethernet evaluate --help``: the one-line summary and the description.
 HELP = "P[success] of a trained policy (every action mode) over the DoE or a scenario"
@@ -35,6 +35,12 @@ DESCRIPTION = (
     "--controls adds its state-blind controls, with Holm-adjusted p-values. Stored in "
     "RUN_DIR/evaluation.sqlite (or --store), so a rerun resumes."
 )
+
+
+def keeps_runs(args: argparse.Namespace) -> bool:
+    """With --store or a run directory (RUN_DIR/evaluation.sqlite), every run is stored as it
+    finishes: a rerun continues."""
+    return args.store is not None or Path(args.model).is_dir()
 
 
 def run(args: argparse.Namespace) -> int:

@@ -38,6 +38,7 @@ __all__ = [
     "check_count",
     "fixed_scenario",
     "given_scenario_options",
+    "keeps_runs",
     "load_config",
     "load_model",
     "make_runner",
@@ -128,6 +129,13 @@ class Command(Protocol):
         """Carry out the command with the parsed options; return the exit status."""
 
 
+def keeps_runs(command: Command) -> Callable[[argparse.Namespace], bool] | None:
+    """A command's optional ``keeps_runs(args)``: whether, with these options, it stores every
+    run as it finishes, so that an interrupted command continues when rerun unchanged (the
+    ``tethernet: interrupted`` line then says so)."""
+    return getattr(command, "keeps_runs", None)
+
+
 def add_command(sub: Any, name: str, command: Command) -> argparse.ArgumentParser:
     """Register ``tethernet NAME`` on the subparsers ``sub``: its ``--help`` texts, options and
     ``run`` (called with the parsed options, it returns the exit status)."""
@@ -138,7 +146,7 @@ def add_command(sub: Any, name: str, command: Command) -> argparse.ArgumentParse
         formatter_class=StudyHelpFormatter,
     )
     command.add_arguments(p)
-    p.set_defaults(func=command.run)
+    p.set_defaults(func=command.run, keeps_runs=keeps_runs(command))
     return p
 
 

@@ -22,7 +22,7 @@ from studies.cli.options import (
     show_progress,
 )
 
-__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "keeps_runs", "run"]
 
 #: ``tethernet reliability --help``: the one-line summary and the description.
 HELP = "estimate the capture success probability of a fixed close time"
@@ -84,6 +84,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--records", action="store_true", help="with --json, include every run's outcome"
     )
     add_progress_option(p)
+
+
+def keeps_runs(args: argparse.Namespace) -> bool:
+    """With --store, every run is stored as it finishes: a rerun continues."""
+    return args.store is not None
 
 
 def run(args: argparse.Namespace) -> int:

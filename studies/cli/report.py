@@ -15,7 +15,7 @@ from studies.cli.options import (
 )
 from studies.compare.records import CONTROL_KEYS, RULE_LABELS, SECOND_POLICY
 
-__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "keeps_runs", "run"]
 
 #: ``tethernet report --help``: the one-line summary and the description.
 HELP = "compare the learned policy with the fixed and scenario-aware close times; write the report"
@@ -27,6 +27,11 @@ DESCRIPTION = (
     "OUT/report.md with OUT/figures/, and OUT/summary.json; every run is stored in "
     "OUT/runs.sqlite, so a rerun reuses them and gives the same numbers."
 )
+
+
+def keeps_runs(args: argparse.Namespace) -> bool:
+    """Every run is stored in OUT/runs.sqlite as it finishes: a rerun continues."""
+    return True
 
 
 def run(args: argparse.Namespace) -> int:
