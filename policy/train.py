@@ -604,6 +604,9 @@ def train(
         else:
             _set_initial_close_probability(model, cfg.ppo.initial_close_probability)
             venv.seed(cfg.train.seed)
+        remaining = cfg.train.total_steps - int(model.num_timesteps)
+        if remaining <= 0:  # a finished run resumed (``--seeds K`` grew): leave it as it is
+            return _result(run)
         root.mkdir(parents=True, exist_ok=True)
         run.checkpoint_dir.mkdir(exist_ok=True)
         _write_config(run.config_path, cfg)
@@ -621,10 +624,8 @@ def train(
         if progress_bar:
             cbs.append(ProgressCallback(cfg.train.total_steps, log))
         cbs.extend(callbacks)
-        remaining = cfg.train.total_steps - int(model.num_timesteps)
-        if remaining > 0:
-            model.learn(remaining, callback=CallbackList(cbs), reset_num_timesteps=not resume)
-            ckpt.save(final=True)
+        model.learn(remaining, callback=CallbackList(cbs), reset_num_timesteps=not resume)
+        ckpt.save(final=True)
     finally:
         _close_vec_env(venv)
     return _result(run)

@@ -139,6 +139,10 @@ def test_resume_gives_same_steps_stage_and_checkpoints(
     assert raw.count(b"\n") == raw.count(b"\r\n") == len(rows) + 1
     counters = got["env_counters"]
     assert all(idx >= 1 for _, idx in counters)
+    # Resuming the finished run trains nothing and writes nothing (no empty TensorBoard file).
+    before = {f: f.stat().st_mtime_ns for f in run.rglob("*") if f.is_file()}
+    assert train(None, run, resume=True, progress_bar=False).global_step == 512
+    assert {f: f.stat().st_mtime_ns for f in run.rglob("*") if f.is_file()} == before
 
 
 @pytest.mark.slow  # a training process with two worker processes, interrupted, then resumed
