@@ -37,10 +37,17 @@ DESCRIPTION = (
 )
 
 
+def _store(args: argparse.Namespace) -> Path | None:
+    """Where the runs are stored: --store, else RUN_DIR/evaluation.sqlite for a run directory,
+    else nowhere (a model file alone)."""
+    if args.store is not None:
+        return args.store  # type=Path
+    return Path(args.model) / "evaluation.sqlite" if Path(args.model).is_dir() else None
+
+
 def keeps_runs(args: argparse.Namespace) -> bool:
-    """With --store or a run directory (RUN_DIR/evaluation.sqlite), every run is stored as it
-    finishes: a rerun continues."""
-    return args.store is not None or Path(args.model).is_dir()
+    """With a store (:func:`_store`), every run is stored as it finishes: a rerun continues."""
+    return _store(args) is not None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -84,13 +91,10 @@ def run(args: argparse.Namespace) -> int:
                 # Over the DoE the selection's fresh confirmation is the estimate: no rerun.
                 confirmation, seed = sel.confirmation, DEFAULT_CONFIRM_SEED
         scenarios: Any = fixed_scenario(args) if given else DoESampler("uniform")
-        store = args.store
-        if store is None and Path(args.model).is_dir():
-            store = Path(args.model) / "evaluation.sqlite"
         kwargs: dict[str, Any] = dict(
             config=rule.capture_config,
             runner=runner,
-            store=store,
+            store=_store(args),
             study=f"evaluate:{seed}:{'doe' if not given else 'scenario'}",
             progress=not args.json and sys.stderr.isatty(),
         )
