@@ -38,7 +38,6 @@ __all__ = [
     "check_count",
     "fixed_scenario",
     "given_scenario_options",
-    "keeps_runs",
     "load_config",
     "load_model",
     "make_runner",
@@ -128,12 +127,9 @@ class Command(Protocol):
     def run(self, args: argparse.Namespace) -> int:
         """Carry out the command with the parsed options; return the exit status."""
 
-
-def keeps_runs(command: Command) -> Callable[[argparse.Namespace], bool] | None:
-    """A command's optional ``keeps_runs(args)``: whether, with these options, it stores every
-    run as it finishes, so that an interrupted command continues when rerun unchanged (the
-    ``tethernet: interrupted`` line then says so)."""
-    return getattr(command, "keeps_runs", None)
+    # Optional: ``keeps_runs(args) -> bool``, whether with these options the command stores
+    # every run as it finishes, so that rerun unchanged it continues after Ctrl-C (the
+    # ``tethernet: interrupted`` line then says so).
 
 
 def add_command(sub: Any, name: str, command: Command) -> argparse.ArgumentParser:
@@ -146,7 +142,7 @@ def add_command(sub: Any, name: str, command: Command) -> argparse.ArgumentParse
         formatter_class=StudyHelpFormatter,
     )
     command.add_arguments(p)
-    p.set_defaults(func=command.run, keeps_runs=keeps_runs(command))
+    p.set_defaults(func=command.run, keeps_runs=getattr(command, "keeps_runs", None))
     return p
 
 
