@@ -43,12 +43,40 @@ from numpy.typing import NDArray
 from capture.config import CaptureConfig
 
 __all__ = [
+    "LEGACY_PHYSICS",
+    "MODEL_SCHEMA",
     "ModelIndex",
     "add_point_mass",
     "add_tension_only_thread",
     "build_model",
+    "describe_physics",
     "drawstring_perimeter_positions",
+    "physics_version",
 ]
+
+#: Version of what :func:`build_model` builds from a config.  Bump it with any change to the
+#: model that can move a run's outcome for the same config (elements, solver options, contact
+#: treatment), so stores never mix runs of two models (``reliability.store``).
+MODEL_SCHEMA = 1
+
+#: The physics of every store written before the physics version entered the study key
+#: (fbf2274 and earlier): MuJoCo pinned at 4.0.1 (``pyproject.toml`` since the first capture
+#: commit with an exact pin) and model schema 1.
+LEGACY_PHYSICS: dict[str, str | int] = {"mujoco": "4.0.1", "model_schema": 1}
+
+
+def physics_version() -> dict[str, str | int]:
+    """The physics a run is simulated with: ``{"mujoco": <version>, "model_schema": <int>}``.
+
+    Two runs of the same config, seed and sample index are bit-identical when their physics
+    versions are equal; a store's study key includes it (:func:`reliability.store.study_key`).
+    """
+    return {"mujoco": str(mujoco.__version__), "model_schema": MODEL_SCHEMA}
+
+
+def describe_physics(physics: dict[str, str | int]) -> str:
+    """``"MuJoCo 4.0.1, model schema 1"``: a physics version in words, for messages."""
+    return f"MuJoCo {physics.get('mujoco', '?')}, model schema {physics.get('model_schema', '?')}"
 
 
 @dataclass(frozen=True)

@@ -630,7 +630,7 @@ def estimate(
             def run_up_to(m: int) -> None:
                 missing = [i for i in range(m) if i not in results]
                 if missing and db is not None:
-                    db.require_writable(f"{len(missing)} runs of {rid!r} are not in it")
+                    db.require_runnable(study_id, f"{len(missing)} runs of {rid!r} are not in it")
                 for start in range(0, len(missing), save_every):
                     chunk = missing[start : start + save_every]
                     tasks = [

@@ -51,12 +51,14 @@ Example::
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as _dt
 import hashlib
 import json
 import os
 import sqlite3
+import stat
 import time
 import warnings
 from collections.abc import Callable, Iterable, Mapping
@@ -65,6 +67,7 @@ from pathlib import Path
 from typing import Any
 
 from capture.config import CaptureConfig
+from capture.model import LEGACY_PHYSICS, describe_physics, physics_version
 from capture.records import physics_record
 from capture.sim import CaptureOutcome
 from capture.uncertainty import UncertaintyModel
@@ -73,6 +76,7 @@ from reliability._lifetime import ClosesOnExit
 
 __all__ = [
     "OUTCOME_SCHEMA",
+    "PhysicsMismatchError",
     "ReadOnlyStoreError",
     "ResultStore",
     "StoreFormatError",
@@ -156,12 +160,83 @@ def _migration_warning(path: Path, n_old: int) -> None:
     )
 
 
+#: The first 16 bytes of every SQLite 3 database file.
+SQLITE_HEADER = b"SQLite format 3\x00"
+
+
+def check_store_path(path: str | Path) -> Path:
+    """A store path that can be opened: an existing regular, readable file, or a new name in
+    an existing folder that can be written.  Nothing is created.
+
+    :raises StoreFormatError: (one line, naming the file) otherwise.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise StoreFormatError(f"store {p} is a directory; give a file name")
+    if not p.parent.is_dir():
+        raise StoreFormatError(f"store {p}: its folder {p.parent} does not exist")
+    if p.exists():
+        if not stat.S_ISREG(p.stat().st_mode):
+            raise StoreFormatError(
+                f"store {p} is not a regular file (a FIFO, device or socket); give an SQLite file"
+            )
+        if not os.access(p, os.R_OK):
+            raise StoreFormatError(f"store {p} cannot be read (permission denied)")
+        try:
+            with p.open("rb") as fh:
+                head = fh.read(len(SQLITE_HEADER))
+        except OSError as err:
+            raise StoreFormatError(f"store {p} cannot be read ({err.strerror or err})") from None
+        if head and head != SQLITE_HEADER:  # (SQLite would take a short file for a new one)
+            raise StoreFormatError(
+                f"{p} is not a tethernet result store (not an SQLite file: it does not start "
+                "with the SQLite header)"
+            )
+    elif not os.access(p.parent, os.W_OK | os.X_OK):
+        raise ReadOnlyStoreError(
+            f"store {p} cannot be created: its folder {p.parent} cannot be written"
+        )
+    return p
+
+
+def _check_record(record: Mapping[str, Any], index: Any, where: str) -> None:
+    """A stored outcome's key fields have their types, and its sample index is its row's."""
+
+    def bad(field: str, want: str) -> StoreFormatError:
+        return StoreFormatError(
+            f"{where}, sample {index}: {field} = {record.get(field)!r} is not {want} (a damaged "
+            "or edited store); use another --store file"
+        )
+
+    si = record["sample_index"]
+    if not isinstance(si, int) or isinstance(si, bool) or not isinstance(index, int):
+        raise bad("sample_index", "an integer")
+    if si != index:
+        raise bad("sample_index", f"the row's key {index}")
+    for name in ("success", "cqi_only_success", "diverged"):
+        v = record[name]
+        if not (isinstance(v, bool) or (isinstance(v, int) and v in (0, 1))):
+            raise bad(name, "true or false")
+    for name in ("cqi", "wall_time_s", "end_time_s"):
+        v = record[name]
+        if v is not None and (not isinstance(v, int | float) or isinstance(v, bool)):
+            raise bad(name, "a number")
+    n = record["n_locked"]
+    if not isinstance(n, int) or isinstance(n, bool) or n < 0:
+        raise bad("n_locked", "a non-negative integer")
+
+
 class StudyMismatchError(InputError):
     """A study name is already in the store with a different configuration."""
 
 
 class ReadOnlyStoreError(InputError):
     """A store that cannot be written was asked to take new runs or a new study."""
+
+
+class PhysicsMismatchError(InputError):
+    """New runs refused: the study's stored runs were simulated under another physics
+    (MuJoCo version or model schema, :func:`capture.model.physics_version`)."""
 
 
 class StoreFormatError(InputError):
@@ -183,6 +258,7 @@ def study_key(
     seed: int,
     scenario_source: Mapping[str, Any],
     simulator: str = "capture.sim.simulate",
+    physics: Mapping[str, Any] | None = None,
 ) -> tuple[str, dict[str, Any]]:
     """``(study_id, description)`` of a study.
 
@@ -192,6 +268,9 @@ def study_key(
     :param scenario_source: JSON-serialisable description of where run ``i``'s scenario comes
         from (a fixed scenario's dict, or the DoE bounds).
     :param simulator: :func:`reliability.runners.simulator_id` of the simulator.
+    :param physics: the physics version the runs are simulated with (default the installed
+        one, :func:`capture.model.physics_version`): the same config under another MuJoCo or
+        model schema is another study, so a store never mixes runs of two physics.
     :return: a 16-hex-digit SHA-256 prefix of the canonical JSON of the description, and the
         description itself.
     """
@@ -201,9 +280,27 @@ def study_key(
         "seed": int(seed),
         "scenarios": dict(scenario_source),
         "simulator": simulator,
+        "physics": dict(physics if physics is not None else physics_version()),
     }
-    text = json.dumps(desc, sort_keys=True, separators=(",", ":"), allow_nan=True)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16], desc
+    return _hash_description(desc), desc
+
+
+def _canonical(desc: Mapping[str, Any]) -> str:
+    return json.dumps(desc, sort_keys=True, separators=(",", ":"), allow_nan=True)
+
+
+def _hash_description(desc: Mapping[str, Any]) -> str:
+    return hashlib.sha256(_canonical(desc).encode("utf-8")).hexdigest()[:16]
+
+
+def _without_physics(desc: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in desc.items() if k != "physics"}
+
+
+def stored_physics(desc: Mapping[str, Any]) -> dict[str, Any]:
+    """The physics a stored study's runs were simulated with: its description's ``physics``,
+    or :data:`capture.model.LEGACY_PHYSICS` for studies stored before the key recorded it."""
+    return dict(desc.get("physics", LEGACY_PHYSICS))
 
 
 def flatten_record(record: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -282,12 +379,26 @@ class ResultStore(ClosesOnExit):
     """
 
     def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        if self.path.is_dir():
-            raise ValueError(f"store path {self.path} is a directory; give a file name")
-        if not self.path.parent.is_dir():
-            raise ValueError(f"store path {self.path}: directory {self.path.parent} does not exist")
+        self.path = check_store_path(path)
         self.read_only = False
+        #: study id -> (name, stored physics, this physics) of studies that serve reads only
+        self._foreign_physics: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {}
+        # SQLite may create the -wal / -shm files even to read a store it then refuses: such
+        # files this call created are removed again, so that a refused store is left as it was.
+        side = [self.path.with_name(self.path.name + s) for s in ("-wal", "-shm")]
+        existed = {q for q in side if q.exists() or q.is_symlink()}
+        try:
+            self._open()
+        except InputError:
+            with contextlib.suppress(Exception):
+                self._conn.close()
+            for q in side:
+                if q not in existed and q.is_file() and not q.is_symlink():
+                    q.unlink(missing_ok=True)
+            raise
+
+    def _open(self) -> None:
+        """Open the file (read-only first when it exists; see the module docstring)."""
         if self.path.exists():
             self._conn = self._connect(read_only=True)
             self.read_only = True
@@ -335,7 +446,7 @@ class ResultStore(ClosesOnExit):
             conn.execute("PRAGMA foreign_keys=ON")
             return conn
         except sqlite3.DatabaseError as err:
-            raise ValueError(f"{self.path} is not a tethernet result store ({err})") from None
+            raise StoreFormatError(f"{self.path} is not a tethernet result store ({err})") from None
 
     def _tables(self) -> set[str]:
         try:
@@ -345,12 +456,12 @@ class ResultStore(ClosesOnExit):
             }
         except sqlite3.DatabaseError as err:
             self._conn.close()
-            raise ValueError(f"{self.path} is not a tethernet result store ({err})") from None
+            raise StoreFormatError(f"{self.path} is not a tethernet result store ({err})") from None
 
     def _check_tables(self, tables: set[str]) -> None:
         if tables and not {"studies", "runs"} <= tables:
             self._conn.close()
-            raise ValueError(
+            raise StoreFormatError(
                 f"{self.path} is an SQLite database but not a tethernet result store "
                 f"(tables {sorted(tables)}); give another --store file"
             )
@@ -397,7 +508,7 @@ class ResultStore(ClosesOnExit):
             raise ReadOnlyStoreError(self._read_only_message(str(err))) from None
         except sqlite3.DatabaseError as err:
             conn.close()
-            raise ValueError(f"{self.path} is not a tethernet result store ({err})") from None
+            raise StoreFormatError(f"{self.path} is not a tethernet result store ({err})") from None
         except ValueError:  # not a store, or a newer outcome schema: unusable, close both
             conn.close()
             if old is not None:
@@ -473,8 +584,8 @@ class ResultStore(ClosesOnExit):
             configuration (the message lists what differs); nothing is written then.
         :raises ReadOnlyStoreError: if the study is new and the store cannot be written.
         """
-        if not isinstance(name, str) or not name:
-            raise ValueError(f"study name = {name!r} must be a non-empty string")
+        if not isinstance(name, str) or not name.strip():
+            raise InputError(f"study name = {name!r} must be a non-empty string (--study)")
         sid, desc = study_key(
             config=config,
             uncertainty=uncertainty,
@@ -482,7 +593,8 @@ class ResultStore(ClosesOnExit):
             scenario_source=scenario_source,
             simulator=simulator,
         )
-        if not self._study_found(sid, desc, name):
+        found = self._find_study(sid, desc, name)
+        if found is None:
             created = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
             row = (sid, name, json.dumps(desc, sort_keys=True), package_version(), created)
             self._write(
@@ -492,35 +604,77 @@ class ResultStore(ClosesOnExit):
                 needed=f"study {name!r} is not in it",
             )
             # A twin process may have registered the name first: check it as stored.
-            self._study_found(sid, desc, name)
-        return sid
+            found = self._find_study(sid, desc, name)
+        return found if found is not None else sid
 
-    def _study_found(self, sid: str, desc: Mapping[str, Any], name: str) -> bool:
-        """Whether study ``sid`` is stored (under ``name`` or another name); raises on a
-        name stored with another configuration."""
+    def _note_physics(self, sid: str, name: str, stored: Mapping[str, Any]) -> None:
+        """Remember a study whose stored physics is not this one: it serves reads only."""
+        current = physics_version()
+        if dict(stored) != current:
+            self._foreign_physics[sid] = (name, dict(stored), current)
+
+    def _find_study(self, sid: str, desc: Mapping[str, Any], name: str) -> str | None:
+        """The stored id of the study ``desc`` (under ``name`` or another name), or None;
+        raises on a name stored with another configuration.
+
+        A study stored under another physics (or before the key recorded it) with the same
+        configuration is the same study: its id is returned and it is marked read-only for new
+        runs (:meth:`require_runnable`)."""
         row = self._conn.execute(
             "SELECT study_id, config_json, package_version FROM studies WHERE name = ?", (name,)
         ).fetchone()
         if row is not None:
-            if row[0] != sid:
+            stored_desc = json.loads(row[1])
+            if _canonical(_without_physics(stored_desc)) != _canonical(_without_physics(desc)):
                 n_runs = self._conn.execute(
                     "SELECT COUNT(*) FROM runs WHERE study_id = ?", (row[0],)
                 ).fetchone()[0]
                 raise StudyMismatchError(
                     f"store {self.path}: study {name!r} (id {row[0]}, {n_runs} runs) was run "
                     f"with a different configuration than this one (id {sid}): "
-                    f"{_differences(json.loads(row[1]), desc)}; nothing was written. Use the "
-                    "original configuration to resume, or another store file or study name"
+                    f"{_differences(_without_physics(stored_desc), _without_physics(desc))}; "
+                    "nothing was written. Use the original configuration to resume, or another "
+                    "store file or study name"
                 )
+            self._note_physics(row[0], name, stored_physics(stored_desc))
             if row[2] != package_version():
                 warnings.warn(
                     f"store {self.path}: study {name!r} was started with tethernet {row[2]}, "
                     f"this is {package_version()}",
                     stacklevel=3,
                 )
-            return True
-        other = self._conn.execute("SELECT name FROM studies WHERE study_id = ?", (sid,)).fetchone()
-        return other is not None  # the same study under another name
+            return str(row[0])
+        # The same study under another name: this physics' id, or the id it had before the
+        # key recorded the physics.
+        for candidate in (sid, _hash_description(_without_physics(desc))):
+            other = self._conn.execute(
+                "SELECT name, config_json FROM studies WHERE study_id = ?", (candidate,)
+            ).fetchone()
+            if other is not None:
+                self._note_physics(candidate, other[0], stored_physics(json.loads(other[1])))
+                return candidate
+        return None
+
+    def require_runnable(self, study_id: str, needed: str = "") -> None:
+        """Check that new runs of ``study_id`` may be added, before any is simulated: the
+        study's stored physics is this one and the store can be written.
+
+        :raises PhysicsMismatchError: naming both physics versions, when the study's runs were
+            simulated under another MuJoCo version or model schema (its runs are still served
+            by :meth:`load`, so its reports regenerate).
+        :raises ReadOnlyStoreError: if the store cannot be written.
+        """
+        foreign = self._foreign_physics.get(study_id)
+        if foreign is not None:
+            name, stored, current = foreign
+            what = f" ({needed})" if needed else ""
+            raise PhysicsMismatchError(
+                f"store {self.path}: study {name!r} was simulated under "
+                f"{describe_physics(stored)} and this is {describe_physics(current)}: its runs "
+                f"are served as stored, but new runs{what} would mix two physics; run them in "
+                "another --store file or study name"
+            )
+        self.require_writable(needed)
 
     def studies(self) -> list[dict[str, Any]]:
         """Every study: id, name, description (config etc.), package version, creation time."""
@@ -587,6 +741,7 @@ class ResultStore(ClosesOnExit):
                     f"the stored run lacks {', '.join(missing)} (written by another program or "
                     "version); use another --store file, or delete that rule's runs to rerun them"
                 )
+            _check_record(record, index, f"store {self.path}: study {study_id}, rule {rule_id!r}")
             out.append(record)
         return out
 
@@ -606,6 +761,8 @@ class ResultStore(ClosesOnExit):
         :raises ReadOnlyStoreError: if the store cannot be written.
         """
         records = [_as_record(o) for o in outcomes]
+        if records:
+            self.require_runnable(study_id, f"{len(records)} runs of rule {rule_id!r}")
         rows = [
             (study_id, rule_id, int(r["sample_index"]), json.dumps(r, allow_nan=True))
             for r in records

@@ -162,7 +162,7 @@ def _branch_runs(
         done = {rid: db.completed(study_id, rid) for rid in rids}
         missing = sum(n - len(done[rid] & set(range(n))) for rid in rids)
         if missing:  # refused before any simulation on a store that cannot be written
-            db.require_writable(f"{missing} grid runs are not in it")
+            db.require_runnable(study_id, f"{missing} grid runs are not in it")
     outcomes: dict[str, list[Any]] = {rid: [] for rid in rids}
     for i in range(n):
         todo = [j for j, rid in enumerate(rids) if i not in done[rid]]
