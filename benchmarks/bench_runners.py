@@ -41,16 +41,18 @@ from capture.sim import CaptureOutcome, ClosingRule, simulate
 from capture.uncertainty import UncertaintyModel
 from reliability.context import MonteCarlo
 from reliability.estimate import SuccessEstimate, estimate
-from reliability.runners import BatchRunner, LokyRunner, Runner, SerialRunner, Task
+from reliability.runners import BatchRunner, LokyRunner, Runner, RunSpec, SerialRunner
 from studies.cli import DEFAULT_CLOSE_TIME_S
 
 
-def _tasks(config: CaptureConfig, close_s: float, runs: int, seed: int = 0) -> list[Task]:
+def _tasks(config: CaptureConfig, close_s: float, runs: int, seed: int = 0) -> list[RunSpec]:
     sampler = DoESampler()
-    return [Task(sampler.scenario_for_run(seed, i), close_s, seed, i, config) for i in range(runs)]
+    return [
+        RunSpec(sampler.scenario_for_run(seed, i), close_s, seed, i, config) for i in range(runs)
+    ]
 
 
-def _time_runner(runner: Runner, tasks: list[Task]) -> tuple[float, list[dict[str, Any]]]:
+def _time_runner(runner: Runner, tasks: list[RunSpec]) -> tuple[float, list[dict[str, Any]]]:
     t0 = time.perf_counter()
     outs = runner.run(tasks)
     wall = time.perf_counter() - t0

@@ -22,7 +22,7 @@ from capture.runspec import RunSpec
 from capture.sim import MUJOCO_RESET_REASON, CaptureOutcome, CaptureRun, compiled_model
 from capture.uncertainty import UncertaintyModel
 
-__all__ = ["BatchRow", "RunSpec", "advance_batch", "simulate_batch"]
+__all__ = ["BatchRow", "advance_batch", "simulate_batch"]
 
 
 class BatchRow:

@@ -32,7 +32,6 @@ import copy
 import itertools
 import logging
 import math
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -547,49 +546,9 @@ class RenderResult:
     view: str = "side"
 
 
-_RUN_ARGS = ("closing_rule", "seed", "sample_index")
-
-
-def _legacy_run(
-    run: RunSpec | Scenario | None, args: tuple[Any, ...], legacy: dict[str, Any]
-) -> RunSpec:
-    """The run of a :func:`render_frames` call in the deprecated form ``(scenario,
-    closing_rule, seed=0, sample_index=0, *, config=None, uncertainty=None)``."""
-    if isinstance(run, RunSpec):
-        if args or set(legacy) & {*_RUN_ARGS, "config", "uncertainty"}:
-            raise TypeError("render_frames(run): give the run as a RunSpec alone")
-        return run
-    if len(args) > len(_RUN_ARGS):
-        raise TypeError(f"render_frames() takes at most {len(_RUN_ARGS) + 1} positional arguments")
-    values = dict(zip(_RUN_ARGS, args, strict=False))
-    for name in (*_RUN_ARGS, "config", "uncertainty"):
-        if name in legacy:
-            if name in values:
-                raise TypeError(f"render_frames() got multiple values for argument {name!r}")
-            values[name] = legacy.pop(name)
-    if "closing_rule" not in values:
-        raise TypeError(
-            "render_frames() needs a RunSpec (or the deprecated scenario, closing_rule)"
-        )
-    warnings.warn(
-        "render_frames(scenario, closing_rule, seed, sample_index, config=, uncertainty=) is "
-        "deprecated; pass a RunSpec instead",
-        DeprecationWarning,
-        stacklevel=3,
-    )
-    return RunSpec(
-        run if run is not None else Scenario(),
-        values["closing_rule"],
-        values.get("seed", 0),
-        values.get("sample_index", 0),
-        values.get("config"),
-        values.get("uncertainty"),
-    )
-
-
 def render_frames(
-    run: RunSpec | Scenario | None,
-    *legacy_args: Any,
+    run: RunSpec,
+    *,
     times_s: Sequence[float] | None = None,
     n_frames: int | None = None,
     size_px: tuple[int, int] = (640, 480),
@@ -597,7 +556,6 @@ def render_frames(
     view: View = "side",
     labels: bool = True,
     record_interval_s: float | None = None,
-    **legacy: Any,
 ) -> RenderResult:
     """Run one capture (as :func:`capture.sim.simulate`) and render frames of it.
 
@@ -617,23 +575,13 @@ def render_frames(
         (from behind the chaser along +z).
     :param labels: draw the time and closing state on each frame.
     :param record_interval_s: if given, also record a :class:`Trajectory` this often.
-    :param legacy_args: deprecated: ``closing_rule, seed, sample_index`` after a scenario as
-        ``run``, with the keywords ``config``, ``uncertainty`` (and ``width``, ``height`` for
-        ``size_px``).
+    :raises TypeError: if ``run`` is not a :class:`~capture.runspec.RunSpec`.
     :raises ValueError: bad times, counts or sizes.
     :raises RenderError: the requested backend cannot draw here.
     """
-    if "width" in legacy or "height" in legacy:
-        warnings.warn(
-            "render_frames(width=, height=) is deprecated; pass size_px=(width, height)",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        size_px = (legacy.pop("width", size_px[0]), legacy.pop("height", size_px[1]))
-    spec = _legacy_run(run, legacy_args, legacy)
-    if legacy:
-        raise TypeError(f"render_frames() got an unexpected keyword argument {sorted(legacy)[0]!r}")
-    config, uncertainty = spec.resolved()
+    if not isinstance(run, RunSpec):
+        raise TypeError(f"render_frames(run): run must be a RunSpec, got {type(run).__name__}")
+    config, uncertainty = run.resolved()
     width, height = size_px
     if backend not in ("auto", "mujoco", "matplotlib"):
         raise ValueError(f"backend = {backend!r} must be 'auto', 'mujoco' or 'matplotlib'")
@@ -665,7 +613,7 @@ def render_frames(
         every = max(1, round(SNAPSHOT_INTERVAL_S / dt))
 
     outcome, trajectory, model, index, snaps = _run_with_snapshots(
-        spec, config, uncertainty, wanted, every, record_interval_s
+        run, config, uncertainty, wanted, every, record_interval_s
     )
     by_step = {s.step: s for s in snaps}
     last = snaps[-1]
@@ -677,7 +625,7 @@ def render_frames(
         chosen = [snaps[int(np.argmin(np.abs(steps - g)))] for g in goal]
 
     camera = Camera.framing(
-        view, spec.scenario, config, width / height, float(model.vis.global_.fovy)
+        view, run.scenario, config, width / height, float(model.vis.global_.fovy)
     )
     shots = _Shots(chosen, camera, width, height, labels)
     used, gl_name = backend, None

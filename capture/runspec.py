@@ -1,7 +1,7 @@
 """One run, described once: :class:`RunSpec` (scenario, closing rule, seed, sample index).
 
 The same frozen record is what :func:`capture.batch.simulate_batch` steps, what every
-:class:`reliability.runners.Runner` executes (``reliability.runners.Task`` is this class) and
+:class:`reliability.runners.Runner` executes and
 what a study's runs are made of; with its ``(seed, sample_index)`` every random draw of the run
 is fixed (DESIGN.md §2).
 """

@@ -41,11 +41,12 @@ overwritten.
 Example::
 
     from policy import load_rule
-    from reliability import estimate
+    from reliability import MonteCarlo, estimate
     from capture import DoESampler
 
     rule = load_rule("runs/ppo")            # run dir: best_model, else last checkpoint
-    est = estimate(rule, DoESampler("uniform"), n=100, seed=1_000, config=rule.capture_config)
+    mc = MonteCarlo(config=rule.capture_config)
+    est = estimate(rule, DoESampler("uniform"), n=100, seed=1_000, mc=mc)
 """
 
 from __future__ import annotations

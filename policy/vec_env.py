@@ -49,7 +49,7 @@ from policy.env import (
     scale_observation,
 )
 from policy.reward import SEED_STAGES, Objective, PositionMode, RewardStage
-from reliability.context import legacy_settings
+from reliability.context import settings_or_default
 
 __all__ = ["BatchVecEnv", "EpisodeRules"]
 
@@ -86,8 +86,6 @@ class BatchVecEnv(VecEnv):
         :class:`~policy.env.ScaledObservation` does.
     :param rules: premature-close rule, objective and decision schedule
         (:class:`EpisodeRules`; default ``EpisodeRules()``, the seed's episode).
-    :param legacy: deprecated: ``premature_overrules``, ``objective``, ``decisions`` as
-        keywords (the fields of :class:`EpisodeRules`).
     """
 
     def __init__(
@@ -103,13 +101,8 @@ class BatchVecEnv(VecEnv):
         nthread: int = 2,
         scale_observations: bool = False,
         rules: EpisodeRules | None = None,
-        **legacy: Any,
     ) -> None:
-        rules = legacy_settings(EpisodeRules, rules, legacy, caller="BatchVecEnv")
-        if legacy:
-            raise TypeError(
-                f"BatchVecEnv() got an unexpected keyword argument {sorted(legacy)[0]!r}"
-            )
+        rules = settings_or_default(EpisodeRules, rules, caller="BatchVecEnv")
         if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
             raise ValueError(f"n_envs = {n_envs!r} must be an int >= 1")
         if isinstance(nthread, bool) or not isinstance(nthread, int) or nthread < 1:

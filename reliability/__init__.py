@@ -37,7 +37,6 @@ from reliability.runners import (
     RunSpec,
     SchedulerUnreachableError,
     SerialRunner,
-    Task,
     make_runner,
 )
 from reliability.sensitivity import (
@@ -69,7 +68,6 @@ __all__ = [
     "Statistic",
     "StudyMismatchError",
     "SuccessEstimate",
-    "Task",
     "close_time_dependence",
     "compare",
     "default_factors",

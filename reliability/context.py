@@ -2,24 +2,20 @@
 
 :func:`reliability.estimate`, :func:`surrogates.grid_search`, :func:`surrogates.evaluate_point`,
 :func:`surrogates.optimise_close_time`, :func:`surrogates.fit_scenario_aware` and
-:func:`reliability.sensitivity` take one ``mc=MonteCarlo(...)`` instead of the six keywords
-``config, uncertainty, runner, store, study, simulator``::
+:func:`reliability.sensitivity` take one ``mc=MonteCarlo(...)``: the config, uncertainty,
+runner, store, study name and simulator of their runs::
 
     from reliability import MonteCarlo, estimate
     from reliability.runners import BatchRunner
 
     mc = MonteCarlo(config=preset("small"), runner=BatchRunner(2), store="runs.sqlite")
     est = estimate(16.0, Scenario(), n=100, mc=mc)
-
-The six keywords still work for one release (deprecated: they raise a ``DeprecationWarning``
-and are mapped onto a :class:`MonteCarlo`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,10 +28,7 @@ from capture.validation import check_type
 from reliability.runners import Runner, SerialRunner, Simulator
 from reliability.store import ResultStore
 
-__all__ = ["MONTE_CARLO_FIELDS", "MonteCarlo", "legacy_settings", "monte_carlo"]
-
-#: The deprecated keywords a :class:`MonteCarlo` replaces.
-MONTE_CARLO_FIELDS = ("config", "uncertainty", "runner", "store", "study", "simulator")
+__all__ = ["MonteCarlo", "monte_carlo_or_default", "settings_or_default"]
 
 
 @dataclass(frozen=True)
@@ -121,71 +114,35 @@ class MonteCarlo:
         raise RuntimeError("MonteCarlo.store is a path: use it inside `with mc.opened()`")
 
 
-def monte_carlo(
-    mc: MonteCarlo | None, legacy: Mapping[str, Any], *, caller: str, stacklevel: int = 3
-) -> MonteCarlo:
-    """The context of a call: ``mc`` (default ``MonteCarlo()``) with the deprecated keywords
-    ``config, uncertainty, runner, store, study, simulator`` in ``legacy`` laid over it.
+def monte_carlo_or_default(mc: MonteCarlo | None) -> MonteCarlo:
+    """``mc``, or ``MonteCarlo()`` (every default) if it is None.
 
-    :param caller: the public function's name, for messages.
-    :raises TypeError: on a keyword that is not one of them (as Python would for a typo).
+    :raises TypeError: if ``mc`` is not a :class:`MonteCarlo`.
     """
-    unknown = sorted(set(legacy) - set(MONTE_CARLO_FIELDS))
-    if unknown:
-        raise TypeError(f"{caller}() got an unexpected keyword argument {unknown[0]!r}")
-    if mc is not None and not isinstance(mc, MonteCarlo):
+    if mc is None:
+        return MonteCarlo()
+    if not isinstance(mc, MonteCarlo):
         raise TypeError(f"mc must be a MonteCarlo, got {type(mc).__name__}")
-    base = mc if mc is not None else MonteCarlo()
-    if not legacy:
-        return base
-    warnings.warn(
-        f"{caller}(): the keywords {', '.join(sorted(legacy))} are deprecated; pass "
-        "mc=reliability.MonteCarlo(...) instead",
-        DeprecationWarning,
-        stacklevel=stacklevel,
-    )
-    return base.replace(**legacy)
+    return mc
 
 
 _S = TypeVar("_S")
 
 
-def legacy_settings(
-    settings_type: type[_S],
-    settings: _S | None,
-    legacy: dict[str, Any],
-    *,
-    caller: str,
-    default: _S | None = None,
-    renamed: Mapping[str, str] | None = None,
-    stacklevel: int = 3,
+def settings_or_default(
+    settings_type: type[_S], settings: _S | None, *, caller: str, default: _S | None = None
 ) -> _S:
-    """``settings`` (default ``default``, else ``settings_type()``) with the deprecated keywords
-    in ``legacy`` that name its fields laid over it; those keywords are removed from ``legacy``.
+    """``settings``, or ``default`` (else ``settings_type()``) if it is None.
 
     :param settings_type: a dataclass of settings (e.g. :class:`surrogates.BOSettings`).
-    :param renamed: old keyword -> field, for keywords whose name changed.
+    :param caller: the public function's name, for the message.
     :raises TypeError: if ``settings`` is not a ``settings_type``.
     """
-    if settings is not None and not isinstance(settings, settings_type):
+    if settings is None:
+        return default if default is not None else settings_type()
+    if not isinstance(settings, settings_type):
         raise TypeError(
-            f"{caller}(): settings must be a {settings_type.__name__}, got "
-            f"{type(settings).__name__} (give the old keywords as its fields)"
+            f"{caller}(): settings must be an instance of {settings_type.__name__}, got "
+            f"{type(settings).__name__}"
         )
-    fields = {f.name for f in dataclasses.fields(settings_type)}  # type: ignore[arg-type]
-    renamed = renamed or {}
-    names = {renamed.get(k, k): k for k in legacy if renamed.get(k, k) in fields}
-    if settings is not None:
-        base = settings
-    else:
-        base = default if default is not None else settings_type()
-    if not names:
-        return base
-    warnings.warn(
-        f"{caller}(): the keywords {', '.join(sorted(names.values()))} are deprecated; pass "
-        f"a {settings_type.__name__} instead",
-        DeprecationWarning,
-        stacklevel=stacklevel,
-    )
-    changes = {field: legacy.pop(old) for field, old in names.items()}
-    return dataclasses.replace(base, **changes)  # type: ignore[type-var]
+    return settings

@@ -44,7 +44,7 @@ from capture.scenario import DoESampler, Scenario
 from capture.sim import CaptureOutcome, ClosingRule
 from capture.validation import MAX_RUNS, InputError, check_int
 from reliability._progress import progress_bar
-from reliability.context import MonteCarlo, monte_carlo
+from reliability.context import MonteCarlo, monte_carlo_or_default
 from reliability.runners import RunSpec, simulator_id
 
 __all__ = [
@@ -544,7 +544,6 @@ def estimate(
     n_bootstrap: int = 2000,
     confidence_level: float = 0.95,
     progress: bool = False,
-    **legacy: Any,
 ) -> SuccessEstimate:
     """Estimate P[success] of a closing rule by Monte Carlo.
 
@@ -577,14 +576,12 @@ def estimate(
     :param n_bootstrap: bootstrap resamples for the CQI intervals (0 skips them).
     :param confidence_level: of every interval (default 0.95).
     :param progress: draw a progress bar with ETA on stderr.
-    :param legacy: deprecated: ``config``, ``uncertainty``, ``runner``, ``store``, ``study``,
-        ``simulator`` as keywords (mapped onto ``mc``).
     :return: the :class:`SuccessEstimate` over sample indices ``0 .. N-1``.
 
     Sequential stopping makes the reported interval's coverage slightly lower than nominal (the
     usual optional-stopping effect); use a fixed ``n`` for confirmatory numbers.
     """
-    mc = monte_carlo(mc, legacy, caller="estimate")
+    mc = monte_carlo_or_default(mc)
     n = check_int("n", n, minimum=1, maximum=MAX_RUNS)
     seed = check_int("seed", seed, minimum=0)
     confidence_level = _check_level(confidence_level)

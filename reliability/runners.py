@@ -1,6 +1,6 @@
 """Runners: one interface that executes capture runs serially, on threads, processes or a cluster.
 
-A :class:`Task` (the same class as :class:`capture.RunSpec`) is one run: what
+A :class:`~capture.runspec.RunSpec` is one run (a *task* of a runner): what
 :func:`capture.simulate` takes (scenario, closing rule, seed, sample index, config,
 uncertainty).  Every runner's :meth:`Runner.run` returns one
 :class:`~capture.sim.CaptureOutcome` per task, *in task order*, and because every random draw
@@ -21,9 +21,10 @@ be picklable for the process and cluster runners.
 Example::
 
     from capture import Scenario
-    from reliability.runners import Task, make_runner
+    from capture import RunSpec
+    from reliability.runners import make_runner
 
-    tasks = [Task(Scenario(distance_m=30.0), 16.0, seed=0, sample_index=i) for i in range(4)]
+    tasks = [RunSpec(Scenario(distance_m=30.0), 16.0, seed=0, sample_index=i) for i in range(4)]
     with make_runner("loky", workers=2) as runner:
         outcomes = runner.run(tasks)
 """
@@ -58,7 +59,6 @@ __all__ = [
     "SchedulerUnreachableError",
     "SerialRunner",
     "Simulator",
-    "Task",
     "make_runner",
     "run_task",
     "simulator_id",
@@ -104,11 +104,7 @@ def simulator_id(simulator: Simulator) -> str:
     return f"{cls.__module__}.{cls.__qualname__}:{simulator!r}"
 
 
-#: One run: the same record as :class:`capture.runspec.RunSpec` (the old name, kept).
-Task = RunSpec
-
-
-def run_task(task: Task, simulator: Simulator = capture_simulate) -> CaptureOutcome:
+def run_task(task: RunSpec, simulator: Simulator = capture_simulate) -> CaptureOutcome:
     """Run one task with ``simulator`` (what every runner's workers call)."""
     outcome = simulator(
         task.scenario,
@@ -162,7 +158,7 @@ def _exit_with_parent() -> None:
     threading.Thread(target=watch, name="tethernet-parent-watchdog", daemon=True).start()
 
 
-def _worker_task(task: Task, simulator: Simulator) -> CaptureOutcome:
+def _worker_task(task: RunSpec, simulator: Simulator) -> CaptureOutcome:
     """:func:`run_task` in a worker process that exits with its parent."""
     _exit_with_parent()
     return run_task(task, simulator)
@@ -173,7 +169,7 @@ def _check_workers(name: str, value: Any) -> int:
 
 
 class Runner(ClosesOnExit, ABC):
-    """Executes :class:`Task` lists; subclasses differ only in where the runs happen.
+    """Executes :class:`RunSpec` lists; subclasses differ only in where the runs happen.
 
     :param progress: draw a progress bar with ETA on stderr during :meth:`run` (default off).
 
@@ -194,7 +190,7 @@ class Runner(ClosesOnExit, ABC):
 
     def run(
         self,
-        tasks: Sequence[Task],
+        tasks: Sequence[RunSpec],
         *,
         simulator: Simulator | None = None,
         progress: bool | None = None,
@@ -210,8 +206,8 @@ class Runner(ClosesOnExit, ABC):
         """
         tasks = list(tasks)
         for i, task in enumerate(tasks):
-            if not isinstance(task, Task):
-                raise TypeError(f"tasks[{i}] must be a Task, got {type(task).__name__}")
+            if not isinstance(task, RunSpec):
+                raise TypeError(f"tasks[{i}] must be a RunSpec, got {type(task).__name__}")
         sim: Simulator = simulator if simulator is not None else capture_simulate
         self._check_simulator(sim)
         if not tasks:
@@ -236,7 +232,7 @@ class Runner(ClosesOnExit, ABC):
 
     @abstractmethod
     def _run(
-        self, tasks: list[Task], simulator: Simulator, done: Callable[[int], None]
+        self, tasks: list[RunSpec], simulator: Simulator, done: Callable[[int], None]
     ) -> list[CaptureOutcome]:
         """Run the (validated, non-empty) tasks; call ``done(k)`` as runs finish."""
 
@@ -253,7 +249,7 @@ class SerialRunner(Runner):
     name = "serial"
 
     def _run(
-        self, tasks: list[Task], simulator: Simulator, done: Callable[[int], None]
+        self, tasks: list[RunSpec], simulator: Simulator, done: Callable[[int], None]
     ) -> list[CaptureOutcome]:
         outcomes = []
         for task in tasks:
@@ -299,7 +295,7 @@ class BatchRunner(Runner):
             )
 
     def _run(
-        self, tasks: list[Task], simulator: Simulator, done: Callable[[int], None]
+        self, tasks: list[RunSpec], simulator: Simulator, done: Callable[[int], None]
     ) -> list[CaptureOutcome]:
         # One mujoco.batch per physics model; noise models may differ run by run.
         groups: dict[CaptureConfig, list[int]] = {}
@@ -355,7 +351,7 @@ class LokyRunner(Runner):
         return self.n_jobs
 
     def _run(
-        self, tasks: list[Task], simulator: Simulator, done: Callable[[int], None]
+        self, tasks: list[RunSpec], simulator: Simulator, done: Callable[[int], None]
     ) -> list[CaptureOutcome]:
         jl = self._joblib
         parallel = jl.Parallel(n_jobs=self.n_jobs, backend="loky", return_as="generator")
@@ -445,7 +441,7 @@ class DaskRunner(Runner):
             return 1
 
     def _run(
-        self, tasks: list[Task], simulator: Simulator, done: Callable[[int], None]
+        self, tasks: list[RunSpec], simulator: Simulator, done: Callable[[int], None]
     ) -> list[CaptureOutcome]:
         jl = self._joblib
         outcomes = []

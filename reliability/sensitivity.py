@@ -10,7 +10,7 @@ Factors (:class:`Factor`) are
   default 0-2x: see :data:`NOISE_GROUPS`.
 
 SALib draws the design (Sobol/Saltelli via ``SALib.sample.sobol``, or Morris trajectories as a
-cheap screen), every row becomes a :class:`~reliability.runners.Task` (its scenario and its own
+cheap screen), every row becomes a :class:`~capture.runspec.RunSpec` (its scenario and its own
 uncertainty model) run through the same runners as :func:`reliability.estimate.estimate`, and
 SALib analyses the outputs: first- and total-order Sobol indices with bootstrap confidence
 intervals, or Morris mu* and sigma.
@@ -35,20 +35,20 @@ import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, TypedDict, Unpack
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from capture.config import CaptureConfig
+from capture.runspec import RunSpec
 from capture.scenario import DOE_BOUNDS, SCENARIO_VECTOR_LABELS, DoEBounds, Scenario
 from capture.sim import ClosingRule
 from capture.uncertainty import UncertaintyModel
 from capture.validation import MAX_RUNS, InputError, check_int
 from reliability._progress import progress_bar
-from reliability.context import MonteCarlo, legacy_settings, monte_carlo
+from reliability.context import MonteCarlo, monte_carlo_or_default, settings_or_default
 from reliability.estimate import _check_rule, rule_id_for
-from reliability.runners import Runner, Simulator, Task
 
 __all__ = [
     "NOISE_GROUPS",
@@ -186,25 +186,6 @@ class SensitivitySettings:
     batch_size: int = 64
 
 
-class _LegacyKeywords(TypedDict, total=False):
-    """The deprecated keywords of :func:`sensitivity` (typed, so type checkers still see them)."""
-
-    method: Method
-    n_base: int
-    max_runs: int
-    seed: int
-    calc_second_order: bool
-    num_levels: int
-    n_resamples: int
-    confidence_level: float
-    diverged_cqi: float | None
-    batch_size: int
-    config: CaptureConfig | None
-    uncertainty: UncertaintyModel | None
-    runner: Runner | None
-    simulator: Simulator | None
-
-
 @dataclass(frozen=True, eq=False)
 class SensitivityResult:
     """Sensitivity indices of each output to each factor.
@@ -335,7 +316,7 @@ def _row_task(
     seed: int,
     sample_index: int,
     config: CaptureConfig,
-) -> Task:
+) -> RunSpec:
     v = base_vector.copy()
     scales: dict[str, float] = {}
     for f, value in zip(factors, row, strict=True):
@@ -345,7 +326,7 @@ def _row_task(
             v[SCENARIO_VECTOR_LABELS.index(f.name)] = float(value)
     scenario = Scenario.from_vector(v, allow_extrapolation=base_scenario.allow_extrapolation)
     unc = scaled_uncertainty(base_uncertainty, scales) if scales else base_uncertainty
-    return Task(scenario, closing_rule, seed, sample_index, config, unc)
+    return RunSpec(scenario, closing_rule, seed, sample_index, config, unc)
 
 
 def _check_budget(method: str, n_base: int, d: int, calc_second_order: bool, max_runs: int) -> None:
@@ -464,7 +445,6 @@ def sensitivity(
     base_scenario: Scenario | None = None,
     rule_id: str | None = None,
     progress: bool = False,
-    **legacy: Unpack[_LegacyKeywords],
 ) -> SensitivityResult:
     """Sobol (or Morris) sensitivity of the CQI and of success to ``factors``.
 
@@ -482,14 +462,11 @@ def sensitivity(
         nominal: 30 m, no rotation, no spin).
     :param rule_id: id of the closing rule in the result (default from the rule).
     :param progress: progress bar with ETA.
-    :param legacy: deprecated: the :class:`SensitivitySettings` fields and ``config``,
-        ``uncertainty``, ``runner``, ``simulator`` as keywords.
     :raises ValueError: on a bad budget (the message gives N, D, the runs needed and
         ``max_runs``), unknown or repeated factors, or bad options.
     """
-    rest: dict[str, Any] = dict(legacy)
-    opts = legacy_settings(SensitivitySettings, settings, rest, caller="sensitivity")
-    mc = monte_carlo(mc, rest, caller="sensitivity")
+    opts = settings_or_default(SensitivitySettings, settings, caller="sensitivity")
+    mc = monte_carlo_or_default(mc)
     if mc.store is not None:
         raise ValueError("sensitivity does not store its runs: give a MonteCarlo without a store")
     method, n_base, max_runs, seed = opts.method, opts.n_base, opts.max_runs, opts.seed

@@ -25,7 +25,6 @@ _SUBMODULES = (
     "calibration",
     "cli",
     "compare",
-    "compare_report",
     "baseline_plots",
     "fidelity",
     "defaults",

@@ -21,8 +21,9 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from capture.batch import RunSpec, simulate_batch
+from capture.batch import simulate_batch
 from capture.config import CaptureConfig
+from capture.runspec import RunSpec
 from capture.scenario import Scenario
 from capture.sim import CaptureSim, ClosingRule
 from capture.uncertainty import UncertaintyModel

@@ -28,7 +28,7 @@ from capture.scenario import Scenario
 from capture.sim import simulate as capture_simulate
 from capture.uncertainty import UncertaintyModel
 from capture.validation import MAX_RUNS, check_int
-from reliability.context import MonteCarlo, monte_carlo
+from reliability.context import MonteCarlo, monte_carlo_or_default
 from reliability.estimate import SuccessEstimate, estimate, rule_id_for, scenario_source
 from reliability.runners import simulator_id
 from reliability.store import ResultStore
@@ -88,7 +88,6 @@ def grid_search(
     *,
     mc: MonteCarlo | None = None,
     branching: bool = True,
-    **legacy: Any,
 ) -> GridResult:
     """Estimate P[success] at each close time with runs ``0 .. n-1`` of ``seed``.
 
@@ -101,10 +100,9 @@ def grid_search(
         non-branching path, its store is shared with :func:`reliability.estimate`, study name
         default ``"bo"``; no simulator: capture's own, which allows branching).
     :param branching: reuse shared flight when the simulator is capture's own.
-    :param legacy: deprecated: the six :class:`~reliability.MonteCarlo` fields as keywords.
     :raises ValueError: on an empty grid or a close time out of range.
     """
-    mc = monte_carlo(mc, legacy, caller="grid_search")
+    mc = monte_carlo_or_default(mc)
     config, uncertainty = mc.capture_config, mc.noise
     study = mc.study_name("bo")
     scenario = scenario if scenario is not None else Scenario()

@@ -101,7 +101,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from capture.scenario import DoESampler, Scenario
 from capture.validation import InputError
-from reliability.context import MonteCarlo, legacy_settings, monte_carlo
+from reliability.context import MonteCarlo, monte_carlo_or_default, settings_or_default
 from reliability.estimate import SuccessEstimate, estimate
 from surrogates.design import Design, DesignSpace
 from surrogates.design_results import DesignIteration, DesignPoint, DesignResult, Fidelity
@@ -148,7 +148,6 @@ def estimate_design(
     *,
     mc: MonteCarlo | None = None,
     n_bootstrap: int = 2000,
-    **legacy: Any,
 ) -> SuccessEstimate:
     """:func:`reliability.estimate` of ``design`` at ``fidelity``: its capture config
     (:meth:`~surrogates.design.Design.to_config` over the fidelity's) and close time, sample
@@ -157,9 +156,8 @@ def estimate_design(
     :param mc: runner, store, uncertainty and study name (default
         ``design:<fidelity>:<design key>``: one study per configuration); its config and
         simulator are the fidelity's (``mc.simulator`` where the fidelity has none).
-    :param legacy: deprecated: ``runner``, ``store``, ``study`` as keywords.
     """
-    mc = monte_carlo(mc, legacy, caller="estimate_design")
+    mc = monte_carlo_or_default(mc)
     return estimate(
         design.closing_rule,
         scenarios,
@@ -456,7 +454,6 @@ def optimise_design(
     mc: MonteCarlo | None = None,
     acquisition: Acquisition | None = None,
     on_iteration: Callable[[DesignIteration], None] | None = None,
-    **legacy: Any,
 ) -> DesignResult:
     """Reliability-based design optimisation, multi- or single-fidelity (module docstring).
 
@@ -476,13 +473,11 @@ def optimise_design(
         :class:`~surrogates.mf_acquisition.ProposalContext` (default
         :func:`~surrogates.mf_acquisition.default_acquisition` of the settings).
     :param on_iteration: called with each :class:`DesignIteration`.
-    :param legacy: deprecated: the :class:`DesignBOSettings` fields and ``runner``, ``store``,
-        ``study`` as keywords.
     :raises InputError: on an invalid setting (the message names it) or a budget below the
         initial design's.
     """
-    s = legacy_settings(DesignBOSettings, settings, legacy, caller="optimise_design")
-    mc = monte_carlo(mc, legacy, caller="optimise_design")
+    s = settings_or_default(DesignBOSettings, settings, caller="optimise_design")
+    mc = monte_carlo_or_default(mc)
     space = space if space is not None else DesignSpace()
     scenarios = scenarios if scenarios is not None else DoESampler()
     s = s.checked(space.dim)

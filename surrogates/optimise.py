@@ -61,7 +61,7 @@ import torch
 
 from capture.scenario import Scenario
 from capture.validation import MAX_RUNS, check_int
-from reliability.context import MonteCarlo, legacy_settings, monte_carlo
+from reliability.context import MonteCarlo, monte_carlo_or_default, settings_or_default
 from reliability.estimate import SuccessEstimate, estimate
 from surrogates.models import CQIGP, DTYPE, SuccessGP, torch_threads
 
@@ -333,14 +333,12 @@ def evaluate_point(
     *,
     iteration: int = 0,
     mc: MonteCarlo | None = None,
-    **legacy: Any,
 ) -> EvaluatedPoint:
     """Estimate P[success] and mean CQI of one fixed close time (sample indices 0..n-1).
 
     :param mc: where the runs go (:class:`reliability.MonteCarlo`; study name default ``"bo"``).
-    :param legacy: deprecated: the six :class:`~reliability.MonteCarlo` fields as keywords.
     """
-    mc = monte_carlo(mc, legacy, caller="evaluate_point")
+    mc = monte_carlo_or_default(mc)
     est = estimate(
         float(close_time_s),
         scenario,
@@ -464,7 +462,6 @@ def optimise_close_time(
     mc: MonteCarlo | None = None,
     acquisition: Acquisition | None = None,
     on_iteration: Callable[[IterationRecord], None] | None = None,
-    **legacy: Any,
 ) -> OptimisationResult:
     """Maximise P[success] of a fixed close time for one scenario by Bayesian optimisation.
 
@@ -480,15 +477,13 @@ def optimise_close_time(
         X_baseline=..., sampler=...)`` (default :func:`log_noisy_expected_improvement`, i.e.
         ``qLogNoisyExpectedImprovement``).
     :param on_iteration: called with each :class:`IterationRecord` (progress reporting).
-    :param legacy: deprecated: the :class:`BOSettings` fields and the six
-        :class:`~reliability.MonteCarlo` fields as keywords.
     :raises ValueError: on empty/inverted bounds, bounds outside [0, deadline], a budget below
         the initial design, or other invalid values (the message names them).
     """
     from scipy.stats import qmc
 
-    bo = legacy_settings(BOSettings, settings, legacy, caller="optimise_close_time")
-    mc = monte_carlo(mc, legacy, caller="optimise_close_time")
+    bo = settings_or_default(BOSettings, settings, caller="optimise_close_time")
+    mc = monte_carlo_or_default(mc)
     acquisition = acquisition if acquisition is not None else log_noisy_expected_improvement
     config = mc.capture_config
     study = mc.study_name("bo")

@@ -31,10 +31,11 @@ uses the noisy estimate) measures the rule as the chaser would fly it.
 
 Example::
 
-    from surrogates import fit_scenario_aware, ScenarioAwareCloseTime
+    from reliability import MonteCarlo
+    from surrogates import BOSettings, fit_scenario_aware, ScenarioAwareCloseTime
 
-    fit = fit_scenario_aware(12, bounds_s=(10.0, 25.0), budget_runs_per_scenario=160,
-                             runs_per_point=20, seed=2, store="sa.sqlite")
+    bo = BOSettings(bounds_s=(10.0, 25.0), budget_runs=160, runs_per_point=20, seed=2, confirm_n=0)
+    fit = fit_scenario_aware(12, bo, mc=MonteCarlo(store="sa.sqlite"))
     rule = fit.rule
     print(rule.rule_id, rule.cross_validated_error())
     rule.save("scenario_aware.json")
@@ -62,7 +63,7 @@ from capture.scenario import DOE_BOUNDS, DoEBounds, DoESampler, Scenario
 from capture.sim import Observation
 from capture.validation import check_int
 from reliability._progress import progress_bar
-from reliability.context import MonteCarlo, legacy_settings, monte_carlo
+from reliability.context import MonteCarlo, monte_carlo_or_default, settings_or_default
 from surrogates.features import (
     DEFAULT_FEATURES,
     _feature_indices,
@@ -259,7 +260,7 @@ class ScenarioAwareCloseTime:
 
         rule = ScenarioAwareCloseTime((10.0, 25.0)).fit(features, best_times_s)
         rule.predict_close_time_s([30.0, 0.0, 0.0, 0.0])
-        estimate(rule, DoESampler(), n=100, seed=0, store="runs.sqlite")
+        estimate(rule, DoESampler(), n=100, seed=0, mc=MonteCarlo(store="runs.sqlite"))
     """
 
     def __init__(
@@ -650,7 +651,6 @@ def fit_scenario_aware(
     acquisition: Acquisition | None = None,
     progress: bool = False,
     on_scenario: Callable[[int, Scenario, OptimisationResult], None] | None = None,
-    **legacy: Any,
 ) -> ScenarioAwareFit:
     """Optimise the close time for a Latin hypercube of scenarios and fit the scenario-aware rule.
 
@@ -683,22 +683,12 @@ def fit_scenario_aware(
     :param acquisition: each BO's acquisition (see :func:`~surrogates.optimise_close_time`).
     :param progress: draw a progress bar (runs, with ETA) on stderr.
     :param on_scenario: called after each scenario's optimisation with ``(i, scenario, result)``.
-    :param legacy: deprecated: ``bounds_s``, ``budget_runs_per_scenario``, ``runs_per_point``,
-        ``seed``, ``batch_size``, ``n_initial``, ``tolerance``, ``confirm_n``, ``rng_seed`` and
-        the six :class:`~reliability.MonteCarlo` fields as keywords.
     :raises ValueError: on ``scenarios_n < 3``, empty/inverted bounds, a budget below the BO's
         initial design, or other invalid values (the message names the field and the range),
         before any run.
     """
-    bo = legacy_settings(
-        BOSettings,
-        bo,
-        legacy,
-        caller="fit_scenario_aware",
-        default=SCENARIO_AWARE_BO,
-        renamed={"budget_runs_per_scenario": "budget_runs"},
-    )
-    mc = monte_carlo(mc, legacy, caller="fit_scenario_aware")
+    bo = settings_or_default(BOSettings, bo, caller="fit_scenario_aware", default=SCENARIO_AWARE_BO)
+    mc = monte_carlo_or_default(mc)
     study = mc.study_name("scenario-aware")
     config = mc.capture_config
     scenarios_n, bo = _checked_training(scenarios_n, bo, design_seed, config)

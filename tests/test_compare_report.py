@@ -1,4 +1,4 @@
-"""The comparison report (studies.compare, studies.compare_report): files, numbers from the store,
+"""The comparison report (studies.compare, studies.report): files, numbers from the store,
 resumption, headless-browser rendering and bad input.  Synthetic simulators and fake rules
 keep every test to seconds."""
 
@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from capture.config import CaptureConfig, preset
+from capture.runspec import RunSpec
 from capture.validation import InputError
 from reliability import ResultStore, SuccessEstimate, compare
 from reliability.synthetic import BernoulliSimulator
@@ -477,9 +478,10 @@ def test_render_hook_uses_capture_render(
 
     seen: dict[str, Any] = {}
 
-    def render_frames(scenario: Any, rule: Any, seed: int, index: int, **kw: Any) -> Any:
-        seen.update(kw, seed=seed, index=index)
-        frames = [np.full((kw["height"], kw["width"], 3), 200, np.uint8)] * kw["n_frames"]
+    def render_frames(run: RunSpec, **kw: Any) -> Any:
+        seen.update(kw, run=run)
+        width, height = kw["size_px"]
+        frames = [np.full((height, width, 3), 200, np.uint8)] * kw["n_frames"]
         outcome = types.SimpleNamespace(success=True, cqi=1.25)
         return types.SimpleNamespace(
             frames=frames, times_s=[0.0, 5.0, 10.0], backend="matplotlib", outcome=outcome
@@ -505,7 +507,9 @@ def test_render_hook_uses_capture_render(
     fig_dir = tmp_path / "figures"
     fig_dir.mkdir()
     info = phases.render(plan, FakePolicy(config), None, fig_dir)  # type: ignore[arg-type]
-    assert seen["n_frames"] == 3 and seen["width"] == 40 and seen["config"] == config
+    assert seen["n_frames"] == 3 and seen["size_px"] == (40, 30)
+    assert seen["run"].config == config and seen["run"].seed == settings.seed
+    assert seen["run"].sample_index == 0
     assert info["backend"] == "matplotlib" and info["success"] is True and info["cqi"] == 1.25
     assert (fig_dir / "frames.png").is_file()
     # cached: a second call does not render again
@@ -519,7 +523,7 @@ def test_fallback_filmstrip_draws_one_recorded_run(
     tmp_path: Path, small_config: CaptureConfig
 ) -> None:
     from capture.scenario import Scenario
-    from studies.compare_report import fallback_filmstrip
+    from studies.report import fallback_filmstrip
 
     path = tmp_path / "frames.png"
     info = fallback_filmstrip(Scenario(), 8.0, 0, 0, config=small_config, n_frames=3, path=path)

@@ -141,29 +141,6 @@ def test_rbdo_multi_fidelity_knowledge_gradient_runs_within_budget() -> None:
     assert "KnowledgeGradient" in res.settings["acquisition"]
 
 
-def test_old_keywords_still_work_and_give_the_same_search() -> None:
-    """The pre-DesignBOSettings keywords (deprecated) map onto the settings and ``mc``."""
-    from reliability import MonteCarlo
-
-    new = optimise_design(
-        SPACE_2D,
-        settings=DesignBOSettings(method="single_fidelity", budget_runs=100.0, confirm_n=0),
-        high=HIGH,
-        mc=MonteCarlo(study="legacy"),
-    )
-    with pytest.warns(DeprecationWarning, match="DesignBOSettings|MonteCarlo"):
-        old = optimise_design(
-            SPACE_2D,
-            method="single_fidelity",
-            high=HIGH,
-            budget_runs=100.0,
-            confirm_n=0,
-            study="legacy",
-        )
-    assert [p.to_dict() for p in old.points] == [p.to_dict() for p in new.points]
-    assert old.settings == new.settings and old.settings["study"] == "legacy"
-
-
 def test_acquisition_is_a_parameter() -> None:
     """A user acquisition (any callable of a ProposalContext) proposes the batches."""
     seen = []

@@ -24,6 +24,7 @@ from policy.select import select_checkpoint
 from policy.serialization import load_policy, save_policy
 from policy.train import PROGRESS_COLUMNS, capture_config_of, read_progress, train
 from reliability import SuccessEstimate
+from reliability.context import MonteCarlo
 from studies.cli import main
 
 from helpers import small_policy_config, train_once, zeroed_policy
@@ -401,7 +402,9 @@ def test_stochastic_rule_is_seeded_by_the_run(tmp_path: Path) -> None:
     runs = {}
     for backend, workers in (("serial", 1), ("batch", 2)):
         with make_runner(backend, workers) as runner:
-            est = estimate(sto, scen, 4, seed=3, config=capture, runner=runner, n_bootstrap=0)
+            est = estimate(
+                sto, scen, 4, seed=3, n_bootstrap=0, mc=MonteCarlo(config=capture, runner=runner)
+            )
         runs[backend] = [r["close_time_s"] for r in est.records]
     assert runs["serial"] == runs["batch"]
     assert len(set(runs["serial"])) > 1  # sampled: the runs close at different times

@@ -67,11 +67,10 @@ def test_batch_vec_env_matches_dummy(
     np.testing.assert_array_equal(r_d, r_b)
 
 
-def test_old_episode_keywords_still_work(small_config: CaptureConfig) -> None:
-    """``premature_overrules`` / ``objective`` / ``decisions`` as keywords (deprecated) are the
-    fields of :class:`EpisodeRules`."""
-    with pytest.warns(DeprecationWarning, match="EpisodeRules"):
-        env = BatchVecEnv(1, small_config, nthread=1, premature_overrules=False, objective="seed")
-    assert env.envs[0].premature_overrules is False
-    with pytest.raises(TypeError, match="unexpected keyword argument 'objectve'"):
-        BatchVecEnv(1, small_config, nthread=1, objectve="seed")
+def test_episode_rules_reach_every_copy(small_config: CaptureConfig) -> None:
+    """The :class:`EpisodeRules` given are each copy's; anything else is refused."""
+    rules = EpisodeRules(premature_overrules=False, objective="seed")
+    env = BatchVecEnv(2, small_config, nthread=1, rules=rules)
+    assert [e.premature_overrules for e in env.envs] == [False, False]
+    with pytest.raises(TypeError, match="settings must be an instance of EpisodeRules, got dict"):
+        BatchVecEnv(1, small_config, nthread=1, rules={"objective": "seed"})  # type: ignore[arg-type]

@@ -16,6 +16,7 @@ from reliability import (
     mcnemar_exact,
     paired_difference_ci,
 )
+from reliability.context import MonteCarlo
 from reliability.synthetic import BernoulliSimulator, synthetic_outcome
 
 
@@ -74,8 +75,8 @@ def test_compare_two_rules_of_one_study_is_paired() -> None:
     # The same uniform draw decides both rules (BernoulliSimulator), so success under the
     # weaker rule implies success under the stronger: all discordant pairs favour 18 s.
     sim = BernoulliSimulator(0.5, ((16.0, 0.6), (18.0, 0.8)))
-    a = estimate(18.0, DoESampler(), 200, 3, simulator=sim)
-    b = estimate(16.0, DoESampler(), 200, 3, simulator=sim)
+    a = estimate(18.0, DoESampler(), 200, 3, mc=MonteCarlo(simulator=sim))
+    b = estimate(16.0, DoESampler(), 200, 3, mc=MonteCarlo(simulator=sim))
     c = compare(a, b)
     assert c.n_b_only == 0 and c.n_a_only > 20
     assert c.mcnemar_pvalue < 1e-6 and c.diff_success_ci[0] > 0.0

@@ -11,6 +11,7 @@ import pytest
 from capture.config import CaptureConfig
 from capture.scenario import Scenario
 from reliability import EmpiricalCloseTimeRule, estimate, median_close_time, state_blind_controls
+from reliability.context import MonteCarlo
 
 
 def test_draws_are_seeded_by_the_run_and_follow_the_distribution() -> None:
@@ -46,7 +47,7 @@ def test_bad_close_times() -> None:
 @pytest.mark.slow  # 3 physics runs on the small net
 def test_control_closes_at_its_drawn_time_in_the_capture_code(small_config: CaptureConfig) -> None:
     rule, median = state_blind_controls([0.5, 1.0, 1.5])
-    est = estimate(rule, Scenario(distance_m=30.0), 3, seed=11, config=small_config)
+    est = estimate(rule, Scenario(distance_m=30.0), 3, seed=11, mc=MonteCarlo(config=small_config))
     for r in est.records:
         assert r["close_time_s"] == pytest.approx(rule.close_time_for(11, r["sample_index"]))
     assert est.rule_id == rule.rule_id and median == 1.0

@@ -14,6 +14,7 @@ from capture.config import CaptureConfig
 from capture.scenario import DOE_BOUNDS, DoESampler, Scenario
 from capture.uncertainty import run_seed_sequence
 from reliability import SuccessEstimate, estimate
+from reliability.context import MonteCarlo
 from reliability.estimate import _worst_case_n, binomial_intervals, wilson_halfwidth
 from reliability.synthetic import BernoulliSimulator, synthetic_outcome
 
@@ -100,7 +101,9 @@ def test_success_estimate_counts_intervals_and_cqi_statistics() -> None:
 def test_plot_draws_histogram_threshold_and_interval() -> None:
     matplotlib = pytest.importorskip("matplotlib")
     matplotlib.use("Agg")
-    est = estimate(16.0, Scenario(), 30, simulator=BernoulliSimulator(0.7), n_bootstrap=100)
+    est = estimate(
+        16.0, Scenario(), 30, n_bootstrap=100, mc=MonteCarlo(simulator=BernoulliSimulator(0.7))
+    )
     fig = est.plot()
     hist_ax, p_ax = fig.axes
     assert any(abs(line.get_xdata()[0] - 2.0) < 1e-12 for line in hist_ax.get_lines())
@@ -152,7 +155,7 @@ def test_interval_coverage_through_estimate() -> None:
     sim = BernoulliSimulator(p)
     cover_cp = cover_wilson = 0
     for seed in range(reps):
-        est = estimate(16.0, Scenario(), n, seed, simulator=sim, n_bootstrap=0)
+        est = estimate(16.0, Scenario(), n, seed, n_bootstrap=0, mc=MonteCarlo(simulator=sim))
         cover_cp += est.ci_exact[0] <= p <= est.ci_exact[1]
         cover_wilson += est.ci_wilson[0] <= p <= est.ci_wilson[1]
     assert 0.93 <= cover_cp / reps <= 0.99
@@ -163,16 +166,30 @@ def test_interval_coverage_through_estimate() -> None:
 def test_sequential_stops_at_first_checkpoint_below_target() -> None:
     sim = BernoulliSimulator(0.9)
     est = estimate(
-        16.0, Scenario(), 10, 4, simulator=sim, target_halfwidth=0.1, batch_size=10, n_bootstrap=0
+        16.0,
+        Scenario(),
+        10,
+        4,
+        target_halfwidth=0.1,
+        batch_size=10,
+        n_bootstrap=0,
+        mc=MonteCarlo(simulator=sim),
     )
     assert "half-width" in est.stop_reason and est.wilson_halfwidth <= 0.1
     assert est.n % 10 == 0 and 10 < est.n < _worst_case_n(0.1, 0.95)
     # The checkpoint before did not reach the target.
-    prev = estimate(16.0, Scenario(), est.n - 10, 4, simulator=sim, n_bootstrap=0)
+    prev = estimate(16.0, Scenario(), est.n - 10, 4, n_bootstrap=0, mc=MonteCarlo(simulator=sim))
     assert prev.wilson_halfwidth > 0.1
     # max_n caps it.
     capped = estimate(
-        16.0, Scenario(), 20, 4, simulator=sim, target_halfwidth=0.01, max_n=45, batch_size=10
+        16.0,
+        Scenario(),
+        20,
+        4,
+        target_halfwidth=0.01,
+        max_n=45,
+        batch_size=10,
+        mc=MonteCarlo(simulator=sim),
     )
     assert capped.n == 45 and "max_n" in capped.stop_reason
     # Default max_n: the worst case (p = 1/2) reaches the target there.
@@ -183,8 +200,8 @@ def test_sequential_stops_at_first_checkpoint_below_target() -> None:
 # ----------------------------------------------------------------------------- CRN
 def test_two_rules_see_the_same_scenarios_and_noise(tiny_config: CaptureConfig) -> None:
     sampler = DoESampler()
-    a = estimate(0.3, sampler, 2, seed=5, config=tiny_config, n_bootstrap=0)
-    b = estimate(0.5, sampler, 3, seed=5, config=tiny_config, n_bootstrap=0)
+    a = estimate(0.3, sampler, 2, seed=5, n_bootstrap=0, mc=MonteCarlo(config=tiny_config))
+    b = estimate(0.5, sampler, 3, seed=5, n_bootstrap=0, mc=MonteCarlo(config=tiny_config))
     for i in range(2):
         ra, rb = a.records[i], b.records[i]
         assert ra["sample_index"] == rb["sample_index"] == i
@@ -220,7 +237,7 @@ def test_bad_arguments_are_named(kwargs: dict[str, object], match: str) -> None:
     args: dict[str, object] = {"closing_rule": 16.0, "scenarios": Scenario(), "n": 10}
     args.update(kwargs)
     with pytest.raises((ValueError, TypeError), match=match):
-        estimate(simulator=BernoulliSimulator(0.5), **args)  # type: ignore[arg-type]
+        estimate(mc=MonteCarlo(simulator=BernoulliSimulator(0.5)), **args)  # type: ignore[arg-type]
 
 
 def test_callable_rule_needs_rule_id_with_a_store(tmp_path) -> None:
@@ -229,15 +246,13 @@ def test_callable_rule_needs_rule_id_with_a_store(tmp_path) -> None:
             lambda obs: True,
             Scenario(),
             3,
-            simulator=BernoulliSimulator(0.5),
-            store=tmp_path / "s.sqlite",
+            mc=MonteCarlo(simulator=BernoulliSimulator(0.5), store=tmp_path / "s.sqlite"),
         )
     est = estimate(
         lambda obs: True,
         Scenario(),
         3,
-        simulator=BernoulliSimulator(0.5),
-        store=tmp_path / "s.sqlite",
         rule_id="always",
+        mc=MonteCarlo(simulator=BernoulliSimulator(0.5), store=tmp_path / "s.sqlite"),
     )
     assert est.rule_id == "always" and est.n == 3

@@ -13,30 +13,34 @@ from capture.records import physics_record
 from capture.scenario import DoESampler, Scenario
 from capture.uncertainty import UncertaintyModel
 from reliability import estimate
+from reliability.context import MonteCarlo
 from reliability.runners import (
     BatchRunner,
     DaskRunner,
     LokyRunner,
+    RunSpec,
     SchedulerUnreachableError,
     SerialRunner,
-    Task,
     make_runner,
     simulator_id,
 )
 from reliability.synthetic import BernoulliSimulator
 
 
-def _tasks(config: CaptureConfig) -> list[Task]:
+def _tasks(config: CaptureConfig) -> list[RunSpec]:
     sampler = DoESampler()
     tasks = [
-        Task(sampler.scenario_for_run(11, i), 0.3 + 0.1 * (i % 2), 11, i, config) for i in range(3)
+        RunSpec(sampler.scenario_for_run(11, i), 0.3 + 0.1 * (i % 2), 11, i, config)
+        for i in range(3)
     ]
     # A task with its own uncertainty model (as in a noise sensitivity study).
-    tasks.append(Task(sampler.scenario_for_run(11, 3), 0.4, 11, 3, config, UncertaintyModel.none()))
+    tasks.append(
+        RunSpec(sampler.scenario_for_run(11, 3), 0.4, 11, 3, config, UncertaintyModel.none())
+    )
     return tasks
 
 
-def _serial_reference(tasks: list[Task]) -> list[dict[str, Any]]:
+def _serial_reference(tasks: list[RunSpec]) -> list[dict[str, Any]]:
     """The tasks' physics fields from a :class:`SerialRunner` (what every runner must give)."""
     reference = [o.physics_fields() for o in SerialRunner().run(tasks)]
     assert [r["sample_index"] for r in reference] == [0, 1, 2, 3]
@@ -100,9 +104,16 @@ def test_process_runners_give_the_serial_outcomes(tiny_config: CaptureConfig) ->
 
 
 def test_runner_choice_does_not_change_an_estimate(tiny_config: CaptureConfig) -> None:
-    serial = estimate(0.3, DoESampler(), 3, seed=2, config=tiny_config, n_bootstrap=0)
+    serial = estimate(
+        0.3, DoESampler(), 3, seed=2, n_bootstrap=0, mc=MonteCarlo(config=tiny_config)
+    )
     batch = estimate(
-        0.3, DoESampler(), 3, seed=2, config=tiny_config, runner=BatchRunner(2), batch_size=2
+        0.3,
+        DoESampler(),
+        3,
+        seed=2,
+        batch_size=2,
+        mc=MonteCarlo(config=tiny_config, runner=BatchRunner(2)),
     )
     strip = [physics_record(r) for r in serial.records]
     assert [physics_record(r) for r in batch.records] == strip
@@ -111,7 +122,7 @@ def test_runner_choice_does_not_change_an_estimate(tiny_config: CaptureConfig) -
 
 def test_loky_runs_a_synthetic_simulator_in_order_with_progress(capsys) -> None:
     sim = BernoulliSimulator(0.4)
-    tasks = [Task(Scenario(), 16.0, 3, i) for i in range(12)]
+    tasks = [RunSpec(Scenario(), 16.0, 3, i) for i in range(12)]
     serial = SerialRunner().run(tasks, simulator=sim)
     with LokyRunner(2, progress=True) as runner:
         counted: list[int] = []
@@ -123,7 +134,7 @@ def test_loky_runs_a_synthetic_simulator_in_order_with_progress(capsys) -> None:
 
 def test_batch_runner_refuses_a_custom_simulator() -> None:
     with pytest.raises(ValueError, match="cannot run a custom simulator"):
-        BatchRunner(2).run([Task(Scenario(), 16.0, 0, 0)], simulator=BernoulliSimulator(0.5))
+        BatchRunner(2).run([RunSpec(Scenario(), 16.0, 0, 0)], simulator=BernoulliSimulator(0.5))
     assert BatchRunner(2).run([]) == []
 
 

@@ -15,7 +15,8 @@ from capture.config import CaptureConfig, ClosingConfig
 from capture.runspec import RunSpec
 from capture.sim import CaptureOutcome
 from capture.uncertainty import UncertaintyModel
-from reliability import Factor, SerialRunner, sensitivity
+from reliability import Factor, SensitivitySettings, SerialRunner, sensitivity
+from reliability.context import MonteCarlo
 from reliability.sensitivity import default_factors, scaled_uncertainty
 from reliability.synthetic import RunSimulator, synthetic_outcome
 
@@ -63,13 +64,10 @@ def test_sobol_recovers_ishigami_through_the_runner_path() -> None:
     res = sensitivity(
         16.0,
         FACTORS,
-        method="sobol",
-        n_base=1024,
-        max_runs=6000,
-        seed=1,
-        runner=SerialRunner(),
-        simulator=sim,
-        batch_size=1000,
+        settings=SensitivitySettings(
+            method="sobol", n_base=1024, max_runs=6000, seed=1, batch_size=1000
+        ),
+        mc=MonteCarlo(runner=SerialRunner(), simulator=sim),
     )
     assert res.n_runs == 1024 * (3 + 2) == len(sim.seen)
     # Rows of one Saltelli block share a sample index (common noise), blocks differ.
@@ -89,7 +87,10 @@ def test_sobol_recovers_ishigami_through_the_runner_path() -> None:
 def test_morris_screen_finds_the_inert_factor() -> None:
     factors = (*FACTORS, Factor("angular_velocity_rad_s[1]", -0.1, 0.1))  # unused by Ishigami
     res = sensitivity(
-        16.0, factors, method="morris", n_base=20, max_runs=200, simulator=IshigamiSimulator()
+        16.0,
+        factors,
+        settings=SensitivitySettings(method="morris", n_base=20, max_runs=200),
+        mc=MonteCarlo(simulator=IshigamiSimulator()),
     )
     assert res.n_runs == 20 * 5
     mu_star = res.indices["cqi"]["mu_star"]
@@ -101,7 +102,10 @@ def test_plot_helper() -> None:
     matplotlib = pytest.importorskip("matplotlib")
     matplotlib.use("Agg")
     res = sensitivity(
-        16.0, FACTORS, n_base=16, max_runs=100, simulator=IshigamiSimulator(), n_resamples=20
+        16.0,
+        FACTORS,
+        settings=SensitivitySettings(n_base=16, max_runs=100, n_resamples=20),
+        mc=MonteCarlo(simulator=IshigamiSimulator()),
     )
     ax = res.plot("cqi")
     assert len(ax.patches) == 6  # S1 and ST bars for 3 factors
@@ -140,8 +144,9 @@ def test_plot_helper() -> None:
 )
 def test_budget_and_inputs_are_checked_before_any_run(kwargs: dict[str, Any], match: str) -> None:
     sim = IshigamiSimulator()
+    factors = kwargs.pop("factors", None)
     with pytest.raises(ValueError, match=match):
-        sensitivity(16.0, simulator=sim, **kwargs)
+        sensitivity(16.0, factors, SensitivitySettings(**kwargs), mc=MonteCarlo(simulator=sim))
     assert sim.seen == []
 
 
@@ -172,11 +177,8 @@ def test_tiny_physics_screen(small_config: CaptureConfig) -> None:
     res = sensitivity(
         0.3,
         (Factor("distance_m", 25.0, 35.0), Factor("noise.launch_velocity", 0.0, 2.0)),
-        method="morris",
-        n_base=2,
-        max_runs=10,
-        config=config,
-        n_resamples=10,
+        settings=SensitivitySettings(method="morris", n_base=2, max_runs=10, n_resamples=10),
+        mc=MonteCarlo(config=config),
     )
     assert res.n_runs == 6 and res.n_diverged == 0
     assert np.all(np.isfinite(res.Y["cqi"]))
@@ -206,7 +208,10 @@ def test_diverged_runs_are_excluded_from_the_indices_and_counted() -> None:
     factors = (Factor("distance_m", 25.0, 35.0), Factor("orientation_rad[0]", 0.0, 1.5))
     with pytest.warns(UserWarning, match="left out of the sensitivity indices"):
         res = sensitivity(
-            16.0, factors, n_base=512, simulator=_DivergingSimulator(1.2), n_resamples=20
+            16.0,
+            factors,
+            settings=SensitivitySettings(n_base=512, n_resamples=20),
+            mc=MonteCarlo(simulator=_DivergingSimulator(1.2)),
         )
     assert 0 < res.n_diverged <= res.n_excluded < res.n_runs
     st = res.indices["cqi"]["ST"]
@@ -221,7 +226,10 @@ def test_all_runs_diverged_gives_undefined_indices_not_a_best_score() -> None:
     factors = (Factor("distance_m", 25.0, 35.0), Factor("orientation_rad[0]", 0.0, 1.5))
     with pytest.warns(UserWarning, match="diverged"):
         res = sensitivity(
-            16.0, factors, n_base=8, simulator=_DivergingSimulator(-1.0), n_resamples=10
+            16.0,
+            factors,
+            settings=SensitivitySettings(n_base=8, n_resamples=10),
+            mc=MonteCarlo(simulator=_DivergingSimulator(-1.0)),
         )
     assert res.n_diverged == res.n_excluded == res.n_runs
     for output in ("cqi", "success"):

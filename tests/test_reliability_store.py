@@ -18,6 +18,7 @@ from capture.config import CaptureConfig, NetConfig
 from capture.records import physics_record
 from capture.scenario import DoESampler, Scenario
 from reliability import ResultStore, StudyMismatchError, estimate
+from reliability.context import MonteCarlo
 from reliability.estimate import scenario_source
 from reliability.synthetic import BernoulliSimulator, synthetic_outcome
 
@@ -90,24 +91,28 @@ def test_store_from_another_config_is_refused_and_left_unchanged(
 ) -> None:
     path = tmp_path / "r.sqlite"
     sim = BernoulliSimulator(0.6)
-    estimate(16.0, Scenario(), 5, 0, config=tiny_config, simulator=sim, store=path)
+    estimate(16.0, Scenario(), 5, 0, mc=MonteCarlo(config=tiny_config, simulator=sim, store=path))
     before = _dump(path)
     assert len(before) == 1 + 5
     other = dataclasses.replace(tiny_config, net=NetConfig(nodes_per_side=7))
     with pytest.raises(StudyMismatchError) as info:
-        estimate(16.0, Scenario(), 8, 0, config=other, simulator=sim, store=path)
+        estimate(16.0, Scenario(), 8, 0, mc=MonteCarlo(config=other, simulator=sim, store=path))
     message = str(info.value)
     assert "study 'default'" in message and "5 runs" in message
     assert "config.net.nodes_per_side: 9 -> 7" in message and "nothing was written" in message
     assert _dump(path) == before
     # Another seed or another simulator is another study too.
     with pytest.raises(StudyMismatchError, match="seed: 0 -> 1"):
-        estimate(16.0, Scenario(), 8, 1, config=tiny_config, simulator=sim, store=path)
+        estimate(
+            16.0, Scenario(), 8, 1, mc=MonteCarlo(config=tiny_config, simulator=sim, store=path)
+        )
     with pytest.raises(StudyMismatchError, match="simulator"):
-        estimate(16.0, Scenario(), 8, 0, config=tiny_config, store=path)
+        estimate(16.0, Scenario(), 8, 0, mc=MonteCarlo(config=tiny_config, store=path))
     assert _dump(path) == before
     # Under another study name it is fine.
-    est = estimate(16.0, Scenario(), 3, 0, config=other, simulator=sim, store=path, study="7x7")
+    est = estimate(
+        16.0, Scenario(), 3, 0, mc=MonteCarlo(config=other, simulator=sim, store=path, study="7x7")
+    )
     assert est.n == 3 and len(_dump(path)) == len(before) + 1 + 3
 
 
@@ -143,15 +148,19 @@ class _Counting:
 def test_extending_a_study_runs_only_the_new_indices(tmp_path: Path) -> None:
     path = tmp_path / "r.sqlite"
     sim = _Counting(0.5)
-    first = estimate(16.0, DoESampler(), 4, 3, simulator=sim, store=path, batch_size=3)
+    first = estimate(
+        16.0, DoESampler(), 4, 3, batch_size=3, mc=MonteCarlo(simulator=sim, store=path)
+    )
     assert sim.calls == [0, 1, 2, 3]
-    second = estimate(16.0, DoESampler(), 9, 3, simulator=sim, store=path, batch_size=3)
+    second = estimate(
+        16.0, DoESampler(), 9, 3, batch_size=3, mc=MonteCarlo(simulator=sim, store=path)
+    )
     assert sim.calls == [0, 1, 2, 3, 4, 5, 6, 7, 8]
     assert second.records[:4] == first.records
-    third = estimate(16.0, DoESampler(), 6, 3, simulator=sim, store=path)
+    third = estimate(16.0, DoESampler(), 6, 3, mc=MonteCarlo(simulator=sim, store=path))
     assert len(sim.calls) == 9 and third.records == second.records[:6]
     # Another rule in the same study: its own runs, paired by index.
-    estimate(18.0, DoESampler(), 2, 3, simulator=sim, store=path)
+    estimate(18.0, DoESampler(), 2, 3, mc=MonteCarlo(simulator=sim, store=path))
     with ResultStore(path) as store:
         sid = store.studies()[0]["study_id"]
         assert store.rules(sid) == ["fixed:16.0", "fixed:18.0"]
@@ -164,7 +173,7 @@ _KILLED_STUDY = textwrap.dedent(
     from capture.config import ClosingConfig, preset
     from capture.scenario import DoESampler
     from capture.sim import simulate
-    from reliability import estimate
+    from reliability import MonteCarlo, estimate
 
     config = dataclasses.replace(preset("small"), closing=ClosingConfig(capture_window_s=0.5))
     kill_after = int(sys.argv[2])
@@ -177,8 +186,8 @@ _KILLED_STUDY = textwrap.dedent(
         return simulate(*args, **kwargs)
 
     dying_simulate.simulator_id = "capture.sim.simulate"  # the same study as plain simulate
-    estimate(0.3, DoESampler(), 7, 5, config=config, store=sys.argv[1], batch_size=2,
-             simulator=dying_simulate)
+    mc = MonteCarlo(config=config, store=sys.argv[1], simulator=dying_simulate)
+    estimate(0.3, DoESampler(), 7, 5, batch_size=2, mc=mc)
     """
 )
 
@@ -198,9 +207,16 @@ def test_killed_study_resumes_to_the_same_records(
         sid = store.studies()[0]["study_id"]
         # Every finished run was committed as it finished; only the one in flight was lost.
         assert store.completed(sid, "fixed:0.3") == {0, 1, 2, 3, 4}
-    resumed = estimate(0.3, DoESampler(), 7, 5, config=tiny_config, store=killed, batch_size=2)
+    resumed = estimate(
+        0.3, DoESampler(), 7, 5, batch_size=2, mc=MonteCarlo(config=tiny_config, store=killed)
+    )
     fresh = estimate(
-        0.3, DoESampler(), 7, 5, config=tiny_config, store=tmp_path / "fresh.sqlite", batch_size=2
+        0.3,
+        DoESampler(),
+        7,
+        5,
+        batch_size=2,
+        mc=MonteCarlo(config=tiny_config, store=tmp_path / "fresh.sqlite"),
     )
     assert _physics(resumed.records) == _physics(fresh.records)
     assert resumed.sample_indices == tuple(range(7))
@@ -215,7 +231,13 @@ def test_killed_study_resumes_to_the_same_records(
 
 def test_export_csv_and_parquet(tmp_path: Path) -> None:
     path = tmp_path / "r.sqlite"
-    estimate(16.0, Scenario(distance_m=27.0), 4, 0, simulator=BernoulliSimulator(0.5), store=path)
+    estimate(
+        16.0,
+        Scenario(distance_m=27.0),
+        4,
+        0,
+        mc=MonteCarlo(simulator=BernoulliSimulator(0.5), store=path),
+    )
     with ResultStore(path) as store:
         assert store.export_csv(tmp_path / "runs.csv") == 4
         with open(tmp_path / "runs.csv", newline="") as fh:

@@ -216,22 +216,6 @@ def test_cli_bad_render_path_exits_2_before_simulating(
     assert err.startswith("tethernet: error: --render:") and message in err
 
 
-@pytest.mark.slow  # renders a physics run
-def test_the_deprecated_call_form_renders_the_same_run(small_config: CaptureConfig) -> None:
-    new = _render(small_config, n_frames=2, backend="matplotlib")
-    with pytest.warns(DeprecationWarning, match="pass a RunSpec"):
-        old = render_frames(
-            None,
-            CLOSE_S,
-            SEED,
-            config=small_config,
-            width=W,
-            height=H,
-            labels=False,
-            n_frames=2,
-            backend="matplotlib",
-        )
-    assert old.outcome.physics_fields() == new.outcome.physics_fields()
-    assert all(np.array_equal(a, b) for a, b in zip(old.frames, new.frames, strict=True))
-    with pytest.raises(TypeError, match="unexpected keyword argument 'widht'"):
-        render_frames(RunSpec(Scenario(), CLOSE_S, SEED, 0), widht=3)
+def test_a_run_that_is_not_a_runspec_is_refused() -> None:
+    with pytest.raises(TypeError, match="run must be a RunSpec, got Scenario"):
+        render_frames(Scenario())  # type: ignore[arg-type]

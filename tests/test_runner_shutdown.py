@@ -22,7 +22,7 @@ _PARENT = textwrap.dedent(
     import os, sys, time
     from pathlib import Path
     from capture.scenario import Scenario
-    from reliability.runners import LokyRunner, Task
+    from reliability.runners import LokyRunner, RunSpec
     from reliability.synthetic import BernoulliSimulator
 
     folder, busy = Path(sys.argv[1]), sys.argv[2] == "busy"
@@ -34,7 +34,7 @@ _PARENT = textwrap.dedent(
             return super().__call__(*args, **kwargs)
 
     runner = LokyRunner(2)
-    tasks = [Task(Scenario(), 16.0, 0, i) for i in range(4)]
+    tasks = [RunSpec(Scenario(), 16.0, 0, i) for i in range(4)]
     runner.run(tasks, simulator=PidSimulator())
     (folder / "idle").touch()  # done: the workers now sit idle in loky's reusable pool
     time.sleep(600)

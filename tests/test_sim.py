@@ -9,8 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from capture.batch import RunSpec, simulate_batch
+from capture.batch import simulate_batch
 from capture.config import CaptureConfig, NetConfig, SimConfig
+from capture.runspec import RunSpec
 from capture.scenario import Scenario
 from capture.sim import CaptureSim, Observation, simulate, simulate_recorded
 from capture.uncertainty import UncertaintyModel

@@ -32,7 +32,7 @@ _WORKER = textwrap.dedent(
     """
     import json, os, sys, time
     from capture.scenario import Scenario
-    from reliability import estimate
+    from reliability import MonteCarlo, estimate
     from reliability.synthetic import BernoulliSimulator
 
     folder, me, rule, rounds, n_proc, n_runs = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), \\
@@ -47,8 +47,8 @@ _WORKER = textwrap.dedent(
             if time.monotonic() > give_up:
                 sys.exit(f"round {k}: the other processes never arrived")
             time.sleep(0.0005)
-        est = estimate(rule, Scenario(), n_runs, seed=7, simulator=sim, n_bootstrap=0,
-                       store=os.path.join(folder, f"round-{k}.sqlite"))
+        mc = MonteCarlo(simulator=sim, store=os.path.join(folder, f"round-{k}.sqlite"))
+        est = estimate(rule, Scenario(), n_runs, seed=7, n_bootstrap=0, mc=mc)
         out.append([[r["sample_index"], r["success"], r["cqi"]] for r in est.records])
     print(json.dumps(out))
     """
@@ -81,7 +81,9 @@ def test_processes_started_together_on_one_fresh_store(tmp_path: Path) -> None:
     results = [json.loads(out) for out, _ in outputs]
     serial = {
         rule: _physics(
-            estimate(rule, Scenario(), N_RUNS, seed=7, simulator=SIM, n_bootstrap=0).records
+            estimate(
+                rule, Scenario(), N_RUNS, seed=7, n_bootstrap=0, mc=MonteCarlo(simulator=SIM)
+            ).records
         )
         for rule in set(RULES)
     }
@@ -125,7 +127,7 @@ def full_store(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path
     folder = tmp_path / "archive"
     folder.mkdir()
     path = folder / "r.sqlite"
-    estimate(16.0, Scenario(), 6, seed=1, simulator=SIM, store=path, n_bootstrap=0)
+    estimate(16.0, Scenario(), 6, seed=1, n_bootstrap=0, mc=MonteCarlo(simulator=SIM, store=path))
     _deny_writes(monkeypatch, path, folder)
     yield path
     folder.chmod(stat.S_IRWXU)
@@ -134,7 +136,9 @@ def full_store(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path
 
 def test_read_only_store_in_read_only_folder_is_readable(full_store: Path) -> None:
     before = full_store.read_bytes()
-    est = estimate(16.0, Scenario(), 6, seed=1, simulator=SIM, store=full_store, n_bootstrap=0)
+    est = estimate(
+        16.0, Scenario(), 6, seed=1, n_bootstrap=0, mc=MonteCarlo(simulator=SIM, store=full_store)
+    )
     assert est.n == 6
     assert sorted(p.name for p in full_store.parent.iterdir()) == ["r.sqlite"]
     assert full_store.read_bytes() == before
@@ -154,23 +158,29 @@ def test_new_runs_on_a_read_only_store_are_refused_before_any_simulation(
     counting.simulator_id = SIM.simulator_id  # type: ignore[attr-defined]
     for n, rule in ((8, 16.0), (6, 18.0)):  # more runs of the rule, or another rule
         with pytest.raises(ReadOnlyStoreError) as err:
-            estimate(rule, Scenario(), n, seed=1, simulator=counting, store=full_store)
+            estimate(
+                rule, Scenario(), n, seed=1, mc=MonteCarlo(simulator=counting, store=full_store)
+            )
         assert "cannot be written" in str(err.value) and "\n" not in str(err.value)
     with pytest.raises(ReadOnlyStoreError, match="cannot be written"):  # a new study
-        estimate(16.0, Scenario(), 6, 2, simulator=counting, store=full_store, study="new")
+        estimate(
+            16.0, Scenario(), 6, 2, mc=MonteCarlo(simulator=counting, store=full_store, study="new")
+        )
     assert calls == []
 
 
 def test_read_only_file_in_writable_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     path = tmp_path / "r.sqlite"
-    estimate(16.0, Scenario(), 4, seed=1, simulator=SIM, store=path, n_bootstrap=0)
+    estimate(16.0, Scenario(), 4, seed=1, n_bootstrap=0, mc=MonteCarlo(simulator=SIM, store=path))
     _deny_writes(monkeypatch, path)
     try:
         before = path.read_bytes()
-        est = estimate(16.0, Scenario(), 4, seed=1, simulator=SIM, store=path, n_bootstrap=0)
+        est = estimate(
+            16.0, Scenario(), 4, seed=1, n_bootstrap=0, mc=MonteCarlo(simulator=SIM, store=path)
+        )
         assert est.n == 4
         with pytest.raises(ReadOnlyStoreError, match="the file is read-only"):
-            estimate(16.0, Scenario(), 5, seed=1, simulator=SIM, store=path)
+            estimate(16.0, Scenario(), 5, seed=1, mc=MonteCarlo(simulator=SIM, store=path))
         assert path.read_bytes() == before
     finally:
         path.chmod(stat.S_IRUSR | stat.S_IWUSR)
@@ -180,20 +190,20 @@ def test_immutable_copy_of_a_full_store_is_read_without_writing(tmp_path: Path) 
     """Whatever the user's rights, a store that holds every run is opened read-only and not
     changed (no schema write, no -wal/-shm left behind)."""
     path = tmp_path / "r.sqlite"
-    estimate(16.0, Scenario(), 4, seed=1, simulator=SIM, store=path, n_bootstrap=0)
+    estimate(16.0, Scenario(), 4, seed=1, n_bootstrap=0, mc=MonteCarlo(simulator=SIM, store=path))
     before = path.read_bytes()
     with ResultStore(path) as store:
         assert store.read_only
         sid = store.studies()[0]["study_id"]
         assert store.completed(sid, "fixed:16.0") == {0, 1, 2, 3}
-    estimate(16.0, Scenario(), 4, seed=1, simulator=SIM, store=path, n_bootstrap=0)
+    estimate(16.0, Scenario(), 4, seed=1, n_bootstrap=0, mc=MonteCarlo(simulator=SIM, store=path))
     assert path.read_bytes() == before
 
 
 # ---------------------------------------------------------------------------- old / odd rows
 def test_a_row_missing_success_is_refused_in_one_line(tmp_path: Path) -> None:
     path = tmp_path / "r.sqlite"
-    estimate(16.0, Scenario(), 3, seed=1, simulator=SIM, store=path, n_bootstrap=0)
+    estimate(16.0, Scenario(), 3, seed=1, n_bootstrap=0, mc=MonteCarlo(simulator=SIM, store=path))
     con = sqlite3.connect(path)
     (text,) = con.execute("SELECT outcome_json FROM runs WHERE sample_index = 1").fetchone()
     record = json.loads(text)
@@ -202,7 +212,7 @@ def test_a_row_missing_success_is_refused_in_one_line(tmp_path: Path) -> None:
     con.commit()
     con.close()
     with pytest.raises(StoreFormatError) as err:
-        estimate(16.0, Scenario(), 3, seed=1, simulator=SIM, store=path)
+        estimate(16.0, Scenario(), 3, seed=1, mc=MonteCarlo(simulator=SIM, store=path))
     msg = str(err.value)
     assert "\n" not in msg and "sample 1" in msg and "lacks success" in msg
 
@@ -211,11 +221,13 @@ def test_store_written_by_the_previous_version_still_opens(tmp_path: Path) -> No
     """A store in a default rollback journal (as made by the code before issue 13) opens,
     serves its runs and takes new ones."""
     path = tmp_path / "old.sqlite"
-    estimate(16.0, Scenario(), 3, seed=1, simulator=SIM, store=path, n_bootstrap=0)
+    estimate(16.0, Scenario(), 3, seed=1, n_bootstrap=0, mc=MonteCarlo(simulator=SIM, store=path))
     con = sqlite3.connect(path)
     con.execute("PRAGMA journal_mode=DELETE")
     con.close()
-    est = estimate(16.0, Scenario(), 5, seed=1, simulator=SIM, store=path, n_bootstrap=0)
+    est = estimate(
+        16.0, Scenario(), 5, seed=1, n_bootstrap=0, mc=MonteCarlo(simulator=SIM, store=path)
+    )
     assert est.sample_indices == tuple(range(5))
 
 
@@ -223,7 +235,7 @@ _RO_CHECK = textwrap.dedent(
     """
     import sys
     from capture.scenario import Scenario
-    from reliability import estimate
+    from reliability import MonteCarlo, estimate
     from reliability.synthetic import BernoulliSimulator
 
     calls = []
@@ -236,7 +248,8 @@ _RO_CHECK = textwrap.dedent(
     counting.simulator_id = base.simulator_id
     for n in (6, 8):
         try:
-            est = estimate(16.0, Scenario(), n, seed=1, simulator=counting, store=sys.argv[1])
+            mc = MonteCarlo(simulator=counting, store=sys.argv[1])
+            est = estimate(16.0, Scenario(), n, seed=1, mc=mc)
             print(f"n={n} ok {est.n} simulated={len(calls)}")
         except ValueError as err:
             print(f"n={n} {type(err).__name__} simulated={len(calls)}: {err}")
@@ -254,7 +267,7 @@ def test_store_on_a_read_only_file_system(tmp_path: Path) -> None:
     folder = tmp_path / "archive"
     folder.mkdir()
     path = folder / "r.sqlite"
-    estimate(16.0, Scenario(), 6, seed=1, simulator=SIM, store=path, n_bootstrap=0)
+    estimate(16.0, Scenario(), 6, seed=1, n_bootstrap=0, mc=MonteCarlo(simulator=SIM, store=path))
     script = tmp_path / "check.py"
     script.write_text(_RO_CHECK)
     shell = (

@@ -12,6 +12,7 @@ import pytest
 from capture import Scenario
 from capture.config import CaptureConfig
 from capture.records import physics_record
+from reliability.context import MonteCarlo
 from studies.baseline import load_settings, run_baseline
 from studies.cli import baseline
 from studies.cli.options import add_command
@@ -25,17 +26,10 @@ def test_grid_branching_matches_plain_estimates(
     small_config: CaptureConfig, tmp_path: Path
 ) -> None:
     times = [9.0, 6.0]
-    kw = {"config": small_config}
-    branched = grid_search(Scenario(), times, 2, seed=1, **kw)  # type: ignore[arg-type]
-    plain = grid_search(Scenario(), times, 2, seed=1, branching=False, **kw)  # type: ignore[arg-type]
-    stored = grid_search(
-        Scenario(),
-        times,
-        2,
-        seed=1,
-        store=tmp_path / "g.sqlite",
-        **kw,  # type: ignore[arg-type]
-    )
+    mc = MonteCarlo(config=small_config)
+    branched = grid_search(Scenario(), times, 2, seed=1, mc=mc)
+    plain = grid_search(Scenario(), times, 2, seed=1, branching=False, mc=mc)
+    stored = grid_search(Scenario(), times, 2, seed=1, mc=mc.replace(store=tmp_path / "g.sqlite"))
     assert branched.branching and not plain.branching and stored.branching
     assert branched.close_times_s == (6.0, 9.0) and branched.runs == 4
     for a, b, c in zip(branched.estimates, plain.estimates, stored.estimates, strict=True):
@@ -43,7 +37,7 @@ def test_grid_branching_matches_plain_estimates(
         assert strip == [physics_record(r) for r in b.records]
         assert strip == [physics_record(r) for r in c.records]
     with pytest.raises(ValueError, match=r"close_times_s entry 70\.0 is outside"):
-        grid_search(Scenario(), [70.0], 2, config=small_config)
+        grid_search(Scenario(), [70.0], 2, mc=MonteCarlo(config=small_config))
 
 
 @pytest.mark.slow  # the whole study twice: BO, grid, DoE and the scenario-aware fit

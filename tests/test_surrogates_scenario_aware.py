@@ -3,6 +3,7 @@ estimate to the close time, as an episodic closing rule."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pickle
 from pathlib import Path
@@ -15,6 +16,7 @@ from capture.config import CaptureConfig
 from capture.sim import Observation
 from capture.uncertainty import UncertaintyModel
 from reliability import compare, estimate
+from reliability.context import MonteCarlo
 from reliability.runners import BatchRunner
 from surrogates import (
     ScenarioAwareCloseTime,
@@ -23,6 +25,7 @@ from surrogates import (
     fit_scenario_aware,
     scenario_features,
 )
+from surrogates.scenario_aware import SCENARIO_AWARE_BO
 
 #: Optimum moves 1 s per metre: t*(d) = 16 + (d - 30) s, so t* spans [11, 21] s over the DoE.
 SIM = ScenarioBumpSimulator(peak_at_30m_s=16.0, slope_s_per_m=1.0, width_s=2.5)
@@ -33,14 +36,10 @@ TOLERANCE_S = 0.8
 @pytest.fixture(scope="module")
 def synthetic_fit() -> ScenarioAwareFit:
     """8 Latin-hypercube scenarios, 240 synthetic runs each (about 5 s)."""
-    return fit_scenario_aware(
-        8,
-        bounds_s=BOUNDS_S,
-        budget_runs_per_scenario=240,
-        runs_per_point=30,
-        seed=2,
-        simulator=SIM,
+    bo = dataclasses.replace(
+        SCENARIO_AWARE_BO, bounds_s=BOUNDS_S, budget_runs=240, runs_per_point=30, seed=2
     )
+    return fit_scenario_aware(8, bo, mc=MonteCarlo(simulator=SIM))
 
 
 def _obs(t_s: float, distance_m: float) -> Observation:
@@ -76,8 +75,10 @@ def test_rule_tracks_known_optimum_and_beats_fixed_time(synthetic_fit: ScenarioA
     assert 0.0 <= loo.mae_s <= loo.rmse_s
     # Over the DoE, flown with the noisy t = 0 estimate, the rule beats the single fixed time
     # on the same runs (paired exact McNemar).
-    sa = estimate(rule, DoESampler(), n=200, seed=0, simulator=SIM, n_bootstrap=0)
-    fixed = estimate(const, DoESampler(), n=200, seed=0, simulator=SIM, n_bootstrap=0)
+    sa = estimate(rule, DoESampler(), n=200, seed=0, n_bootstrap=0, mc=MonteCarlo(simulator=SIM))
+    fixed = estimate(
+        const, DoESampler(), n=200, seed=0, n_bootstrap=0, mc=MonteCarlo(simulator=SIM)
+    )
     comp = compare(sa, fixed, n_bootstrap=0)
     assert sa.rule_id == rule.rule_id and sa.rule_id.startswith("scenario-aware:")
     assert comp.p_a > comp.p_b + 0.1 and comp.mcnemar_pvalue < 0.01
@@ -131,11 +132,13 @@ def test_closes_at_predicted_time_in_small_physics_batch(
         DoESampler(),
         n=3,
         seed=0,
-        config=small_config,
-        uncertainty=UncertaintyModel.none(),
-        runner=BatchRunner(nthread=1),
-        store=tmp_path / "runs.sqlite",
         n_bootstrap=0,
+        mc=MonteCarlo(
+            config=small_config,
+            uncertainty=UncertaintyModel.none(),
+            runner=BatchRunner(nthread=1),
+            store=tmp_path / "runs.sqlite",
+        ),
     )
     assert est.rule_id == rule.rule_id
     dt = small_config.sim.control_interval_s
@@ -149,15 +152,16 @@ def test_closes_at_predicted_time_in_small_physics_batch(
 
 
 def test_bad_input_names_field_and_range() -> None:
-    kw = {"budget_runs_per_scenario": 40, "runs_per_point": 10, "simulator": SIM}
+    bo = dataclasses.replace(SCENARIO_AWARE_BO, budget_runs=40, runs_per_point=10)
+    mc = MonteCarlo(simulator=SIM)
     with pytest.raises(ValueError, match=r"scenarios_n = 2 must be an int >= 3"):
-        fit_scenario_aware(2, **kw)  # type: ignore[arg-type]
+        fit_scenario_aware(2, bo, mc=mc)
     with pytest.raises(ValueError, match=r"bounds_s = \(20, 10\) is empty or inverted"):
-        fit_scenario_aware(4, bounds_s=(20.0, 10.0), **kw)  # type: ignore[arg-type]
+        fit_scenario_aware(4, dataclasses.replace(bo, bounds_s=(20.0, 10.0)), mc=mc)
     with pytest.raises(ValueError, match=r"must lie within \[0, 60\] s"):
-        fit_scenario_aware(4, bounds_s=(5.0, 70.0), **kw)  # type: ignore[arg-type]
+        fit_scenario_aware(4, dataclasses.replace(bo, bounds_s=(5.0, 70.0)), mc=mc)
     with pytest.raises(ValueError, match=r"budget_runs_per_scenario = 30 is smaller"):
-        fit_scenario_aware(4, budget_runs_per_scenario=30, runs_per_point=10, simulator=SIM)
+        fit_scenario_aware(4, dataclasses.replace(bo, budget_runs=30), mc=mc)
     with pytest.raises(ValueError, match=r"bounds_s = \(20, 10\) is empty or inverted"):
         ScenarioAwareCloseTime((20.0, 10.0))
     rule = ScenarioAwareCloseTime()

@@ -198,19 +198,20 @@ def sensitivity(
     if cached is not None:
         return cached
     try:
-        from reliability import sensitivity
+        from reliability import MonteCarlo, SensitivitySettings, sensitivity
     except ImportError as err:  # pragma: no cover - SALib is in the dev extra
         return {"skipped": f"SALib is not installed ({err})"}
-    res = sensitivity(
-        rule,
+    settings = SensitivitySettings(
         method=s.sensitivity_method,
         n_base=s.sensitivity_n_base,
         max_runs=100_000,
         seed=s.sensitivity_seed,
-        config=plan.config,
-        runner=runner,
-        simulator=simulator,
         num_levels=s.sensitivity_num_levels,
+    )
+    res = sensitivity(
+        rule,
+        settings=settings,
+        mc=MonteCarlo(config=plan.config, runner=runner, simulator=simulator),
         rule_id=rule.rule_id,
         progress=progress,
     )
@@ -260,15 +261,12 @@ def render(plan: Plan, rule: Any, simulator: Any, fig_dir: Path) -> dict[str, An
     except ImportError:
         capture_render = None
     if capture_render is not None and hasattr(capture_render, "render_frames"):
+        from capture.runspec import RunSpec
+
         res = capture_render.render_frames(
-            plan.scenario,
-            rule,
-            s.seed,
-            0,
-            config=plan.config,
+            RunSpec(plan.scenario, rule, s.seed, 0, plan.config),
             n_frames=s.render_frames,
-            width=s.render_width,
-            height=s.render_height,
+            size_px=(s.render_width, s.render_height),
             backend=s.render_backend,
         )
         capture_render.save_filmstrip(res.frames, res.times_s, path)
