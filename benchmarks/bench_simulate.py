@@ -15,13 +15,28 @@ Prints and writes JSON (``benchmarks/results/simulate.json`` by default) with:
 Run it on an otherwise idle machine:
 
     python benchmarks/bench_simulate.py [--quick]
+
+**Against another revision** (``--against REF``, a git revision): times today's capture and
+REF's, each in a worker process of its own physics (REF's ``capture/`` from ``git archive``
+under ``benchmarks/.ref/<sha>/``, run with a virtual environment holding REF's pinned
+``mujoco``, built once under ``benchmarks/.ref/`` when it differs from the installed one),
+alternating the two capture by capture (ABBA order), and prints CPU-seconds per simulated
+second for both on the nominal capture (no noise) and on ``--doe`` DoE captures (Table 5
+noise), and their ratio new/old::
+
+    python benchmarks/bench_simulate.py --against fbf2274 [--doe 10] [--close-time-s 24]
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import json
+import os
+import re
+import subprocess
 import sys
+import tarfile
 import time
 from pathlib import Path
 from typing import Any
@@ -107,6 +122,182 @@ def bench_batch(config: CaptureConfig, n_runs: int, close_time_s: float) -> dict
     return res
 
 
+REPO = Path(__file__).resolve().parent.parent
+REF_DIR = REPO / "benchmarks" / ".ref"
+WORKER = Path(__file__).resolve().parent / "capture_cost_worker.py"
+
+
+def ref_checkout(ref: str) -> tuple[Path, str]:
+    """REF's ``capture/`` and ``pyproject.toml`` under ``benchmarks/.ref/<sha12>/`` (built once
+    with ``git archive``); returns the folder and the full commit id."""
+    sha = subprocess.run(
+        ["git", "-C", str(REPO), "rev-parse", "--verify", f"{ref}^{{commit}}"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if sha.returncode != 0:
+        raise SystemExit(f"bench_simulate: --against {ref!r} is not a git revision of {REPO}")
+    commit = sha.stdout.strip()
+    root = REF_DIR / commit[:12]
+    if not (root / "capture" / "sim.py").is_file():
+        archive = subprocess.run(
+            [
+                "git",
+                "-C",
+                str(REPO),
+                "archive",
+                "--format=tar",
+                commit,
+                "capture",
+                "pyproject.toml",
+            ],
+            capture_output=True,
+            check=True,
+        ).stdout
+        root.mkdir(parents=True, exist_ok=True)
+        with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+            tar.extractall(root, filter="data")
+    return root, commit
+
+
+def mujoco_pin(pyproject: Path) -> str:
+    """The exact ``mujoco==X`` a revision's pyproject pins."""
+    found = re.search(r'"mujoco==([^"]+)"', pyproject.read_text())
+    if found is None:
+        raise SystemExit(f"bench_simulate: {pyproject} pins no exact mujoco version")
+    return found.group(1)
+
+
+def interpreter_for(mujoco_version: str) -> str:
+    """A Python whose ``mujoco`` is ``mujoco_version``: this one, or a venv built once."""
+    if mujoco_version == mujoco.__version__:
+        return sys.executable
+    venv = REF_DIR / f"venv-mujoco-{mujoco_version}"
+    python = venv / "bin" / "python"
+    if not python.exists():
+        print(f"building {venv} (mujoco=={mujoco_version}, numpy, scipy)", file=sys.stderr)
+        subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+        subprocess.run(
+            [
+                str(python),
+                "-m",
+                "pip",
+                "install",
+                "--quiet",
+                f"mujoco=={mujoco_version}",
+                f"numpy=={np.__version__}",
+                "scipy",
+            ],
+            check=True,
+        )
+    return str(python)
+
+
+class CostWorker:
+    """A :mod:`capture_cost_worker` process over one tree (its physics)."""
+
+    def __init__(self, python: str, tree: Path) -> None:
+        env = dict(os.environ, PYTHONPATH=str(tree))
+        self.proc = subprocess.Popen(
+            [python, str(WORKER)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            env=env,
+            text=True,
+            cwd=str(tree),
+        )
+
+    def run(self, request: dict[str, Any]) -> dict[str, Any]:
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.proc.stdin.write(json.dumps(request) + "\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise SystemExit("bench_simulate: a capture worker died (see its error above)")
+        return dict(json.loads(line))
+
+    def close(self) -> None:
+        if self.proc.stdin is not None:
+            self.proc.stdin.close()
+        self.proc.wait(timeout=60)
+
+
+def _cost(replies: list[dict[str, Any]]) -> dict[str, float]:
+    cpu = sum(r["cpu_s"] for r in replies)
+    sim = sum(r["sim_s"] for r in replies)
+    return {"captures": len(replies), "cpu_s": cpu, "sim_s": sim, "cpu_s_per_sim_s": cpu / sim}
+
+
+def bench_against(ref: str, n_doe: int, close_time_s: float, doe_seed: int) -> dict[str, Any]:
+    """Today's capture against REF's, alternated capture by capture (see the module doc)."""
+    from capture.scenario import DoESampler
+
+    tree, commit = ref_checkout(ref)
+    old_python = interpreter_for(mujoco_pin(tree / "pyproject.toml"))
+    sides = {"old": CostWorker(old_python, tree), "new": CostWorker(sys.executable, REPO)}
+    cases: list[tuple[str, dict[str, Any]]] = [
+        (
+            "nominal",
+            {
+                "scenario": Scenario.nominal().to_dict(),
+                "close_time_s": close_time_s,
+                "seed": 0,
+                "sample_index": 0,
+                "noise": False,
+            },
+        )
+    ]
+    sampler = DoESampler()
+    for i in range(n_doe):
+        scenario = sampler.scenario_for_run(doe_seed, i)
+        cases.append(
+            (
+                "doe",
+                {
+                    "scenario": scenario.to_dict(),
+                    "close_time_s": close_time_s,
+                    "seed": doe_seed,
+                    "sample_index": i,
+                    "noise": True,
+                },
+            )
+        )
+    replies: dict[str, dict[str, list[dict[str, Any]]]] = {
+        side: {"nominal": [], "doe": []} for side in sides
+    }
+    try:
+        for k, (kind, request) in enumerate(cases):
+            order = ("old", "new") if k % 2 == 0 else ("new", "old")
+            for side in order:
+                replies[side][kind].append(sides[side].run(request))
+            print(
+                f"{kind} capture {k}: "
+                + ", ".join(
+                    f"{s} {replies[s][kind][-1]['cpu_s']:.1f} s CPU" for s in ("old", "new")
+                ),
+                file=sys.stderr,
+                flush=True,
+            )
+    finally:
+        for worker in sides.values():
+            worker.close()
+    out: dict[str, Any] = {"against": {"ref": ref, "commit": commit}, "close_time_s": close_time_s}
+    for kind in ("nominal", "doe"):
+        old, new = _cost(replies["old"][kind]), _cost(replies["new"][kind])
+        same = [
+            a["cqi"] == b["cqi"]
+            for a, b in zip(replies["old"][kind], replies["new"][kind], strict=True)
+        ]
+        out[kind] = {
+            "old": {**old, "mujoco": replies["old"][kind][0]["mujoco"]},
+            "new": {**new, "mujoco": replies["new"][kind][0]["mujoco"]},
+            "ratio_new_to_old": new["cpu_s_per_sim_s"] / old["cpu_s_per_sim_s"],
+            "same_cqi": f"{sum(same)}/{len(same)}",
+        }
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -123,7 +314,27 @@ def main(argv: list[str] | None = None) -> int:
         help="contact preset (capture.config.contact_preset); 'knots-only' is the model "
         "without thread collision, to price the thread skin",
     )
+    p.add_argument(
+        "--against",
+        metavar="REF",
+        help="time today's capture against git revision REF's, alternately (see above)",
+    )
+    p.add_argument("--doe", type=int, default=10, help="DoE captures with --against (default 10)")
+    p.add_argument(
+        "--close-time-s", type=float, default=24.0, help="close time with --against (default 24)"
+    )
+    p.add_argument("--doe-seed", type=int, default=7, help="DoE study seed with --against")
     args = p.parse_args(argv)
+    if args.against:
+        result = {
+            "machine": describe_machine(),
+            **bench_against(args.against, args.doe, args.close_time_s, args.doe_seed),
+        }
+        out = args.out if args.out != p.get_default("out") else args.out.with_name("against.json")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=1) + "\n")
+        print(json.dumps(result, indent=1))
+        return 0
     config = CaptureConfig(contact=contact_preset(args.contact))
     close = DEFAULT_CLOSE_TIME_S
     if args.quick:
