@@ -11,6 +11,8 @@ check each table's keys with :func:`check_keys`.  Every failure is an
 from __future__ import annotations
 
 import dataclasses
+import os
+import stat
 import tomllib
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
@@ -23,6 +25,41 @@ __all__ = ["apply_quick", "check_keys", "load_toml", "plain_table", "read_config
 _T = TypeVar("_T")
 
 
+#: The largest settings file read (the biggest shipped one is a few kB).
+MAX_CONFIG_BYTES = 1 << 20
+
+
+def read_regular_file(path: Path, limit: int, what: str) -> bytes:
+    """The bytes of ``path``, a regular file of at most ``limit`` bytes.
+
+    Opened non-blocking and checked with ``fstat`` before reading, so a FIFO (which would
+    block for ever), a device such as ``/dev/zero`` (which never ends) or a folder is refused
+    at once, and no more than ``limit + 1`` bytes are ever read.
+
+    :raises InputError: one line naming the file and what is wrong.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as err:
+        raise InputError(f"cannot read {what} {path}: {err.strerror or err}") from err
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = "a folder" if stat.S_ISDIR(st.st_mode) else "a FIFO, device or socket"
+            raise InputError(f"{what} {path} is not a regular file ({kind})")
+        if st.st_size > limit:
+            raise InputError(f"{what} {path} is {st.st_size:,} bytes, over the {limit:,} allowed")
+        with os.fdopen(fd, "rb", closefd=False) as fh:
+            raw = fh.read(limit + 1)
+    except OSError as err:
+        raise InputError(f"cannot read {what} {path}: {err.strerror or err}") from err
+    finally:
+        os.close(fd)
+    if len(raw) > limit:
+        raise InputError(f"{what} {path} is over the {limit:,} bytes allowed")
+    return raw
+
+
 def load_toml(path: str | Path) -> dict[str, Any]:
     """The parsed contents of a UTF-8 TOML file.
 
@@ -30,10 +67,7 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         message names the file, and the line and column where tomllib gives them).
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as err:
-        raise InputError(f"cannot read config file {path}: {err.strerror}") from err
+    raw = read_regular_file(path, MAX_CONFIG_BYTES, "config file")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as err:

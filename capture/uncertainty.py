@@ -77,6 +77,18 @@ _VEC_FIELDS: tuple[str, ...] = (
 )
 _ALL_FIELDS: tuple[str, ...] = (*_VEC_FIELDS, "close_delay_margin_s")
 
+#: The largest 2σ margin of each field that still describes a sensor or an actuator (far
+#: above seed Table 5's, e.g. 40x its launch-velocity margin): beyond them every run
+#: diverges or the "noise" is larger than the quantity measured.
+MAX_MARGINS: dict[str, float] = {
+    "target_orientation_margin_rad": math.pi,
+    "target_angular_velocity_margin_rad_s": 1.0,
+    "corner_position_margin_m": 10.0,
+    "target_position_margin_m": 10.0,
+    "launch_velocity_margin_m_s": 2.0,
+    "close_delay_margin_s": 10.0,
+}
+
 
 def _check_index(value: Any, name: str) -> int:
     """Validate a non-negative integer (seed or sample index)."""
@@ -145,8 +157,11 @@ class UncertaintyModel:
                 )
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"UncertaintyModel.{name} must be finite, got {arr.tolist()}")
-            if np.any(arr < 0.0):
-                raise ValueError(f"UncertaintyModel.{name} must be >= 0, got {arr.tolist()}")
+            if np.any(arr < 0.0) or np.any(arr > MAX_MARGINS[name]):
+                raise ValueError(
+                    f"UncertaintyModel.{name} = {arr.tolist()} is outside the allowed range "
+                    f"[0, {MAX_MARGINS[name]:g}] per component"
+                )
             object.__setattr__(self, name, (float(arr[0]), float(arr[1]), float(arr[2])))
         delay = self.close_delay_margin_s
         if isinstance(delay, bool):
@@ -157,9 +172,11 @@ class UncertaintyModel:
             raise ValueError(
                 f"UncertaintyModel.close_delay_margin_s must be a number, got {delay!r}"
             ) from exc
-        if not math.isfinite(d) or d < 0.0:
+        top = MAX_MARGINS["close_delay_margin_s"]
+        if not math.isfinite(d) or not 0.0 <= d <= top:
             raise ValueError(
-                f"UncertaintyModel.close_delay_margin_s must be finite and >= 0, got {d}"
+                f"UncertaintyModel.close_delay_margin_s = {d} is outside the allowed range "
+                f"[0, {top:g}] s"
             )
         object.__setattr__(self, "close_delay_margin_s", d)
 

@@ -63,7 +63,6 @@ def train(
     progress_bar: bool = True,
     callbacks: Sequence[BaseCallback] = (),
     torch_threads: int = 1,
-    trust_pickle: bool = False,
 ) -> TrainResult:
     """Train the closing policy with PPO; resumable (:func:`policy.train.train`, imported on
     first use: it needs stable-baselines3 and torch).
@@ -78,8 +77,6 @@ def train(
     :param progress_bar: draw a rich progress bar.
     :param callbacks: extra stable-baselines3 callbacks (run after the built-in ones).
     :param torch_threads: torch CPU threads for the updates (1 leaves the cores to MuJoCo).
-    :param trust_pickle: allow resuming from an old pickled resume point (``resume.zip``,
-        ``resume_rng.pkl``), which can run code when loaded; refused otherwise.
     :return: a :class:`policy.train.TrainResult`.
     :raises PolicyConfigError: for a bad config, a run dir that exists when not resuming,
         or a missing / mismatched / damaged resume point (nothing on disk is changed then).
@@ -95,13 +92,10 @@ def train(
         progress_bar=progress_bar,
         callbacks=callbacks,
         torch_threads=torch_threads,
-        trust_pickle=trust_pickle,
     )
 
 
-def load_rule(
-    path: str | Path, actions: str = "deterministic", *, trust_pickle: bool = False
-) -> PolicyClosingRule:
+def load_rule(path: str | Path, actions: str = "deterministic") -> PolicyClosingRule:
     """A trained policy as a closing rule of :func:`reliability.estimate`
     (:func:`policy.rule.load_rule`).
 
@@ -110,18 +104,16 @@ def load_rule(
     :param actions: ``"deterministic"`` (the most probable action), ``"stochastic"``
         (actions sampled as in training, with a generator seeded by each run) or
         ``"median"`` (close at the median of the sampled policy's close time in the run).
-    :param trust_pickle: allow a legacy stable-baselines3 ``.zip``, which is unpickled on load
-        and can run code (a warning is given); without it such a file is refused.
     :return: a :class:`policy.rule.PolicyClosingRule` (``rule_id`` ``"policy:<sha256[:12]>"``
         of the model file, ``:stochastic`` / ``:median`` appended for those modes;
         ``capture_config`` the model it was trained on).  The model is loaded and its
         observation shape checked now.
     :raises PolicyConfigError: if there is no model there, it belongs to another
-        environment, or it is a legacy ``.zip`` that was not trusted.
+        environment, or it is a legacy ``.zip`` (never unpickled).
     """
     from policy.rule import load_rule as _load_rule
 
-    return _load_rule(path, actions, trust_pickle=trust_pickle)
+    return _load_rule(path, actions)
 
 
 def select_checkpoint(
@@ -135,7 +127,6 @@ def select_checkpoint(
     scenarios: Scenario | DoESampler | None = None,
     actions: str = "deterministic",
     progress: bool = False,
-    trust_pickle: bool = False,
     min_step: int = 0,
 ) -> CheckpointSelection:
     """Best checkpoint of a training run by P[success] over the DoE, confirmed on fresh runs
@@ -150,8 +141,6 @@ def select_checkpoint(
     :param scenarios: where to evaluate (default the seed Table 4 DoE, uniform).
     :param actions: ``"deterministic"``, ``"stochastic"`` or ``"median"`` policy actions.
     :param progress: draw progress bars.
-    :param trust_pickle: allow legacy stable-baselines3 ``.zip`` checkpoints (they can run
-        code when loaded); refused otherwise.
     :param min_step: only checkpoints at or after this many environment steps are candidates.
     :return: a :class:`policy.select.CheckpointSelection`; the chosen model is copied to
         ``run_dir/best_model.safetensors``.
@@ -170,7 +159,6 @@ def select_checkpoint(
         scenarios=scenarios,
         actions=actions,
         progress=progress,
-        trust_pickle=trust_pickle,
         min_step=min_step,
     )
 

@@ -33,6 +33,12 @@ __all__ = [
 DEFAULT_TOML = Path(__file__).with_name("default.toml")
 
 
+#: Bounds of ``ppo.net_arch``: at most 8 hidden layers of at most 1,024 units (8M weights,
+#: 32 MB; the seed's MLP is [64, 64]), so a typo cannot ask for a 40 GB network.
+MAX_LAYERS = 8
+MAX_LAYER_SIZE = 1024
+
+
 class PolicyConfigError(InputError):
     """A policy configuration key or value is invalid; the message names the field."""
 
@@ -214,10 +220,16 @@ class PPOSettings:
         _number("ppo.n_minibatches", self.n_minibatches, 1, 1e6, integer=True)
         _number("ppo.n_epochs", self.n_epochs, 1, 1e4, integer=True)
         arch = self.net_arch
-        if isinstance(arch, str) or not hasattr(arch, "__iter__") or len(tuple(arch)) == 0:
-            raise PolicyConfigError(f"ppo.net_arch = {arch!r} must be a list of layer sizes")
+        if (
+            isinstance(arch, str)
+            or not hasattr(arch, "__iter__")
+            or not 1 <= len(tuple(arch)) <= MAX_LAYERS
+        ):
+            raise PolicyConfigError(
+                f"ppo.net_arch = {arch!r} must be a list of 1-{MAX_LAYERS} layer sizes"
+            )
         for i, n in enumerate(arch):
-            _number(f"ppo.net_arch[{i}]", n, 1, 1e5, integer=True)
+            _number(f"ppo.net_arch[{i}]", n, 1, MAX_LAYER_SIZE, integer=True)
         object.__setattr__(self, "net_arch", tuple(int(n) for n in arch))
         object.__setattr__(self, "n_steps", int(self.n_steps))
         object.__setattr__(self, "n_minibatches", int(self.n_minibatches))

@@ -33,7 +33,9 @@ fixed close time, so the two can be compared run by run.
 The model (``NAME.safetensors`` with ``NAME.json``: :mod:`policy.serialization`; loading it
 runs no code from the files) is loaded lazily and dropped when pickled, so the rule travels
 cheaply to process workers (loky, Dask), each of which loads it once.  A legacy
-stable-baselines3 ``.zip`` is refused unless ``trust_pickle=True``.  Its ``rule_id`` is
+stable-baselines3 ``.zip`` is always refused (it loads only by unpickling).  Its metadata is
+checked against a schema (:func:`_read_meta`: types and ranges) before anything is built from
+it.  Its ``rule_id`` is
 ``"policy:<first 12 hex digits of the weights file's SHA-256>"`` (``…:stochastic`` for sampled
 actions): stored runs are keyed by the exact weights, never by a file name that may be
 overwritten.
@@ -51,6 +53,7 @@ Example::
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -83,7 +86,8 @@ MEDIAN_CLOSE_PROBABILITY = 0.5
 
 def model_path_of(path: str | Path) -> Path:
     """The model file a path names: a ``.safetensors`` weights file (or its ``.json``), a
-    legacy ``.zip``, or a run directory's ``best_model``, else its last checkpoint.
+    legacy ``.zip`` (refused when loaded), or a run directory's ``best_model``, else its last
+    checkpoint.
 
     :raises PolicyConfigError: if there is no model there.
     """
@@ -108,12 +112,51 @@ def model_path_of(path: str | Path) -> Path:
     return p
 
 
+def _number(where: str, value: Any, lo: float, hi: float) -> float:
+    if (
+        not isinstance(value, int | float)
+        or isinstance(value, bool)
+        or not math.isfinite(value)
+        or not lo <= value <= hi
+    ):
+        raise PolicyConfigError(f"{where} = {value!r}: expected a number in [{lo:g}, {hi:g}]")
+    return float(value)
+
+
 def _read_meta(model_path: Path) -> dict[str, Any]:
+    """The model's metadata, checked against its schema before anything is built from it:
+    ``observation_size`` (an integer, this version's), ``global_step`` (a non-negative
+    integer), ``env`` (``normalize_observations`` a bool; ``decision_interval_s`` a number in
+    (0, 60]; ``close_window_s`` two numbers in [0, 600]) and ``capture_config`` (a table).
+
+    :raises PolicyConfigError: one line naming the field, the value and what is allowed.
+    """
     meta = read_model_meta(model_path)
     where = model_path.with_suffix(".json")
+    size = meta.get("observation_size")
+    if not isinstance(size, int) or isinstance(size, bool) or size != Observation.SIZE:
+        raise PolicyConfigError(
+            f"{where}: observation_size = {size!r}: expected the integer {Observation.SIZE} "
+            "(this version's observation)"
+        )
+    step = meta.get("global_step", 0)
+    if not isinstance(step, int) or isinstance(step, bool) or not 0 <= step <= 10**12:
+        raise PolicyConfigError(f"{where}: global_step = {step!r}: expected an integer >= 0")
     env = meta.get("env")
     if not isinstance(env, dict) or not isinstance(env.get("normalize_observations"), bool):
         raise PolicyConfigError(f"{where}: env.normalize_observations must be true or false")
+    if "decision_interval_s" in env:
+        interval = _number(f"{where}: env.decision_interval_s", env["decision_interval_s"], 0, 60)
+        if interval <= 0:
+            raise PolicyConfigError(f"{where}: env.decision_interval_s = {interval!r}: must be > 0")
+    if "close_window_s" in env:
+        window = env["close_window_s"]
+        if not isinstance(window, list) or len(window) != 2:
+            raise PolicyConfigError(
+                f"{where}: env.close_window_s = {window!r}: expected [start, end] in s"
+            )
+        for x in window:
+            _number(f"{where}: env.close_window_s", x, 0, 600)
     capture = meta.get("capture_config")
     if not isinstance(capture, dict):
         raise PolicyConfigError(
@@ -134,13 +177,10 @@ def _decisions_of(env_meta: dict[str, Any]) -> DecisionSchedule:
 class PolicyClosingRule:
     """A trained PPO policy deciding, from each observation, whether to close now.
 
-    :param model_path: the weights file ``NAME.safetensors`` (with its ``NAME.json``), or a
-        legacy stable-baselines3 ``.zip`` (only with ``trust_pickle``).
+    :param model_path: the weights file ``NAME.safetensors`` (with its ``NAME.json``).
     :param actions: ``"deterministic"`` (most probable action), ``"stochastic"`` (sampled
         with the run's own seeded generator) or ``"median"`` (close at the median of the
         sampled policy's close time in the run); see the module docstring.
-    :param trust_pickle: allow a legacy ``.zip``, which is unpickled on load and so can run
-        code (a warning is given); refused otherwise (:mod:`policy.serialization`).
     :ivar rule_id: ``"policy:<sha256[:12]>"`` of the weights file (``:stochastic`` or
         ``:median`` appended for those modes).
     :ivar capture_config: the capture model the policy was trained on.
@@ -148,28 +188,18 @@ class PolicyClosingRule:
     :ivar decisions: when it decides (:class:`~policy.decisions.DecisionSchedule`).
     """
 
-    def __init__(
-        self, model_path: str | Path, actions: str = "deterministic", trust_pickle: bool = False
-    ) -> None:
+    def __init__(self, model_path: str | Path, actions: str = "deterministic") -> None:
         if actions not in ACTION_MODES:
             raise PolicyConfigError(
                 f"actions = {actions!r} must be one of {', '.join(map(repr, ACTION_MODES))}"
             )
         self.actions = actions
         self.model_path = Path(model_path)
-        self.trust_pickle = bool(trust_pickle)
-        if self.model_path.suffix == LEGACY_SUFFIX and not self.trust_pickle:
-            load_policy(self.model_path)  # raises UnsafeFileError, loading nothing
-        meta = _read_meta(self.model_path)
-        if int(meta.get("observation_size", -1)) != Observation.SIZE:
-            raise PolicyConfigError(
-                f"{self.model_path}: observation size {meta.get('observation_size')} differs "
-                f"from this version's {Observation.SIZE}"
-            )
+        meta = _read_meta(self.model_path)  # refuses a legacy .zip, loading nothing
         self.meta = meta
         try:
             self.capture_config = CaptureConfig.from_dict(meta["capture_config"])
-        except (TypeError, ValueError, KeyError) as err:
+        except (TypeError, ValueError, KeyError, AttributeError, IndexError, OverflowError) as err:
             where = self.model_path.with_suffix(".json")
             raise PolicyConfigError(f"{where}: capture_config: {err}") from None
         self.normalize_observations = bool(meta["env"]["normalize_observations"])
@@ -189,7 +219,7 @@ class PolicyClosingRule:
             import torch
 
             torch.set_num_threads(1)
-            policy = load_policy(self.model_path, trust_pickle=self.trust_pickle)
+            policy = load_policy(self.model_path)
             shape = tuple(policy.observation_space.shape or ())
             if shape != (Observation.SIZE,):
                 raise PolicyConfigError(
@@ -276,16 +306,13 @@ class PolicyClosingRule:
         )
 
 
-def load_rule(
-    path: str | Path, actions: str = "deterministic", *, trust_pickle: bool = False
-) -> PolicyClosingRule:
+def load_rule(path: str | Path, actions: str = "deterministic") -> PolicyClosingRule:
     """The closing rule of a model file or a training run directory (see
     :func:`model_path_of`); checks the model's observation shape now, not mid-study.
 
     :param actions: one of :data:`ACTION_MODES` (see :class:`PolicyClosingRule`).
-    :param trust_pickle: allow a legacy stable-baselines3 ``.zip`` (unpickled: it can run
-        code); without it such a file is refused with :class:`UnsafeFileError`.
+    :raises UnsafeFileError: for a legacy stable-baselines3 ``.zip`` (never unpickled).
     """
-    rule = PolicyClosingRule(model_path_of(path), actions, trust_pickle=trust_pickle)
+    rule = PolicyClosingRule(model_path_of(path), actions)
     rule._load()
     return rule

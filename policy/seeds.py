@@ -60,7 +60,6 @@ def _train_one(
     total_steps: int | None,
     progress_bar: bool,
     torch_threads: int,
-    trust_pickle: bool = False,
 ) -> Any:
     from policy.train import train
 
@@ -71,7 +70,6 @@ def _train_one(
         resume=resume,
         progress_bar=progress_bar,
         torch_threads=torch_threads,
-        trust_pickle=trust_pickle,
     )
 
 
@@ -86,7 +84,6 @@ def train_seeds(
     resume: bool = False,
     progress_bar: bool = False,
     torch_threads: int = 1,
-    trust_pickle: bool = False,
 ) -> tuple[Any, ...]:
     """Train ``n_seeds`` independent seeds of one config (see the module docstring).
 
@@ -102,8 +99,6 @@ def train_seeds(
         the lowest existing seed, so ``k`` can grow after the first seeds are done.
     :param progress_bar: a progress bar per seed (sequential only).
     :param torch_threads: torch threads per seed.
-    :param trust_pickle: allow resuming seeds from old pickled resume points
-        (:func:`policy.train.train`).
     :return: one :class:`policy.train.TrainResult` per seed, in seed order.
     :raises PolicyConfigError: for ``n_seeds`` or ``workers`` < 1 or a bad config.
     """
@@ -130,19 +125,18 @@ def train_seeds(
         s = base.train.seed + k
         cfg = PolicyConfig.from_dict({"train": {"seed": s}}, base=base)
         path = _seed_dir(root, s)
+        # an old pickled resume point counts, so that resuming it is refused in one line
         points = (path / RESUME_JSON, path / f"resume{LEGACY_SUFFIX}")
         again = resume and (path / "state.json").exists() and any(p.exists() for p in points)
         jobs.append((None if again else cfg, path, again))
     if workers == 1 or n_seeds == 1:
         return tuple(
-            _train_one(c, p, r, total_steps, progress_bar, torch_threads, trust_pickle)
-            for c, p, r in jobs
+            _train_one(c, p, r, total_steps, progress_bar, torch_threads) for c, p, r in jobs
         )
     from joblib import Parallel, delayed
 
     out = Parallel(n_jobs=min(workers, n_seeds), backend="loky")(
-        delayed(_train_one)(c, p, r, total_steps, False, torch_threads, trust_pickle)
-        for c, p, r in jobs
+        delayed(_train_one)(c, p, r, total_steps, False, torch_threads) for c, p, r in jobs
     )
     return tuple(out)
 

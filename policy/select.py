@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from capture.outputs import resolve_inside, write_text
 from capture.scenario import DoESampler, Scenario
 from capture.validation import check_int
 from policy.config import PolicyConfigError
@@ -31,10 +32,40 @@ from reliability.context import MonteCarlo
 from reliability.estimate import SuccessEstimate, estimate
 from reliability.runners import Runner
 
-__all__ = ["DEFAULT_CONFIRM_SEED", "DEFAULT_EVAL_SEED", "CheckpointSelection", "select_checkpoint"]
+__all__ = [
+    "DEFAULT_CONFIRM_SEED",
+    "DEFAULT_EVAL_SEED",
+    "RUN_FOLDER_WRITES",
+    "CheckpointSelection",
+    "check_run_folder_writes",
+    "select_checkpoint",
+]
 
 DEFAULT_EVAL_SEED = 1_000_000
 DEFAULT_CONFIRM_SEED = 2_000_000
+
+#: What an evaluation writes into a run folder: the selection, the chosen model, the store
+#: (with SQLite's side files) and the temporary files of atomic writes.
+RUN_FOLDER_WRITES: tuple[str, ...] = tuple(
+    name + tmp
+    for base in ("selection.json", "best_model.safetensors", "best_model.json", "best_model.zip")
+    for name in (base,)
+    for tmp in ("", ".tmp")
+) + tuple("evaluation.sqlite" + side for side in ("", "-wal", "-shm", "-journal"))
+
+
+def check_run_folder_writes(root: Path, names: tuple[str, ...] = RUN_FOLDER_WRITES) -> None:
+    """Refuse, before any run, a run folder where a file an evaluation writes (``names``) is
+    a symbolic link or resolves outside the folder (a folder someone else made may plant one
+    pointing at a file of yours).
+
+    :raises PolicyConfigError: naming the link.
+    """
+    for name in names:
+        try:
+            resolve_inside(root, root / name)
+        except ValueError as err:
+            raise PolicyConfigError(f"{root}: {err}") from None
 
 
 @dataclass(frozen=True)
@@ -94,7 +125,6 @@ def select_checkpoint(
     scenarios: Scenario | DoESampler | None = None,
     actions: str = "deterministic",
     progress: bool = False,
-    trust_pickle: bool = False,
     min_step: int = 0,
 ) -> CheckpointSelection:
     """Pick the best checkpoint of a run by P[success] over the DoE and confirm it.
@@ -109,8 +139,6 @@ def select_checkpoint(
     :param actions: ``"deterministic"``, ``"stochastic"`` or ``"median"`` policy actions
         (:class:`~policy.rule.PolicyClosingRule`).
     :param progress: draw progress bars.
-    :param trust_pickle: allow legacy stable-baselines3 ``step_*.zip`` checkpoints (unpickled:
-        they can run code); refused otherwise (:mod:`policy.serialization`).
     :param min_step: only checkpoints at or after this many environment steps are candidates
         (earlier ones, e.g. an untrained policy's, are not simulated).
     :raises PolicyConfigError: if the run has no checkpoints at or after ``min_step`` or the
@@ -126,8 +154,11 @@ def select_checkpoint(
             f"{root} has no checkpoints (checkpoints/step_*.safetensors) at or after step "
             f"{min_step} to select (its checkpoints' steps: {have})"
         )
+    # Every file it writes is checked (no link, inside the run folder) before any run: a run
+    # folder someone else made may hold links pointing elsewhere.
+    check_run_folder_writes(root)
     # Every checkpoint is checked (a legacy one refused) before any run.
-    rules = {path: PolicyClosingRule(path, actions, trust_pickle=trust_pickle) for path in files}
+    rules = {path: PolicyClosingRule(path, actions) for path in files}
     if eval_seed == confirm_seed:
         raise PolicyConfigError(
             f"confirm_seed = {confirm_seed} must differ from eval_seed (a fresh set)"
@@ -170,5 +201,5 @@ def select_checkpoint(
         confirm_seed=confirm_seed,
         actions=actions,
     )
-    (root / "selection.json").write_text(json.dumps(out, indent=2), encoding="utf-8")
+    write_text(root / "selection.json", json.dumps(out, indent=2), inside=root)
     return selection

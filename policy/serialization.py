@@ -22,10 +22,15 @@ the Adam state's tensors and the torch RNG state) with ``resume.json`` (format
 the step / update / episode counters and the weights file's SHA-256), written weights first,
 then the JSON that names them (atomically), so a kill leaves the previous point usable.
 
-Old files (an SB3 ``.zip`` model, ``resume.zip`` with ``resume_rng.pkl``) load only with an
-explicit ``trust_pickle=True`` (``--trust-pickle`` on the command line), with a warning naming
-the risk; :func:`convert_legacy_model` turns a trusted old model into the new form.  See
-``docs/safety.md``.
+Nothing here unpickles: old files (an SB3 ``.zip`` model, ``resume.zip`` with
+``resume_rng.pkl``) are refused with :class:`UnsafeFileError`; the stand-alone script
+``docs/convert_legacy_model.py`` (outside the package, run by hand on one's own files) turns an
+old model into the new form.
+
+A policy file is verified, not trusted: ``weights.sha256`` is required and must match; every
+tensor must have the dtype (float32) and shape the architecture in the JSON expects, and no
+other tensor may be present; the JSON's fields are checked (types and ranges) before anything
+is built from it.  See ``docs/safety.md``.
 
 .. _safetensors: https://huggingface.co/docs/safetensors
 """
@@ -35,14 +40,14 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import warnings
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from capture.outputs import write_bytes
 from policy.config import PolicyConfigError
 
 if TYPE_CHECKING:
@@ -55,7 +60,6 @@ __all__ = [
     "RESUME_FORMAT",
     "UnsafeFileError",
     "build_policy",
-    "convert_legacy_model",
     "copy_model",
     "describe_policy",
     "file_sha256",
@@ -66,11 +70,9 @@ __all__ = [
     "read_resume",
     "save_policy",
     "save_resume",
-    "trusted_pickle_warning",
 ]
 
 MODEL_FORMAT = "tethernet-policy/2"
-LEGACY_MODEL_FORMAT = "tethernet-policy/1"
 RESUME_FORMAT = "tethernet-resume/1"
 WEIGHTS_SUFFIX = ".safetensors"
 LEGACY_SUFFIX = ".zip"
@@ -80,25 +82,19 @@ RESUME_JSON = "resume.json"
 ACTIVATIONS = ("Tanh", "ReLU")
 
 
+#: A SHA-256 as the metadata writes it.
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+
+
 class UnsafeFileError(PolicyConfigError):
-    """A file that can only be loaded by unpickling it (which can run code) was not trusted."""
+    """A file that can only be loaded by unpickling it (which can run code): always refused."""
 
 
 def _refuse_pickle(path: Path, what: str) -> UnsafeFileError:
     return UnsafeFileError(
-        f"{path} is {what}, which is loaded by unpickling and can run arbitrary code; "
-        "refused. If it is your own file, pass --trust-pickle (trust_pickle=True) once, or "
-        "convert it (policy.serialization.convert_legacy_model; docs/safety.md)"
-    )
-
-
-def trusted_pickle_warning(path: Path) -> None:
-    """The warning given when a pickled file is loaded because the caller trusted it."""
-    warnings.warn(
-        f"unpickling {path} (trust_pickle): a crafted file of this kind runs arbitrary code "
-        "when loaded; load only files you made yourself",
-        UserWarning,
-        stacklevel=3,
+        f"{path} is {what}, which loads only by unpickling and so can run arbitrary code; "
+        "tethernet never loads one. Convert your own old model once with "
+        "docs/convert_legacy_model.py (docs/safety.md)"
     )
 
 
@@ -112,26 +108,39 @@ def file_sha256(path: Path) -> str:
 
 
 def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, allow_nan=False), encoding="utf-8")
-    os.replace(tmp, path)
+    """Write JSON atomically and never through a link (:func:`capture.outputs.write_bytes`)."""
+    write_bytes(path, json.dumps(data, indent=2, allow_nan=False).encode("utf-8"))
 
 
 def _write_tensors(path: Path, tensors: Mapping[str, Any]) -> None:
-    """Write a safetensors file atomically (a temporary file, then a rename)."""
+    """Write a safetensors file atomically (a temporary file, then a rename), never through
+    a link."""
     from safetensors.torch import save
 
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(save(dict(tensors)))
-    os.replace(tmp, path)
+    write_bytes(path, save(dict(tensors)))
+
+
+#: The largest metadata file read (a policy's JSON is a few kB; a resume point's ~30 kB).
+MAX_JSON_BYTES = 16 << 20
+
+
+def _reject_constant(name: str) -> float:
+    raise ValueError(f"non-standard JSON constant {name}")
 
 
 def _read_json(path: Path) -> dict[str, Any]:
+    import stat
+
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        st = path.stat()
+        if not stat.S_ISREG(st.st_mode):
+            raise PolicyConfigError(f"{path} is not a regular file")
+        if st.st_size > MAX_JSON_BYTES:
+            raise PolicyConfigError(f"{path} is {st.st_size:,} bytes: over {MAX_JSON_BYTES:,}")
+        data = json.loads(path.read_text(encoding="utf-8"), parse_constant=_reject_constant)
     except FileNotFoundError:
         raise PolicyConfigError(f"{path} is missing") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as err:
         raise PolicyConfigError(f"{path} is not readable JSON ({err})") from None
     if not isinstance(data, dict):
         raise PolicyConfigError(f"{path} must hold a JSON object, got {type(data).__name__}")
@@ -254,11 +263,14 @@ def build_policy(desc: Mapping[str, Any], *, where: str = "policy") -> ActorCrit
 
 # ---------------------------------------------------------------------------- models
 def read_model_meta(path: Path) -> dict[str, Any]:
-    """The JSON description beside a model (``NAME.json`` for ``NAME.safetensors`` or the
-    legacy ``NAME.zip``); checks its format.
+    """The JSON description beside a model (``NAME.json`` for ``NAME.safetensors``); checks
+    its format and its ``weights`` entry (the file's name and a SHA-256, both required).
 
+    :raises UnsafeFileError: for a legacy ``.zip`` (never loaded).
     :raises PolicyConfigError: if it is missing, unreadable or of an unknown format.
     """
+    if path.suffix == LEGACY_SUFFIX:
+        raise _refuse_pickle(path, "a stable-baselines3 .zip model")
     meta_path = path.with_suffix(".json")
     if not meta_path.exists():
         raise PolicyConfigError(
@@ -266,12 +278,29 @@ def read_model_meta(path: Path) -> dict[str, Any]:
             "tethernet train has one beside it)"
         )
     meta = _read_json(meta_path)
-    allowed = (LEGACY_MODEL_FORMAT,) if path.suffix == LEGACY_SUFFIX else (MODEL_FORMAT,)
-    if meta.get("format") not in allowed:
+    if meta.get("format") != MODEL_FORMAT:
         raise PolicyConfigError(
-            f"{meta_path}: format = {meta.get('format')!r}, expected {allowed[0]!r}"
+            f"{meta_path}: format = {meta.get('format')!r}, expected {MODEL_FORMAT!r}"
         )
+    _weights_entry(meta, str(meta_path), path.with_suffix(WEIGHTS_SUFFIX).name)
     return meta
+
+
+def _weights_entry(meta: Mapping[str, Any], where: str, name: str | None) -> str:
+    """The required ``weights`` entry of a policy / resume JSON: ``{"file": name, "sha256":
+    64 hex digits}``; returns the SHA-256."""
+    weights = meta.get("weights")
+    if not isinstance(weights, Mapping) or not isinstance(weights.get("file"), str):
+        raise PolicyConfigError(f"{where}: weights.file is required (the weights file's name)")
+    if name is not None and weights["file"] != name:
+        raise PolicyConfigError(f"{where}: weights.file must name {name}, got {weights['file']!r}")
+    sha = weights.get("sha256")
+    if not (isinstance(sha, str) and _SHA256.fullmatch(sha)):
+        raise PolicyConfigError(
+            f"{where}: weights.sha256 = {sha!r}: a SHA-256 of the weights (64 hex digits) is "
+            "required; a policy file is verified, never trusted"
+        )
+    return sha
 
 
 def save_policy(policy: ActorCriticPolicy, path: str | Path, meta: Mapping[str, Any]) -> Path:
@@ -290,24 +319,51 @@ def save_policy(policy: ActorCriticPolicy, path: str | Path, meta: Mapping[str, 
     return weights
 
 
-def _load_tensors(path: Path, sha256: Any, where: str) -> dict[str, torch.Tensor]:
+def _load_tensors(path: Path, sha256: str, where: str) -> dict[str, torch.Tensor]:
     from safetensors import SafetensorError
-    from safetensors.torch import load_file
+    from safetensors.torch import load as load_bytes
 
-    if not path.is_file():
-        raise PolicyConfigError(f"{where}: its weights file {path} is missing")
-    if isinstance(sha256, str) and file_sha256(path) != sha256:
+    try:
+        if path.is_symlink() or not path.is_file():
+            raise PolicyConfigError(f"{where}: its weights file {path} is missing or not a file")
+        data = path.read_bytes()
+    except OSError as err:
+        raise PolicyConfigError(f"{where}: cannot read {path} ({err.strerror or err})") from None
+    if hashlib.sha256(data).hexdigest() != sha256:
         raise PolicyConfigError(
             f"{where}: {path.name} does not match the SHA-256 in the metadata (a truncated or "
             "replaced file)"
         )
     try:
-        return load_file(str(path), device="cpu")
-    except (SafetensorError, OSError, ValueError) as err:
+        return load_bytes(data)
+    except (SafetensorError, OSError, ValueError, RuntimeError) as err:
         raise PolicyConfigError(f"{path} is not a readable safetensors file ({err})") from None
 
 
+def _check_tensors(module: torch.nn.Module, tensors: Mapping[str, Any], where: str) -> None:
+    """Every tensor the architecture expects, with its exact dtype and shape, and no other."""
+    want = module.state_dict()
+    missing = sorted(set(want) - set(tensors))
+    extra = sorted(set(tensors) - set(want))
+    if missing or extra:
+        raise PolicyConfigError(
+            f"{where}: the weights do not fit the architecture (missing {missing[:3]}, "
+            f"unexpected {extra[:3]})"
+        )
+    for name, ref in want.items():
+        got = tensors[name]
+        if got.dtype != ref.dtype or tuple(got.shape) != tuple(ref.shape):
+            raise PolicyConfigError(
+                f"{where}: tensor {name} is {str(got.dtype).replace('torch.', '')} "
+                f"{list(got.shape)}, expected {str(ref.dtype).replace('torch.', '')} "
+                f"{list(ref.shape)}"
+            )
+        if got.is_floating_point() and not bool(got.isfinite().all()):
+            raise PolicyConfigError(f"{where}: tensor {name} holds NaN or infinite values")
+
+
 def _load_state(module: torch.nn.Module, tensors: Mapping[str, Any], where: str) -> None:
+    _check_tensors(module, tensors, where)
     try:
         module.load_state_dict(dict(tensors), strict=True)
     except RuntimeError as err:
@@ -317,40 +373,28 @@ def _load_state(module: torch.nn.Module, tensors: Mapping[str, Any], where: str)
         ) from None
 
 
-def load_policy(path: str | Path, *, trust_pickle: bool = False) -> ActorCriticPolicy:
+def load_policy(path: str | Path) -> ActorCriticPolicy:
     """The policy of a model file, rebuilt from its JSON and weights (nothing executed).
 
-    :param path: ``NAME.safetensors`` (with ``NAME.json``), or a legacy SB3 ``NAME.zip``.
-    :param trust_pickle: allow a legacy ``.zip`` (unpickled by stable-baselines3, with a
-        warning); without it such a file is refused.
-    :raises UnsafeFileError: for a legacy ``.zip`` without ``trust_pickle``.
-    :raises PolicyConfigError: for a missing, damaged or mismatched file.
+    :param path: ``NAME.safetensors`` (with ``NAME.json``).
+    :raises UnsafeFileError: for a legacy ``.zip`` (never unpickled).
+    :raises PolicyConfigError: for a missing, damaged, unverified or mismatched file.
     """
     p = Path(path)
     if p.suffix == LEGACY_SUFFIX:
-        if not trust_pickle:
-            raise _refuse_pickle(p, "a stable-baselines3 .zip model")
-        from stable_baselines3 import PPO
-
-        trusted_pickle_warning(p)
-        legacy: ActorCriticPolicy = PPO.load(p, device="cpu").policy
-        return legacy
+        raise _refuse_pickle(p, "a stable-baselines3 .zip model")
     p = p.with_suffix(WEIGHTS_SUFFIX)
     meta = read_model_meta(p)
-    weights = meta.get("weights")
-    if not isinstance(weights, Mapping) or weights.get("file") != p.name:
-        raise PolicyConfigError(
-            f"{p.with_suffix('.json')}: weights.file must name {p.name}, got {weights!r}"
-        )
+    sha = _weights_entry(meta, str(p.with_suffix(".json")), p.name)
     policy = build_policy(meta.get("policy", {}), where=f"{p.with_suffix('.json')} policy")
-    _load_state(policy, _load_tensors(p, weights.get("sha256"), str(p)), str(p))
+    _load_state(policy, _load_tensors(p, sha, str(p)), str(p))
     policy.set_training_mode(False)
     return policy
 
 
 def model_files(directory: Path) -> list[Path]:
     """Checkpoint model files ``step_*.safetensors`` of a directory in step order, with any
-    legacy ``step_*.zip`` that has no converted twin."""
+    legacy ``step_*.zip`` that has no converted twin (refused when loaded)."""
     new = {p.stem: p for p in directory.glob(f"step_*{WEIGHTS_SUFFIX}")}
     old = {p.stem: p for p in directory.glob(f"step_*{LEGACY_SUFFIX}") if p.stem not in new}
     return [p for _, p in sorted({**old, **new}.items())]
@@ -358,29 +402,13 @@ def model_files(directory: Path) -> list[Path]:
 
 def copy_model(src: Path, dst: Path) -> Path:
     """Copy a model file and its JSON to ``dst`` (suffix set from ``src``); returns the copy."""
-    import shutil
-
     target = dst.with_suffix(src.suffix)
-    shutil.copyfile(src, target)
+    write_bytes(target, src.read_bytes())  # never through a link at the target
     meta = _read_json(src.with_suffix(".json"))
     if isinstance(meta.get("weights"), dict):
         meta["weights"] = dict(meta["weights"], file=target.name)
     _write_json(target.with_suffix(".json"), meta)
     return target
-
-
-def convert_legacy_model(zip_path: str | Path) -> Path:
-    """Convert a trusted legacy SB3 ``NAME.zip`` (with its ``NAME.json``) to
-    ``NAME.safetensors`` + ``NAME.json`` (format 2); returns the new weights file.
-
-    This unpickles the zip: run it only on your own files.  The weights are copied bit for
-    bit; the old ``.zip`` is left in place (delete it once the new files are checked).
-    """
-    zp = Path(zip_path)
-    meta = read_model_meta(zp)
-    policy = load_policy(zp, trust_pickle=True)
-    meta["converted_from"] = {"file": zp.name, "sha256": file_sha256(zp)}
-    return save_policy(policy, zp.with_suffix(WEIGHTS_SUFFIX), meta)
 
 
 # ---------------------------------------------------------------------------- resume points
@@ -500,87 +528,60 @@ def save_resume(model: PPO, root: Path, meta: Mapping[str, Any]) -> Path:
 class ResumePoint:
     """A validated resume point (read by :func:`read_resume`, applied by :func:`load_resume`)."""
 
-    def __init__(
-        self, where: str, data: dict[str, Any], tensors: dict[str, Any], legacy: bool
-    ) -> None:
-        self.where, self.data, self.tensors, self.legacy = where, data, tensors, legacy
+    def __init__(self, where: str, data: dict[str, Any], tensors: dict[str, Any]) -> None:
+        self.where, self.data, self.tensors = where, data, tensors
 
 
-def read_resume(root: Path, *, trust_pickle: bool = False) -> ResumePoint:
+#: The largest step / update / episode counter a resume point may hold (a run of 1e12
+#: environment steps is ~30 years of this simulator on a large cluster).
+MAX_COUNTER = 10**12
+
+
+def read_resume(root: Path) -> ResumePoint:
     """Read and check a run directory's resume point without changing anything.
 
-    :raises UnsafeFileError: for a legacy pickled resume point without ``trust_pickle``.
+    :raises UnsafeFileError: for a legacy pickled resume point (never unpickled).
     :raises PolicyConfigError: if it is missing, truncated or malformed.
     """
     path = root / RESUME_JSON
-    legacy_zip, legacy_rng = root / "resume.zip", root / "resume_rng.pkl"
     data = _read_json(path) if path.exists() else {}
     if data.get("format") != RESUME_FORMAT:
-        if not legacy_zip.exists():
-            raise PolicyConfigError(
-                f"--resume {root}: no resume point there (expected {RESUME_JSON}); start a new "
-                "run without --resume"
-            )
-        if not trust_pickle:
+        if (root / "resume.zip").exists():
             raise _refuse_pickle(root, "an old resume point (resume.zip, resume_rng.pkl)")
-        return _read_legacy_resume(root, legacy_zip, legacy_rng)
+        raise PolicyConfigError(
+            f"--resume {root}: no resume point there (expected {RESUME_JSON}); start a new "
+            "run without --resume"
+        )
     where = str(path)
-    weights = data.get("weights")
-    if not isinstance(weights, Mapping) or not isinstance(weights.get("file"), str):
-        raise PolicyConfigError(f"{where}: no weights.file")
-    name = Path(weights["file"]).name
-    tensors = _load_tensors(root / name, weights.get("sha256"), where)
+    sha = _weights_entry(data, where, None)
+    name = Path(data["weights"]["file"]).name
+    tensors = _load_tensors(root / name, sha, where)
     if "rng.torch" not in tensors:
         raise PolicyConfigError(f"{where}: {name} has no torch RNG state (rng.torch)")
     _numpy_state_of(data.get("numpy_rng"), where)
     counters = data.get("counters")
-    if not isinstance(counters, Mapping) or not all(
-        isinstance(counters.get(k), int) and counters[k] >= 0
-        for k in ("num_timesteps", "n_updates", "episode_num")
-    ):
-        raise PolicyConfigError(f"{where}: counters must hold non-negative integers")
+    if not isinstance(counters, Mapping):
+        raise PolicyConfigError(f"{where}: counters = {counters!r}: expected an object")
+    for key in ("num_timesteps", "n_updates", "episode_num"):
+        v = counters.get(key)
+        if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v <= MAX_COUNTER:
+            raise PolicyConfigError(
+                f"{where}: counters.{key} = {v!r}: expected an integer in [0, {MAX_COUNTER:.0e}]"
+            )
     policy = build_policy(data.get("policy", {}), where=f"{where} policy")
     _load_state(
         policy,
         {k[len("policy.") :]: v for k, v in tensors.items() if k.startswith("policy.")},
         where,
     )
-    return ResumePoint(where, data, tensors, legacy=False)
-
-
-def _read_legacy_resume(root: Path, zip_path: Path, rng_path: Path) -> ResumePoint:
-    import pickle
-
-    trusted_pickle_warning(root)
-    try:
-        with rng_path.open("rb") as f:
-            rng = pickle.load(f)
-        if not isinstance(rng, dict) or not {"torch", "numpy"} <= set(rng):
-            raise ValueError("expected a dict with torch and numpy states")
-    except FileNotFoundError:
-        raise PolicyConfigError(f"--resume {root}: {rng_path.name} is missing") from None
-    except (OSError, EOFError, pickle.UnpicklingError, ValueError, TypeError) as err:
-        raise PolicyConfigError(
-            f"--resume {root}: {rng_path.name} is truncated or damaged ({err})"
-        ) from None
-    return ResumePoint(str(zip_path), {"legacy_rng": rng}, {}, legacy=True)
+    return ResumePoint(where, data, tensors)
 
 
 def load_resume(point: ResumePoint, model: PPO) -> PPO:
     """Put a resume point into ``model`` (a fresh PPO of the run's configuration) and restore
-    the torch and NumPy RNG states; returns the model to train on (for a legacy point, the
-    one stable-baselines3 unpickled)."""
+    the torch and NumPy RNG states; returns the model to train on."""
     import torch
 
-    if point.legacy:
-        from stable_baselines3 import PPO as _PPO
-
-        env = model.get_env()
-        model = _PPO.load(Path(point.where), env=env, device="cpu")
-        rng = point.data["legacy_rng"]
-        torch.set_rng_state(rng["torch"])
-        np.random.set_state(rng["numpy"])  # noqa: NPY002
-        return model
     t = point.tensors
     _load_state(
         model.policy,

@@ -58,7 +58,6 @@ import dataclasses
 import functools
 import json
 import math
-import os
 import time
 from collections import deque
 from collections.abc import Sequence
@@ -75,6 +74,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from capture.config import CaptureConfig
+from capture.outputs import write_bytes
 from policy.callbacks import RewardStageCallback
 from policy.config import PolicyConfig, PolicyConfigError
 from policy.decisions import DecisionSchedule
@@ -389,9 +389,7 @@ class ProgressCallback(BaseCallback):
 
 # ---------------------------------------------------------------------------- run files
 def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2), encoding="utf-8")
-    os.replace(tmp, path)
+    write_bytes(path, json.dumps(data, indent=2).encode("utf-8"))  # atomic, never via a link
 
 
 def _model_meta(config: PolicyConfig, step: int) -> dict[str, Any]:
@@ -439,7 +437,7 @@ class _RunFiles:
 def _write_config(path: Path, config: PolicyConfig) -> None:
     import tomli_w
 
-    path.write_text(tomli_w.dumps(config.to_dict()), encoding="utf-8")
+    write_bytes(path, tomli_w.dumps(config.to_dict()).encode("utf-8"))
 
 
 def _resolve_config(
@@ -470,9 +468,7 @@ def _truncate_progress(path: Path, episodes: int) -> None:
     # into \n for the kept rows only (mixed line endings after every resume).
     lines = path.read_bytes().splitlines(keepends=True)
     if len(lines) > episodes + 1:
-        tmp = path.with_suffix(".tmp")
-        tmp.write_bytes(b"".join(lines[: episodes + 1]))
-        os.replace(tmp, path)
+        write_bytes(path, b"".join(lines[: episodes + 1]))
 
 
 def _set_initial_close_probability(model: PPO, p_close: float) -> None:
@@ -536,7 +532,6 @@ def train(
     progress_bar: bool = True,
     callbacks: Sequence[BaseCallback] = (),
     torch_threads: int = 1,
-    trust_pickle: bool = False,
 ) -> TrainResult:
     """Train the closing policy with PPO; resumable.
 
@@ -550,8 +545,6 @@ def train(
     :param progress_bar: draw a rich progress bar.
     :param callbacks: extra stable-baselines3 callbacks (run after the built-in ones).
     :param torch_threads: torch CPU threads for the updates (1 leaves the cores to MuJoCo).
-    :param trust_pickle: allow resuming from an old pickled resume point (``resume.zip``,
-        ``resume_rng.pkl``), which can run code when loaded; refused otherwise.
     :return: a :class:`TrainResult`.
     :raises PolicyConfigError: for a bad config, a run dir that exists when not resuming,
         or a missing / mismatched / damaged resume point (nothing on disk is changed then).
@@ -583,7 +576,22 @@ def train(
             )
         state = run.read_state()
         counters = _env_counters(state, cfg.train.n_envs, root)
-        point = read_resume(root, trust_pickle=trust_pickle)
+        point = read_resume(root)
+        done = point.data["counters"]["num_timesteps"]
+        if done != state.get("global_step"):
+            raise PolicyConfigError(
+                f"--resume {root}: resume.json counters.num_timesteps = {done} differs from "
+                f"state.json global_step = {state.get('global_step')!r} (a damaged or edited "
+                "run)"
+            )
+        # a run never passes its budget by more than one rollout
+        most = stored.train.total_steps + stored.ppo.n_steps * stored.train.n_envs
+        if done > most:
+            raise PolicyConfigError(
+                f"--resume {root}: resume.json counters.num_timesteps = {done} is past the "
+                f"run's budget of {stored.train.total_steps} steps (+ one rollout: at most "
+                f"{most}); a damaged or edited run"
+            )
     else:
         cfg = _resolve_config(config, total_steps, n_envs)
         if run.state_path.exists():
@@ -594,6 +602,7 @@ def train(
     torch.set_num_threads(max(1, int(torch_threads)))
 
     venv = make_vec_env(cfg)
+    interrupted = True  # until learn() returns: close() must not wait on the workers then
     try:
         model = _new_model(cfg, venv)
         if point is not None:
@@ -626,26 +635,49 @@ def train(
         cbs.extend(callbacks)
         model.learn(remaining, callback=CallbackList(cbs), reset_num_timesteps=not resume)
         ckpt.save(final=True)
+        interrupted = False
     finally:
-        _close_vec_env(venv)
+        _close_vec_env(venv, interrupted=interrupted)
     return _result(run)
 
 
-def _close_vec_env(venv: VecEnv) -> None:
+def _close_vec_env(venv: VecEnv, *, interrupted: bool = False) -> None:
     """Close ``venv``; worker processes that are already gone are reaped, not an error.
 
     Ctrl-C in a terminal sends SIGINT to the whole process group, so a ``SubprocVecEnv``'s
     workers stop with the trainer and ``SubprocVecEnv.close`` then fails on their closed pipes
     (``EOFError`` / ``BrokenPipeError``).  Raised from a ``finally`` block, that error would
-    replace the interrupt (or the worker's own error) the user needs to see.  Nothing is lost:
-    the resume point of the last finished rollout is already on disk.
+    replace the interrupt (or the worker's own error) the user needs to see.
+
+    ``interrupted`` (an exception, SIGINT or SIGTERM to the trainer alone, left training): the
+    workers are terminated, not asked to close.  ``SubprocVecEnv.close`` first waits for the
+    answers of a step in flight, and when the interrupt came between two workers' answers it
+    waited for ever on a pipe that had already been read.  Nothing is lost: the resume point
+    of the last finished rollout is already on disk.
     """
+    processes = list(getattr(venv, "processes", ()))
+    if interrupted and processes:
+        _terminate(processes)
+        for remote in getattr(venv, "remotes", ()):
+            remote.close()
+        venv.closed = True  # type: ignore[attr-defined]
+        return
     try:
         venv.close()
     except (EOFError, BrokenPipeError, ConnectionResetError):
-        for process in getattr(venv, "processes", ()):
+        _terminate(processes)
+
+
+def _terminate(processes: list[Any]) -> None:
+    """Stop worker processes: SIGTERM, then SIGKILL for any still alive after 5 s."""
+    for process in processes:
+        if process.is_alive():
             process.terminate()
-            process.join(timeout=10.0)
+    for process in processes:
+        process.join(timeout=5.0)
+        if process.is_alive():
+            process.kill()
+            process.join(timeout=5.0)
 
 
 def _result(run: _RunFiles) -> TrainResult:

@@ -45,7 +45,13 @@ from capture.config import PRESETS, is_reduced_preset
 from capture.settings import apply_quick, load_toml
 from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
 from studies.baseline_plots import plot_gp, plot_scenario_aware
-from studies.outputs import claim_output_dir, dumps, progress_printer, write_text
+from studies.outputs import (
+    check_output_dir,
+    claim_output_dir,
+    dumps,
+    progress_printer,
+    write_text,
+)
 from studies.runner import RUNNER_KEYS, HasRunner, field_label, runner_section
 from studies.seed_reference import SEED_FIXED_MEAN_CQI, SEED_FIXED_P_SUCCESS
 
@@ -334,7 +340,8 @@ def run_baseline(
 
     say = progress_printer(verbose)
 
-    claim_output_dir(Path(out_dir), "tethernet baseline", force=force)
+    # checked now, claimed (--force's removals) only once the inputs and the runner are good
+    out = check_output_dir(Path(out_dir), "tethernet baseline", force=force)
     base = preset(settings.preset)
     config = (
         base
@@ -354,6 +361,7 @@ def run_baseline(
     wall: dict[str, float] = {}
     label = "REDUCED (--quick or small net) " if settings.reduced else ""
     with settings.runner.make_runner() as runner:
+        claim_output_dir(out)
         mc = MonteCarlo(config=config, runner=runner, store=db, simulator=simulator)
         say(f"{label}baseline: optimising the close time over [{lo:g}, {hi:g}] s")
         t0 = time.perf_counter()

@@ -42,7 +42,13 @@ from typing import Any
 from capture.config import PRESETS, is_reduced_preset
 from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
 from studies.design_plots import plot_convergence, plot_slice
-from studies.outputs import claim_output_dir, dumps, progress_printer, write_text
+from studies.outputs import (
+    check_output_dir,
+    claim_output_dir,
+    dumps,
+    progress_printer,
+    write_text,
+)
 from studies.runner import RUNNER_KEYS, HasRunner, field_label
 from studies.study_settings import build_settings, read_study_file
 
@@ -476,7 +482,9 @@ def run_design_study(
 
     say = progress_printer(verbose)
 
-    out_dir = claim_output_dir(Path(out_dir), "tethernet design", force=force)
+    # checked now, claimed (--force's removals) only once the inputs and the runner are good
+    out = check_output_dir(Path(out_dir), "tethernet design", force=force)
+    out_dir = out.path
     costs = {**(settings.cost_per_run_s or {}), **(costs_per_run_s or {})}
     high, low = _fidelities(settings, simulators, costs)
     label = "REDUCED " if settings.reduced else ""
@@ -484,16 +492,17 @@ def run_design_study(
     wall: dict[str, float] = {}
     db = store if store is not None else out_dir / "runs.sqlite"
     methods = _METHODS if settings.single_fidelity else _METHODS[:1]
-    with (
-        settings.runner.make_runner() as runner,
-        MonteCarlo(runner=runner, store=db).opened() as mc,
-    ):
-        study = _Study(settings, DesignSpace.from_dict(settings.design), high, low, mc, say, label)
-        for method, prefix in methods:
-            t0 = time.perf_counter()
-            results[method] = _search(study, method, prefix)
-            wall[f"{method}_s"] = time.perf_counter() - t0
-        seed = _seed_design_estimate(study)
+    with settings.runner.make_runner() as runner:
+        claim_output_dir(out)
+        with MonteCarlo(runner=runner, store=db).opened() as mc:
+            study = _Study(
+                settings, DesignSpace.from_dict(settings.design), high, low, mc, say, label
+            )
+            for method, prefix in methods:
+                t0 = time.perf_counter()
+                results[method] = _search(study, method, prefix)
+                wall[f"{method}_s"] = time.perf_counter() - t0
+            seed = _seed_design_estimate(study)
     summary = _summary(settings, results, seed, wall)
     _write_outputs(settings, results, summary, out_dir)
     _report(study, results, summary)

@@ -206,5 +206,5 @@ def test_cli_runner_options_and_output_folder_safety(
     (foreign / "notes.txt").write_text("mine")
     assert cli.main(["design", "--config", str(cfg), "--out", str(foreign)]) == 2
     err = capsys.readouterr().err
-    assert "is not empty and is not a previous output of `tethernet design`" in err
+    assert "is not empty and holds no .tethernet-output.json" in err  # --force cannot help
     assert "--force" in err and (foreign / "notes.txt").read_text() == "mine"

@@ -22,7 +22,7 @@ from stable_baselines3 import PPO
 from policy.config import PolicyConfig, PolicyConfigError
 from policy.rule import load_rule
 from policy.select import select_checkpoint
-from policy.serialization import UnsafeFileError, convert_legacy_model, load_policy
+from policy.serialization import UnsafeFileError, load_policy
 from policy.train import _model_meta, make_vec_env, train
 
 from helpers import small_policy_config, train_once
@@ -100,22 +100,27 @@ def test_crafted_zip_is_refused_by_load_rule_and_runs_nothing(tmp_path: Path) ->
     run = tmp_path / "run"
     model = _crafted_zip(cfg, run / "best_model.zip", marker)
     for target in (run, model):
-        with pytest.raises(UnsafeFileError, match="trust-pickle"):
+        with pytest.raises(UnsafeFileError, match="never loads one"):
             load_rule(target)
         with pytest.raises(UnsafeFileError):
             load_policy(model)
     assert not marker.exists()
 
 
-def test_trusting_a_zip_warns_and_then_unpickles_it(tmp_path: Path) -> None:
-    """The gate is real: with trust_pickle the crafted code runs (so the refusal above is
-    what keeps it from running), and the user is warned of exactly that."""
+def test_the_crafted_zip_really_runs_code_when_unpickled(tmp_path: Path) -> None:
+    """The refusal is what keeps the code from running: stable-baselines3's own loader runs
+    it; tethernet has no switch left to load such a file (no trust_pickle)."""
+    import inspect
+
+    from policy import load_rule as api_load_rule
+
     cfg = _config(tmp_path)
     marker = tmp_path / "pwned"
     model = _crafted_zip(cfg, tmp_path / "m.zip", marker)
-    with pytest.warns(UserWarning, match="arbitrary code"):
-        load_rule(model, trust_pickle=True)
+    PPO.load(model, device="cpu")
     assert marker.exists()
+    for f in (load_rule, api_load_rule, train, select_checkpoint, load_policy):
+        assert "trust_pickle" not in inspect.signature(f).parameters, f
 
 
 def test_crafted_checkpoint_is_refused_by_select_checkpoint(tmp_path: Path) -> None:
@@ -123,7 +128,7 @@ def test_crafted_checkpoint_is_refused_by_select_checkpoint(tmp_path: Path) -> N
     marker = tmp_path / "pwned"
     run = tmp_path / "run"
     _crafted_zip(cfg, run / "checkpoints" / "step_000000064.zip", marker)
-    with pytest.raises(UnsafeFileError, match="trust-pickle"):
+    with pytest.raises(UnsafeFileError, match="never loads one"):
         select_checkpoint(run, n_eval=1, n_confirm=1)
     assert not marker.exists()
     assert not (run / "evaluation.sqlite").exists()
@@ -134,7 +139,7 @@ def test_crafted_resume_folder_is_refused_and_left_as_it_was(tmp_path: Path) -> 
     marker = tmp_path / "pwned"
     run = _crafted_resume_dir(cfg, tmp_path / "run", marker)
     before = _snapshot(run)
-    with pytest.raises(UnsafeFileError, match="trust-pickle"):
+    with pytest.raises(UnsafeFileError, match="never loads one"):
         train(None, run, resume=True, total_steps=512, progress_bar=False)
     assert not marker.exists()
     assert _snapshot(run) == before
@@ -152,8 +157,8 @@ def test_a_safetensors_file_holding_a_pickle_is_refused(tmp_path: Path) -> None:
     meta = json.loads(path.with_suffix(".json").read_text())
     marker = tmp_path / "pwned"
     path.write_bytes(pickle.dumps(_Payload(marker)))
-    meta["weights"].pop("sha256")  # no digest to catch it: the parser itself must refuse
-    path.with_suffix(".json").write_text(json.dumps(meta))
+    meta["weights"]["sha256"] = __import__("hashlib").sha256(path.read_bytes()).hexdigest()
+    path.with_suffix(".json").write_text(json.dumps(meta))  # the digest fits: the parser refuses
     with pytest.raises(PolicyConfigError, match="not a readable safetensors file"):
         load_rule(path)
     assert not marker.exists()
@@ -225,6 +230,15 @@ def test_resume_restores_rng_state_and_optimiser(finished_run: tuple[PolicyConfi
 
 
 def test_legacy_model_converts_bit_for_bit(tmp_path: Path) -> None:
+    """docs/convert_legacy_model.py (outside the packages: it unpickles) converts one's own
+    old model; the packages then load the new files."""
+    import importlib.util
+
+    script = Path(__file__).resolve().parents[1] / "docs" / "convert_legacy_model.py"
+    spec = importlib.util.spec_from_file_location("convert_legacy_model", script)
+    assert spec is not None and spec.loader is not None
+    convert = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(convert)
     cfg = _config(tmp_path)
     venv = make_vec_env(cfg, n_envs=1)
     model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, device="cpu", seed=3)
@@ -232,8 +246,9 @@ def test_legacy_model_converts_bit_for_bit(tmp_path: Path) -> None:
     old = tmp_path / "best_model.zip"
     model.save(old)
     old.with_suffix(".json").write_text(json.dumps(_legacy_meta(cfg)))
-    with pytest.warns(UserWarning, match="trust_pickle"):
-        new = convert_legacy_model(old)
+    with pytest.raises(UnsafeFileError):
+        load_rule(tmp_path)
+    new = convert.convert(old)
     rebuilt = load_policy(new)
     for key, value in model.policy.state_dict().items():
         assert torch.equal(rebuilt.state_dict()[key], value), key
@@ -274,7 +289,7 @@ def test_cli_refuses_crafted_files_on_every_command(tmp_path: Path) -> None:
         proc = _tethernet(args, tmp_path)
         assert proc.returncode == 2, (args, proc.stderr[-2000:])
         err = proc.stderr.strip()
-        assert err.count("\n") == 0 and "--trust-pickle" in err, (args, err)
+        assert err.count("\n") == 0 and "convert_legacy_model.py" in err, (args, err)
         assert not marker.exists(), args
     assert _snapshot(resume_run) == before
 
@@ -314,26 +329,3 @@ def test_user_file_errors_are_one_line(
         assert main(["evaluate", str(model), "--n", "1", "--distance-m", "30"]) == 2
         err = capsys.readouterr().err.strip()
         assert err.count("\n") == 0 and expect in err and meta_path.name in err, err
-
-
-@pytest.mark.parametrize("damage", ["truncate", "delete"])
-def test_trusted_old_resume_point_with_a_damaged_rng_file_is_refused_in_one_line(
-    tmp_path: Path, damage: str
-) -> None:
-    cfg = _config(tmp_path)
-    marker = tmp_path / "pwned"
-    run = _crafted_resume_dir(cfg, tmp_path / "run", marker)
-    rng = run / "resume_rng.pkl"
-    if damage == "truncate":
-        rng.write_bytes(rng.read_bytes()[:10])
-    else:
-        rng.unlink()
-    before = _snapshot(run)
-    with (
-        pytest.warns(UserWarning, match="trust_pickle"),
-        pytest.raises(PolicyConfigError, match=r"resume_rng\.pkl is (truncated|missing)") as err,
-    ):
-        train(None, run, resume=True, total_steps=512, progress_bar=False, trust_pickle=True)
-    assert "\n" not in str(err.value)
-    assert _snapshot(run) == before
-    assert not marker.exists()  # the zip is never opened once the RNG file is refused

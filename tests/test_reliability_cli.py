@@ -61,17 +61,17 @@ def test_reliability_store_resumes(
         (["--n", "0"], "--n = 0 must be >= 1"),
         (["--n", "-5"], "--n = -5 must be >= 1"),
         (["--backend", "spark"], "--backend = 'spark' is not a known runner; allowed backends: "),
-        (["--workers", "0"], "--workers = 0: expected an integer >= 1"),
+        (["--workers", "0"], "--workers = 0 must be >= 1"),
         (["--backend", "loky", "--scheduler", "tcp://h:1"], "only used with backend 'dask'"),
         (["--max-n", "50"], "--max-n = 50 only applies with --target-halfwidth"),
-        (["--target-halfwidth", "0.6"], "--target-halfwidth = 0.6 must be in (0, 0.5)"),
+        (["--target-halfwidth", "0.6"], "--target-halfwidth = 0.6 is outside the allowed range"),
         (["--close-time-s", "70"], "--close-time-s = 70.0 is outside the allowed range [0, 60] s"),
         (
             ["--doe", "--distance-m", "30"],
             "--doe draws the scenarios; do not also give --distance-m",
         ),
         (["--distance-m", "40"], "distance_m = 40.0 is outside seed Table 4's range"),
-        (["--store", "/nonexistent/dir/r.sqlite"], "--store: directory /nonexistent/dir"),
+        (["--store", "/nonexistent/dir/r.sqlite"], "its folder /nonexistent/dir does not exist"),
     ],
 )
 def test_reliability_user_errors(

@@ -58,13 +58,19 @@ def test_output_folder_claimed_with_a_marker(tmp_path: Path) -> None:
     out = tmp_path / "rep"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
-    with pytest.raises(ValueError, match="not a previous output of `tethernet baseline`"):
-        claim_output_dir(out, "tethernet baseline")
-    claim_output_dir(out, "tethernet baseline", force=True)  # knowingly
-    assert json.loads((out / MARKER).read_text()) == {"command": "tethernet baseline"}
-    claim_output_dir(out, "tethernet baseline")  # a previous output of the same command
+    # a folder tethernet did not write is refused, --force or not (--force removes only
+    # what a marker's manifest lists, and there is none)
+    for force in (False, True):
+        with pytest.raises(ValueError, match=f"holds no {MARKER}"):
+            claim_output_dir(out, "tethernet baseline", force=force)
+    assert (out / "notes.txt").read_text() == "mine" and not (out / MARKER).exists()
+    new = tmp_path / "new"
+    claim_output_dir(new, "tethernet baseline")
+    marker = json.loads((new / MARKER).read_text())
+    assert marker["command"] == "tethernet baseline" and marker["files"] == []
+    claim_output_dir(new, "tethernet baseline")  # a previous output of the same command
     with pytest.raises(ValueError, match="written by `tethernet baseline`"):
-        claim_output_dir(out, "tethernet report")
+        claim_output_dir(new, "tethernet report")
 
 
 def test_report_and_baseline_refuse_a_foreign_folder(
@@ -74,9 +80,11 @@ def test_report_and_baseline_refuse_a_foreign_folder(
     out.mkdir()
     (out / "chapter1.tex").write_text("precious")
     for command in ("baseline", "report"):
-        msg = cli_error(capsys, [command, "--quick", "--out", str(out)])
-        assert "is not empty and is not a previous output" in msg and "--force" in msg
+        for force in ([], ["--force"]):
+            msg = cli_error(capsys, [command, "--quick", "--out", str(out), *force])
+            assert f"is not empty and holds no {MARKER}" in msg
     assert (out / "chapter1.tex").read_text() == "precious"
+    assert sorted(p.name for p in out.iterdir()) == ["chapter1.tex"]
 
 
 def test_writes_never_follow_a_symlink_in_the_folder(tmp_path: Path) -> None:
@@ -86,17 +94,16 @@ def test_writes_never_follow_a_symlink_in_the_folder(tmp_path: Path) -> None:
     victim.write_text("keep")
     out = claim_output_dir(tmp_path / "rep", "tethernet report")
     (out / "summary.json").symlink_to(victim)
-    write_text(out / "summary.json", "{}\n")
-    assert victim.read_text() == "keep"
-    assert not (out / "summary.json").is_symlink()
-    assert (out / "summary.json").read_text() == "{}\n"
-    # a rerun of the command removes links planted in its folder (not their targets)
+    with pytest.raises(ValueError, match="symbolic link"):
+        write_text(out / "summary.json", "{}\n")
+    assert victim.read_text() == "keep" and (out / "summary.json").is_symlink()
+    # a rerun of the command refuses a folder holding links (and removes none of them)
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     (out / "figures").symlink_to(elsewhere, target_is_directory=True)
-    (out / "report.md").symlink_to(victim)
-    claim_output_dir(out, "tethernet report")
-    assert not (out / "figures").exists() and not (out / "report.md").exists()
+    with pytest.raises(ValueError, match="holds a symbolic link"):
+        claim_output_dir(out, "tethernet report")
+    assert (out / "figures").is_symlink() and (out / "summary.json").is_symlink()
     assert victim.read_text() == "keep" and elsewhere.is_dir()
 
 

@@ -6,16 +6,23 @@ User errors (:class:`capture.validation.InputError` and its subclasses: bad valu
 or malformed settings files) end with a one-line ``tethernet: error: ...`` on stderr and exit
 status 2; Ctrl-C ends with one line and status 130, naming the command that continues where a
 command stores its runs (its optional ``keeps_runs``); any other exception keeps its
-traceback.  Every option is described in ``--help``.
+traceback.  SIGTERM is handled as Ctrl-C (SIGINT): the same line and status 130.  When a
+command ends (also on an error or an interrupt), the files it created in its output folders
+are added to their marker's manifest (:func:`capture.outputs.record_outputs`).  Every option
+is described in ``--help``.
 """
 
 from __future__ import annotations
 
 import argparse
 import shlex
+import signal
 import sys
 from collections.abc import Sequence
+from types import FrameType
+from typing import Any
 
+from capture.outputs import record_outputs
 from capture.validation import InputError
 from studies.cli import (
     baseline,
@@ -67,6 +74,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    previous = _sigterm_as_interrupt()
     try:
         return int(args.func(args))
     except InputError as err:
@@ -82,3 +90,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             print("tethernet: interrupted", file=sys.stderr)
         return 130
+    finally:
+        record_outputs()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt
+
+
+def _sigterm_as_interrupt() -> Any:
+    """Make SIGTERM raise KeyboardInterrupt in the main thread (as SIGINT does); returns the
+    previous handler (None when not installed: not the main thread)."""
+    try:
+        return signal.signal(signal.SIGTERM, _interrupt)
+    except ValueError:  # not the main thread of the interpreter
+        return None

@@ -13,8 +13,8 @@ from studies.cli.options import (
     UserError,
     add_runner_options,
     add_scenario_options,
-    add_trust_pickle,
     check_count,
+    check_runner_options,
     fixed_scenario,
     given_scenario_options,
     make_runner,
@@ -70,8 +70,23 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--doe draws the scenarios; do not also give {', '.join(given)}")
     if args.select and not Path(args.model).is_dir():
         raise UserError(f"--select needs a training run directory, got {args.model}")
+    check_runner_options(args)
+    _check_writes(args)
     # checks the model before any simulation
-    rule = load_rule(args.model, args.actions, trust_pickle=args.trust_pickle)
+    rule = load_rule(args.model, args.actions)
+    if args.compare_fixed is not None:
+        deadline = rule.capture_config.closing.close_deadline_s
+        t = args.compare_fixed
+        if not (math.isfinite(t) and 0.0 <= t <= deadline):
+            raise UserError(
+                f"--compare-fixed = {t} is outside the allowed range [0, {deadline:g}] s "
+                "(the close deadline of the policy's capture model)"
+            )
+    store = _store(args)
+    if store is not None:
+        from reliability.store import check_store_path
+
+        check_store_path(store)
     seed = args.seed
     confirmation = None
     with make_runner(args) as runner:
@@ -83,10 +98,9 @@ def run(args: argparse.Namespace) -> int:
                 runner=runner,
                 actions=args.actions,
                 progress=not args.json and sys.stderr.isatty(),
-                trust_pickle=args.trust_pickle,
                 min_step=args.from_step,
             )
-            rule = load_rule(sel.best, args.actions, trust_pickle=args.trust_pickle)
+            rule = load_rule(sel.best, args.actions)
             if not given:
                 # Over the DoE the selection's fresh confirmation is the estimate: no rerun.
                 confirmation, seed = sel.confirmation, DEFAULT_CONFIRM_SEED
@@ -94,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         kwargs: dict[str, Any] = dict(
             config=rule.capture_config,
             runner=runner,
-            store=_store(args),
+            store=store,
             study=f"evaluate:{seed}:{'doe' if not given else 'scenario'}",
             progress=not args.json and sys.stderr.isatty(),
         )
@@ -178,6 +192,26 @@ def run(args: argparse.Namespace) -> int:
     if rule.capture_config.net.nodes_per_side < 17:
         print("  (trained and evaluated on the small 9x9 net: a reduced model, not the paper's)")
     return 0
+
+
+def _check_writes(args: argparse.Namespace) -> None:
+    """Before anything runs: every file this command writes into a run folder (its default
+    store, and with --select the selection and the chosen model) is not a link and resolves
+    inside the folder; a folder a ``tethernet train`` marked records what is written."""
+    from capture.outputs import check_output_dir, claim_output_dir, marker_command
+    from policy.select import RUN_FOLDER_WRITES, check_run_folder_writes
+
+    run_dir = Path(args.model)
+    if not run_dir.is_dir():
+        return
+    names: tuple[str, ...] = ()
+    if args.select:
+        names = RUN_FOLDER_WRITES
+    elif args.store is None:
+        names = tuple(n for n in RUN_FOLDER_WRITES if n.startswith("evaluation.sqlite"))
+    check_run_folder_writes(run_dir, names)
+    if names and marker_command(run_dir) == "tethernet train":
+        claim_output_dir(check_output_dir(run_dir, "tethernet train"))
 
 
 def _decisions(rule: Any, est: Any) -> dict[str, Any]:
@@ -281,5 +315,4 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--store", type=Path, default=None, help="SQLite result store to use")
     p.add_argument("--json", action="store_true", help="print the estimate(s) as JSON")
-    add_trust_pickle(p, "an old stable-baselines3 .zip model")
     add_runner_options(p, default_backend="batch")

@@ -33,7 +33,6 @@ __all__ = [
     "add_seed_option",
     "add_settings_options",
     "add_settings_study_options",
-    "add_trust_pickle",
     "check_close_time",
     "check_count",
     "fixed_scenario",
@@ -57,7 +56,8 @@ def check_count(option: str, value: int, minimum: int = 1, maximum: int = MAX_RU
     if value < minimum:
         raise UserError(f"{option} = {value} must be >= {minimum}")
     if value > maximum:
-        raise UserError(f"{option} = {value} must be <= {maximum:,} (MAX_RUNS)")
+        cap = " (MAX_RUNS)" if maximum == MAX_RUNS else ""
+        raise UserError(f"{option} = {value} must be <= {maximum:,}{cap}")
     return value
 
 
@@ -269,16 +269,6 @@ def add_model_options(p: Any) -> None:
     )
 
 
-def add_trust_pickle(p: Any, what: str) -> None:
-    """--trust-pickle: allow loading ``what``, a pickled legacy file (docs/safety.md)."""
-    p.add_argument(
-        "--trust-pickle",
-        action="store_true",
-        help=f"allow loading {what}: it is unpickled, and a crafted file runs arbitrary code; "
-        "only for your own files (docs/safety.md)",
-    )
-
-
 def add_scenario_options(p: Any, doe: bool) -> None:
     p.add_argument(
         "--distance-m",
@@ -332,9 +322,12 @@ def load_model(args: argparse.Namespace, close_time_s: float | None = None) -> t
 def make_runner(args: argparse.Namespace) -> Any:
     """The runner the options ask for; connection and missing-extra errors become UserErrors."""
     from reliability.runners import make_runner
+    from studies.runner import MAX_WORKERS
 
+    check_runner_options(args)
     if not (math.isfinite(args.scheduler_timeout_s) and args.scheduler_timeout_s > 0):
         raise UserError(f"--scheduler-timeout-s = {args.scheduler_timeout_s} must be > 0")
+    check_count("--workers", args.workers, 1, MAX_WORKERS)
     backend = args.backend
     if backend is None:
         backend = "serial" if args.workers == 1 else "loky"
@@ -354,6 +347,25 @@ def make_runner(args: argparse.Namespace) -> Any:
         ) from err
     except (ConnectionError, ImportError) as err:
         raise UserError(str(err)) from err
+
+
+#: The longest wait for a Dask scheduler, in s (as a settings file's [runner] allows).
+MAX_SCHEDULER_TIMEOUT_S = 3600.0
+
+
+def check_runner_options(args: argparse.Namespace) -> None:
+    """The runner options' values, before anything is started: ``--workers`` in
+    [1, MAX_WORKERS] and ``--scheduler-timeout-s`` in (0, a day]."""
+    from studies.runner import MAX_WORKERS
+
+    if args.workers is not None:
+        check_count("--workers", args.workers, 1, MAX_WORKERS)
+    t = args.scheduler_timeout_s
+    if t is not None and not (math.isfinite(t) and 0 < t <= MAX_SCHEDULER_TIMEOUT_S):
+        raise UserError(
+            f"--scheduler-timeout-s = {t} is outside the allowed range (0, "
+            f"{MAX_SCHEDULER_TIMEOUT_S:g}] s"
+        )
 
 
 def fixed_scenario(args: argparse.Namespace, *, allow_extrapolation: bool = False) -> Any:

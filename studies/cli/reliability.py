@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
+from capture.validation import MAX_RUNS
 from studies.cli.options import (
     UserError,
     add_close_time_option,
@@ -14,6 +16,7 @@ from studies.cli.options import (
     add_scenario_options,
     add_seed_option,
     check_count,
+    check_runner_options,
     fixed_scenario,
     given_scenario_options,
     load_model,
@@ -91,6 +94,11 @@ def keeps_runs(args: argparse.Namespace) -> bool:
     return args.store is not None
 
 
+#: The smallest --target-halfwidth: its worst case (p = 1/2, 95%) needs ~960,000 runs, just
+#: under MAX_RUNS, so the sequential study's limit never passes MAX_RUNS without --max-n.
+MIN_HALFWIDTH = 1e-3
+
+
 def run(args: argparse.Namespace) -> int:
     """``tethernet reliability``: a Monte Carlo estimate; returns the exit status."""
     from capture.config import PRESET_NODES_PER_SIDE, is_reduced_preset
@@ -104,12 +112,19 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(
             f"--max-n = {args.max_n} only applies with --target-halfwidth (sequential estimation)"
         )
-    if args.target_halfwidth is not None and not 0.0 < args.target_halfwidth < 0.5:
-        raise UserError(f"--target-halfwidth = {args.target_halfwidth} must be in (0, 0.5)")
+    h = args.target_halfwidth
+    if h is not None and not (math.isfinite(h) and MIN_HALFWIDTH <= h < 0.5):
+        raise UserError(
+            f"--target-halfwidth = {h} is outside the allowed range [{MIN_HALFWIDTH:g}, 0.5) "
+            f"(a smaller one can need more than MAX_RUNS = {MAX_RUNS:,} runs)"
+        )
     if args.max_n is not None:
         check_count("--max-n", args.max_n, minimum=args.n)
-    if args.batch_size is not None and args.batch_size < 1:
-        raise UserError(f"--batch-size = {args.batch_size} must be >= 1")
+    if args.batch_size is not None:
+        check_count("--batch-size", args.batch_size)
+    if args.study is not None and not args.study.strip():
+        raise UserError(f"--study = {args.study!r} must be a non-empty name")
+    check_runner_options(args)
     if args.records and not args.json:
         raise UserError("--records only applies with --json")
     given = given_scenario_options(args)
@@ -117,8 +132,10 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--doe draws the scenarios; do not also give {', '.join(given)}")
     config, uncertainty = load_model(args, args.close_time_s)
     scenarios = DoESampler() if args.doe else fixed_scenario(args)
-    if args.store is not None and not args.store.parent.is_dir():
-        raise UserError(f"--store: directory {args.store.parent} does not exist")
+    if args.store is not None:
+        from reliability.store import check_store_path
+
+        check_store_path(args.store)
     with make_runner(args) as runner:
         est = estimate(
             args.close_time_s,

@@ -10,7 +10,6 @@ from studies.cli.options import (
     add_output_options,
     add_runner_options,
     add_settings_options,
-    add_trust_pickle,
     study_settings,
 )
 from studies.compare.records import CONTROL_KEYS, RULE_LABELS, SECOND_POLICY
@@ -48,7 +47,6 @@ def run(args: argparse.Namespace) -> int:
         out_dir=args.out,
         progress=not args.no_progress,
         force=args.force,
-        trust_pickle=args.trust_pickle,
     )
     print(_console_summary(res))
     return 0
@@ -109,7 +107,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "and compared (Holm-adjusted) with the fixed and scenario-aware rules, its controls "
         "and the first policy",
     )
-    add_trust_pickle(p, "a policy that is an old stable-baselines3 .zip")
     p.add_argument(
         "--baseline",
         type=Path,

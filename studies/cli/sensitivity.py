@@ -14,6 +14,7 @@ from studies.cli.options import (
     add_scenario_options,
     add_seed_option,
     check_count,
+    check_runner_options,
     fixed_scenario,
     load_model,
     make_runner,
@@ -32,6 +33,10 @@ DESCRIPTION = (
     "indices with 95% intervals; Morris is the cheap screen. The design's run count "
     "is checked against --max-runs before anything runs."
 )
+
+
+#: The widest noise a sensitivity design may range over, in seed Table 5 margins.
+MAX_NOISE_SCALE = 10.0
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -83,15 +88,31 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("tethernet sensitivity needs SALib: pip install 'tethernet[sensitivity]'")
     if args.seed < 0:
         raise UserError(f"--seed = {args.seed} must be >= 0")
-    if not (math.isfinite(args.noise_scale_max) and args.noise_scale_max > 0):
-        raise UserError(f"--noise-scale-max = {args.noise_scale_max} must be > 0")
+    if not (math.isfinite(args.noise_scale_max) and 0 < args.noise_scale_max <= MAX_NOISE_SCALE):
+        raise UserError(
+            f"--noise-scale-max = {args.noise_scale_max} is outside the allowed range "
+            f"(0, {MAX_NOISE_SCALE:g}] (times the seed Table 5 margins)"
+        )
+    if args.second_order and args.method != "sobol":
+        raise UserError(
+            f"--second-order applies to --method sobol only (Morris has no second-order "
+            f"indices), got --method {args.method}"
+        )
+    check_runner_options(args)
     config, uncertainty = load_model(args, args.close_time_s)
+    try:  # the widest noise the design asks for is still a noise model
+        uncertainty.scaled(args.noise_scale_max)
+    except ValueError as err:
+        raise UserError(f"--noise-scale-max = {args.noise_scale_max}: {err}") from None
     defaults = {f.name: f for f in default_factors(noise_scale=(0.0, args.noise_scale_max))}
     if args.factors is None:
         factors = tuple(defaults.values())
     else:
         names = [n.strip() for n in args.factors.split(",") if n.strip()]
         unknown = [n for n in names if n not in defaults]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise UserError(f"--factors: {', '.join(twice)} given more than once")
         if unknown or not names:
             raise UserError(
                 f"--factors: unknown factor(s) {unknown}; allowed: {', '.join(defaults)}"

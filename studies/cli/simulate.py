@@ -154,9 +154,17 @@ def run(args: argparse.Namespace) -> int:
     if rule is not None:
         check_close_time(rule, config)
     if args.save_trajectory is not None:
+        # numpy adds .npz to a name without it: name (and later print) the file it writes
+        traj = args.save_trajectory
+        if traj.suffix != ".npz":
+            args.save_trajectory = traj.with_name(traj.name + ".npz")
         parent = args.save_trajectory.parent
         if not parent.is_dir():
             raise UserError(f"--save-trajectory: directory {parent} does not exist")
+        if args.save_trajectory.is_symlink() or args.save_trajectory.is_dir():
+            raise UserError(
+                f"--save-trajectory: {args.save_trajectory} is a symbolic link or a folder"
+            )
     render_suffix: str | None = None
     if args.render is None:
         if args.render_frames is not None:

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from studies.cli.options import UserError, add_trust_pickle
+from studies.cli.options import UserError, check_count
 
 __all__ = ["DESCRIPTION", "HELP", "QUICK_OVERRIDES", "add_arguments", "run"]
 
@@ -39,13 +39,15 @@ def run(args: argparse.Namespace) -> int:
 
     if args.resume is not None and args.out is not None:
         raise UserError("give either --resume RUN_DIR or --out RUN_DIR, not both")
-    for opt, value in (
-        ("--total-steps", args.total_steps),
-        ("--envs", args.envs),
-        ("--seeds", args.seeds),
+    if args.force and args.resume is not None:
+        raise UserError("--force starts a run afresh: give it with --out, not --resume")
+    for opt, value, most in (
+        ("--total-steps", args.total_steps, MAX_TOTAL_STEPS),
+        ("--envs", args.envs, MAX_ENVS),
+        ("--seeds", args.seeds, MAX_SEEDS),
     ):
-        if value is not None and value < 1:
-            raise UserError(f"{opt} = {value} must be >= 1")
+        if value is not None:
+            check_count(opt, value, 1, most)
     config: Any = None
     if args.config is not None:
         config = PolicyConfig.from_toml(args.config)
@@ -53,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
         base = config if config is not None else PolicyConfig.from_toml()
         config = PolicyConfig.from_dict(QUICK_OVERRIDES, base=base)
     run_dir = args.resume if args.resume is not None else (args.out or Path("runs/policy"))
+    _claim_run_dir(args, run_dir)
     try:
         return _train(args, config, run_dir)
     except KeyboardInterrupt:
@@ -71,6 +74,26 @@ def run(args: argparse.Namespace) -> int:
         return 130
 
 
+#: Bounds of the command line's counts (a budget beyond them is a typo, not a study).
+MAX_TOTAL_STEPS = 10**10
+MAX_ENVS = 256
+MAX_SEEDS = 100
+
+
+def _claim_run_dir(args: argparse.Namespace, run_dir: Path) -> None:
+    """The run folder, by the output-folder rules of every command
+    (:mod:`capture.outputs`): a new run needs a new or empty folder or one a previous
+    ``tethernet train`` wrote (``--force``: its files are removed first); a resumed run's
+    folder is recorded in its marker when it has one."""
+    from capture.outputs import check_output_dir, claim_output_dir, marker_command
+
+    command = "tethernet train"
+    if args.resume is None:
+        claim_output_dir(check_output_dir(run_dir, command, force=args.force))
+    elif run_dir.is_dir() and marker_command(run_dir) == command:
+        claim_output_dir(check_output_dir(run_dir, command))
+
+
 def _train(args: argparse.Namespace, config: Any, run_dir: Path) -> int:
     from policy.train import train
 
@@ -85,7 +108,6 @@ def _train(args: argparse.Namespace, config: Any, run_dir: Path) -> int:
             n_envs=args.envs,
             resume=args.resume is not None,
             progress_bar=not args.no_progress and sys.stderr.isatty(),
-            trust_pickle=args.trust_pickle,
         )
         for r in results:
             print(f"{r.run_dir}: {r.global_step:,} steps, {r.episodes:,} episodes")
@@ -98,7 +120,6 @@ def _train(args: argparse.Namespace, config: Any, run_dir: Path) -> int:
         n_envs=args.envs,
         resume=args.resume is not None,
         progress_bar=not args.no_progress and sys.stderr.isatty(),
-        trust_pickle=args.trust_pickle,
     )
     print(f"run directory : {result.run_dir}")
     print(f"steps         : {result.global_step:,}  (reward stage {result.reward_stage})")
@@ -131,7 +152,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--out",
         type=Path,
         default=None,
-        help="new run directory (default runs/policy); refused if it already holds a run",
+        help="new run directory (default runs/policy): a new or empty folder, or one a "
+        "previous `tethernet train` wrote (refused if it already holds a run); any other "
+        "folder is refused",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="start afresh in a folder a previous tethernet command wrote: the files its "
+        "marker lists as written by tethernet are removed first (nothing else)",
     )
     p.add_argument(
         "--resume",
@@ -158,4 +187,3 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "K can be raised later",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_trust_pickle(p, "an old pickled resume point (resume.zip, resume_rng.pkl)")

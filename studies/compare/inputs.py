@@ -16,7 +16,7 @@ from capture.validation import InputError
 from studies.compare.provenance import config_difference, describe_config
 from studies.compare.records import STUDY_DOE, STUDY_SCENARIO, Plan, ReportInputError
 from studies.compare.settings import CompareSettings
-from studies.outputs import claim_output_dir, json_ready
+from studies.outputs import check_output_dir, claim_output_dir, json_ready
 from studies.runner import RUNNER_KEYS
 
 __all__ = ["find_policy_model", "prepare"]
@@ -35,9 +35,7 @@ def _without_runner(settings: Mapping[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in settings.items() if k not in RUNNER_KEYS}
 
 
-def _load_policy_rule(
-    path: Path, actions: str = "deterministic", trust_pickle: bool = False
-) -> Any:
+def _load_policy_rule(path: Path, actions: str = "deterministic") -> Any:
     """:func:`policy.load_rule` (the hook tests replace with a fake)."""
     try:
         from policy import load_rule
@@ -46,8 +44,6 @@ def _load_policy_rule(
             f"cannot load policy {path}: this tethernet has no policy.load_rule ({err})"
         ) from err
     try:
-        if trust_pickle:
-            return load_rule(path, actions, trust_pickle=True)
         return load_rule(path, actions)
     except (OSError, ValueError) as err:
         raise ReportInputError(f"cannot load policy {path}: {err}") from err
@@ -67,8 +63,8 @@ def _load_scenario_aware(path: Path) -> Any:
 
 def find_policy_model(path: Path) -> Path:
     """The model file a policy path stands for (the layout of :func:`policy.train`): the file
-    itself (a ``.safetensors``, or a legacy ``.zip``), or in a run directory ``best_model``,
-    else its latest checkpoint ``checkpoints/step_*``.
+    itself (a ``.safetensors``, or a legacy ``.zip``: refused when loaded), or in a run
+    directory ``best_model``, else its latest checkpoint ``checkpoints/step_*``.
 
     :raises ReportInputError: if there is no model there.
     """
@@ -249,18 +245,16 @@ def prepare(
     out_dir: Path,
     *,
     force: bool = False,
-    trust_pickle: bool = False,
     second_policy_dir: Path | None = None,
 ) -> Plan:
     """Validate every input; nothing long runs here (loading a given policy at most).
 
-    ``trust_pickle`` allows a given (or previously selected) policy that is a legacy
-    stable-baselines3 ``.zip`` (unpickled on load).  ``second_policy_dir``: a second trained
+    ``second_policy_dir``: a second trained
     policy to evaluate beside the first (same checks; a ``--seeds`` folder gives its chosen
     seed).
     """
-    try:
-        claim_output_dir(out_dir, "tethernet report", force=force)
+    try:  # checked now; claimed (--force's removals) once every input has validated
+        claimed = check_output_dir(out_dir, "tethernet report", force=force)
     except InputError as err:
         raise ReportInputError(str(err)) from err
     try:
@@ -299,17 +293,16 @@ def prepare(
             )
         _check_baseline_summary(summary, bdir, config, scenario, settings)
     else:
-        if not (bdir.parent.is_dir() and os.access(bdir.parent, os.W_OK)):
+        if bdir.parent.exists() and not (bdir.parent.is_dir() and os.access(bdir.parent, os.W_OK)):
             raise ReportInputError(f"cannot create the baseline report in {bdir}")
 
     policy_rule = None
     pconfig = None
     pgiven = policy_dir is not None
     ppath = Path(policy_dir) if policy_dir is not None else out_dir / "policy"
-    trust = {"trust_pickle": True} if trust_pickle else {}
     seeds = chosen = None
     if pgiven:
-        ppath, policy_rule, seeds, chosen = _given_policy(ppath, settings, config, trust)
+        ppath, policy_rule, seeds, chosen = _given_policy(ppath, settings, config)
     else:
         pconfig = _policy_config(settings)
         selected = (ppath / "selection.json").is_file() and any(
@@ -323,7 +316,7 @@ def prepare(
                 seeds, chosen = read_seeds(ppath)
                 ppath = ppath / f"seed_{chosen}"
         if selected:
-            policy_rule = _load_policy_rule(ppath, settings.policy_actions, **trust)
+            policy_rule = _load_policy_rule(ppath, settings.policy_actions)
             _check_policy_rule(policy_rule, config, ppath)
         else:
             try:
@@ -336,9 +329,11 @@ def prepare(
                     "no --policy given and this tethernet cannot train one: policy has no "
                     + ", ".join(missing)
                 )
-    second_path, second_rule = _second_policy(
-        second_policy_dir, settings, config, policy_rule, trust
-    )
+    second_path, second_rule = _second_policy(second_policy_dir, settings, config, policy_rule)
+    try:
+        claim_output_dir(claimed)
+    except InputError as err:
+        raise ReportInputError(str(err)) from err
     return Plan(
         settings=settings,
         config=config,
@@ -360,7 +355,7 @@ def prepare(
 
 
 def _given_policy(
-    path: Path, settings: CompareSettings, config: Any, trust: dict[str, bool]
+    path: Path, settings: CompareSettings, config: Any
 ) -> tuple[Path, Any, Any, int | None]:
     """A policy given by path, loaded and checked against the capture model: its path (the
     chosen seed's run for a ``--seeds`` folder), rule, seeds record and chosen seed (None, None
@@ -370,19 +365,19 @@ def _given_policy(
         seeds, chosen = read_seeds(path)
         path = path / f"seed_{chosen}"
     model = find_policy_model(path)
-    rule = _load_policy_rule(path, settings.policy_actions, **trust)
+    rule = _load_policy_rule(path, settings.policy_actions)
     _check_policy_rule(rule, config, model)
     return path, rule, seeds, chosen
 
 
 def _second_policy(
-    path: Path | None, settings: CompareSettings, config: Any, first: Any, trust: dict[str, bool]
+    path: Path | None, settings: CompareSettings, config: Any, first: Any
 ) -> tuple[Path | None, Any]:
     """The second policy's path and rule (:func:`_given_policy`); it must be another model
     than the first."""
     if path is None:
         return None, None
-    path, rule, _, _ = _given_policy(Path(path), settings, config, trust)
+    path, rule, _, _ = _given_policy(Path(path), settings, config)
     if first is not None and rule.rule_id == first.rule_id:
         raise ReportInputError(
             f"--second-policy {path} is the same model as --policy ({rule.rule_id}); give "

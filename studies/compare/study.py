@@ -55,7 +55,6 @@ def run(
     progress: bool = True,
     simulator: Any = None,
     force: bool = False,
-    trust_pickle: bool = False,
     second_policy_dir: str | Path | None = None,
 ) -> CompareResult:
     """Run the comparison study end to end and write the report.
@@ -75,8 +74,6 @@ def run(
         MuJoCo physics.  Its runs are stored under its own simulator id.
     :param force: write into ``out_dir`` even when it is a non-empty folder that is not a
         previous ``tethernet report`` output.
-    :param trust_pickle: allow a given (or previously selected) policy that is a legacy
-        stable-baselines3 ``.zip`` (unpickled on load: it can run code); refused otherwise.
     :param second_policy_dir: a second trained policy (e.g. the other objective's), run on the
         same runs as every rule, with state-blind controls of its own, and compared with the
         fixed and scenario-aware rules, its controls and the first policy.
@@ -103,7 +100,6 @@ def run(
         None if baseline_dir is None else Path(baseline_dir),
         out,
         force=force,
-        trust_pickle=trust_pickle,
         second_policy_dir=None if second_policy_dir is None else Path(second_policy_dir),
     )
     wall: dict[str, float] = {}
