@@ -3,15 +3,28 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
-if TYPE_CHECKING:
-    from studies.baseline import BaselineSettings
-
-__all__ = ["plot_gp", "plot_scenario_aware"]
+__all__ = ["BaselinePlotSettings", "plot_gp", "plot_scenario_aware"]
 
 
-def plot_gp(result: Any, grid: Any, settings: BaselineSettings, path: Path) -> None:
+class BaselinePlotSettings(Protocol):
+    """What the figures read of the study's settings (:class:`studies.baseline.BaselineSettings`;
+    a protocol, so this module does not import the study that imports it)."""
+
+    @property
+    def preset(self) -> str: ...
+    @property
+    def reduced(self) -> bool: ...
+    @property
+    def bounds_s(self) -> tuple[float, float]: ...
+    @property
+    def runs_per_point(self) -> int: ...
+    @property
+    def grid_n(self) -> int: ...
+
+
+def plot_gp(result: Any, grid: Any, settings: BaselinePlotSettings, path: Path) -> None:
     """GP mean and 95% interval of P[success] vs close time, the evaluated points and the grid;
     the incumbent per iteration (``gp.png``)."""
     import matplotlib
@@ -78,7 +91,7 @@ def plot_gp(result: Any, grid: Any, settings: BaselineSettings, path: Path) -> N
     plt.close(fig)
 
 
-def plot_scenario_aware(fit: Any, loo: Any, settings: BaselineSettings, path: Path) -> None:
+def plot_scenario_aware(fit: Any, loo: Any, settings: BaselinePlotSettings, path: Path) -> None:
     """Predicted (LOO and in-sample) vs optimised close time; optimum vs distance."""
     import matplotlib
 

@@ -4,15 +4,26 @@ searches and a slice of the multi-fidelity GP's P[success]."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
-if TYPE_CHECKING:
-    from studies.design import DesignStudySettings
-
-__all__ = ["plot_convergence", "plot_slice"]
+__all__ = ["DesignPlotSettings", "plot_convergence", "plot_slice"]
 
 
-def plot_convergence(results: dict[str, Any], settings: DesignStudySettings, path: Path) -> None:
+class DesignPlotSettings(Protocol):
+    """What the figures read of the study's settings (:class:`studies.design.DesignStudySettings`;
+    a protocol, so this module does not import the study that imports it)."""
+
+    @property
+    def form(self) -> str: ...
+    @property
+    def target(self) -> float: ...
+    @property
+    def high(self) -> str: ...
+    @property
+    def reduced(self) -> bool: ...
+
+
+def plot_convergence(results: dict[str, Any], settings: DesignPlotSettings, path: Path) -> None:
     """``convergence.png``: per method the recommendation's posterior P[success] (95% band)
     and its launch energy against target-fidelity-equivalent runs (full-net runs unless the
     target is a reduced net), with the final confirmations."""
@@ -62,7 +73,7 @@ def plot_convergence(results: dict[str, Any], settings: DesignStudySettings, pat
     plt.close(fig)
 
 
-def plot_slice(res: Any, settings: DesignStudySettings, path: Path) -> None:
+def plot_slice(res: Any, settings: DesignPlotSettings, path: Path) -> None:
     """``slice.png``: the GP's P[success] at the target fidelity over the first two searched
     variables (the others at the chosen design's values), with the evaluated points."""
     import matplotlib

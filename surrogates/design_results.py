@@ -5,6 +5,7 @@ through ``to_dict()``."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -14,7 +15,7 @@ from reliability.runners import Simulator
 from surrogates.design import Design, DesignSpace
 from surrogates.mf_model import MultiFidelitySuccessGP
 
-__all__ = ["DesignIteration", "DesignPoint", "DesignResult", "Fidelity"]
+__all__ = ["DesignIteration", "DesignPoint", "DesignResult", "Fidelity", "fit_design_gp"]
 
 
 @dataclass(frozen=True)
@@ -186,3 +187,14 @@ class DesignResult:
             "iterations": [it.to_dict() for it in self.iterations],
             "settings": self.settings,
         }
+
+
+def fit_design_gp(points: Sequence[DesignPoint], space: DesignSpace) -> MultiFidelitySuccessGP:
+    """A :class:`MultiFidelitySuccessGP` fitted to every evaluated point (design mapped to the
+    unit cube of ``space``, the point's fidelity input ``s``, ``k`` successes in ``n`` runs)."""
+    return MultiFidelitySuccessGP(space.dim).fit(
+        space.to_unit([p.design for p in points]),
+        [p.s for p in points],
+        [p.k for p in points],
+        [p.n for p in points],
+    )

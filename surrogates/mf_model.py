@@ -8,13 +8,12 @@ smooth bias GP, which is how the small net relates to the full one (biased, corr
 observation noise is binomial and known, as in :class:`~surrogates.models.SuccessGP`:
 ``p~ = (k + 1/2) / (n + 1)``, ``train_Yvar = p~ (1 - p~) / n``.
 
-:func:`fit_design_gp` fits it to evaluated :class:`~surrogates.design_results.DesignPoint`\\ s.
+:func:`surrogates.design_results.fit_design_gp` fits it to a search's evaluated points.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import torch
@@ -28,11 +27,7 @@ from surrogates.models import (
     torch_threads,
 )
 
-if TYPE_CHECKING:
-    from surrogates.design import DesignSpace
-    from surrogates.design_results import DesignPoint
-
-__all__ = ["LOW_S", "TARGET_S", "MultiFidelitySuccessGP", "fit_design_gp"]
+__all__ = ["LOW_S", "TARGET_S", "MultiFidelitySuccessGP"]
 
 #: Fidelity input of the GP: the target fidelity and the cheap one.
 TARGET_S = 1.0
@@ -129,14 +124,3 @@ class MultiFidelitySuccessGP:
 
         mean, std = self.posterior_mean_std(x_unit, s)
         return np.asarray(norm.cdf((mean - target) / np.maximum(std, 1e-12)), dtype=float)
-
-
-def fit_design_gp(points: Sequence[DesignPoint], space: DesignSpace) -> MultiFidelitySuccessGP:
-    """A :class:`MultiFidelitySuccessGP` fitted to every evaluated point (design mapped to the
-    unit cube of ``space``, the point's fidelity input ``s``, ``k`` successes in ``n`` runs)."""
-    return MultiFidelitySuccessGP(space.dim).fit(
-        space.to_unit([p.design for p in points]),
-        [p.s for p in points],
-        [p.k for p in points],
-        [p.n for p in points],
-    )

@@ -104,7 +104,13 @@ from capture.validation import InputError
 from reliability.context import MonteCarlo, monte_carlo_or_default, settings_or_default
 from reliability.estimate import SuccessEstimate, estimate
 from surrogates.design import Design, DesignSpace
-from surrogates.design_results import DesignIteration, DesignPoint, DesignResult, Fidelity
+from surrogates.design_results import (
+    DesignIteration,
+    DesignPoint,
+    DesignResult,
+    Fidelity,
+    fit_design_gp,
+)
 from surrogates.design_settings import DesignBOSettings, Method, Problem
 from surrogates.mf_acquisition import (
     Acquisition,
@@ -113,7 +119,7 @@ from surrogates.mf_acquisition import (
     cost_norm,
     default_acquisition,
 )
-from surrogates.mf_model import LOW_S, TARGET_S, MultiFidelitySuccessGP, fit_design_gp
+from surrogates.mf_model import LOW_S, TARGET_S, MultiFidelitySuccessGP
 from surrogates.models import DTYPE, torch_threads
 
 __all__ = [
