@@ -116,3 +116,28 @@ def test_a_legacy_store_is_the_legacy_physics(
         with pytest.raises(PhysicsMismatchError, match=r"MuJoCo 4\.0\.1, model schema 1"):
             estimate(0.3, DoESampler(), 4, 5, mc=MonteCarlo(config=tiny_config, store=path))
     assert sid != legacy_sid
+
+
+def test_the_cli_refuses_new_runs_on_another_physics_with_one_line(
+    tmp_path: Path,
+    tiny_toml: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from studies.cli import main
+
+    from helpers import cli_error
+
+    store = tmp_path / "r.sqlite"
+    argv = ["reliability", "--preset", "small", "--config", str(tiny_toml)]
+    argv += ["--close-time-s", "0.3", "--backend", "serial", "--store", str(store), "--json"]
+    with monkeypatch.context() as m:
+        m.setattr(store_module, "physics_version", lambda: dict(OTHER_PHYSICS))
+        assert main([*argv, "--n", "2"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert main([*argv, "--n", "2"]) == 0  # every run stored: served as they are
+    assert json.loads(capsys.readouterr().out)["p_hat"] == first["p_hat"]
+    message = cli_error(capsys, [*argv, "--n", "3"])
+    assert "MuJoCo 0.0.0-other" in message and "mix two physics" in message
+    with ResultStore(store) as db:
+        assert db.count() == 2
