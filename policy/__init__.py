@@ -11,7 +11,8 @@
 * :mod:`policy.config`: the training configuration (``policy/default.toml``, seed Table 6).
 * :mod:`policy.vec_env`: :class:`~policy.vec_env.BatchVecEnv`, all copies in one ``mujoco.batch``.
 
-* :mod:`policy.train`: :func:`train`, resumable PPO training with checkpoints and logs.
+* :mod:`policy.train`: :func:`policy.train.train`, resumable PPO training with checkpoints and
+  logs.
 * :mod:`policy.rule`: :func:`load_rule`, a trained policy as a closing rule of
   :func:`reliability.estimate`.
 * :mod:`policy.select`: :func:`select_checkpoint`, the seed's checkpoint selection plus a
@@ -19,18 +20,14 @@
 * :mod:`policy.seeds`: several training seeds of one config, selected per seed, and their
   spread.
 
-Importing :mod:`policy` needs gymnasium; :func:`train`, :func:`load_rule` and
-:func:`select_checkpoint` import stable-baselines3 and torch when first called.
-``policy.train`` stays the function after the :mod:`policy.train` module is imported (import
-the module's contents with ``from policy.train import ...``).
+Importing :mod:`policy` needs gymnasium; :func:`load_rule` and :func:`select_checkpoint`
+import stable-baselines3 and torch when first called, :mod:`policy.train` when it is imported
+(``from policy.train import train``).
 """
 
 from __future__ import annotations
 
 import importlib
-import sys
-import types
-from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -41,8 +38,6 @@ from policy.env import ENV_ID, CaptureEnv, ScaledObservation
 from policy.reward import SEED_STAGES, STAGE_BOUNDARIES, stage_for_step
 
 if TYPE_CHECKING:
-    from stable_baselines3.common.callbacks import BaseCallback
-
     from capture.scenario import DoESampler, Scenario
     from policy.rule import PolicyClosingRule
     from policy.select import CheckpointSelection
@@ -51,48 +46,6 @@ if TYPE_CHECKING:
 
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(id=ENV_ID, entry_point="policy.env:CaptureEnv")
-
-
-def train(
-    config: PolicyConfig | str | Path | None = None,
-    run_dir: str | Path = "runs/policy",
-    *,
-    total_steps: int | None = None,
-    n_envs: int | None = None,
-    resume: bool = False,
-    progress_bar: bool = True,
-    callbacks: Sequence[BaseCallback] = (),
-    torch_threads: int = 1,
-) -> TrainResult:
-    """Train the closing policy with PPO; resumable (:func:`policy.train.train`, imported on
-    first use: it needs stable-baselines3 and torch).
-
-    :param config: a :class:`PolicyConfig`, a TOML path, or None (``policy/default.toml``).
-        When resuming, the run's own ``config.toml`` is used and this must be None or equal.
-    :param run_dir: the run directory (created; :mod:`policy.train` lists its contents).
-    :param total_steps: overrides ``train.total_steps`` (environment steps over all envs);
-        when resuming it may be raised to train on.
-    :param n_envs: overrides ``train.n_envs``.
-    :param resume: continue the run in ``run_dir`` from its resume point.
-    :param progress_bar: draw a rich progress bar.
-    :param callbacks: extra stable-baselines3 callbacks (run after the built-in ones).
-    :param torch_threads: torch CPU threads for the updates (1 leaves the cores to MuJoCo).
-    :return: a :class:`policy.train.TrainResult`.
-    :raises PolicyConfigError: for a bad config, a run dir that exists when not resuming,
-        or a missing / mismatched / damaged resume point (nothing on disk is changed then).
-    """
-    from policy.train import train as _train
-
-    return _train(
-        config,
-        run_dir,
-        total_steps=total_steps,
-        n_envs=n_envs,
-        resume=resume,
-        progress_bar=progress_bar,
-        callbacks=callbacks,
-        torch_threads=torch_threads,
-    )
 
 
 def load_rule(path: str | Path, actions: str = "deterministic") -> PolicyClosingRule:
@@ -177,18 +130,6 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-class _PolicyPackage(types.ModuleType):
-    """Keeps ``policy.train`` the function when the :mod:`policy.train` submodule is imported
-    (the import system would otherwise set the package attribute to the module)."""
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        if name == "train" and isinstance(value, types.ModuleType):
-            return
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _PolicyPackage
-
 __all__ = [
     "ENV_ID",
     "SEED_STAGES",
@@ -203,5 +144,4 @@ __all__ = [
     "load_rule",
     "select_checkpoint",
     "stage_for_step",
-    "train",
 ]

@@ -26,7 +26,7 @@ random numbers; DESIGN.md §6).  Imports only :mod:`capture` from tethernet.
 from reliability.compare import Comparison, compare, holm, mcnemar_exact, paired_difference_ci
 from reliability.context import MonteCarlo
 from reliability.controls import EmpiricalCloseTimeRule, median_close_time, state_blind_controls
-from reliability.dependence import CloseTimeDependence, close_time_dependence, scenario_features
+from reliability.dependence import CloseTimeDependence, close_time_dependence, distance_tilt_spin
 from reliability.estimate import Statistic, SuccessEstimate, estimate
 from reliability.runners import (
     BACKENDS,
@@ -71,13 +71,13 @@ __all__ = [
     "close_time_dependence",
     "compare",
     "default_factors",
+    "distance_tilt_spin",
     "estimate",
     "holm",
     "make_runner",
     "mcnemar_exact",
     "median_close_time",
     "paired_difference_ci",
-    "scenario_features",
     "sensitivity",
     "state_blind_controls",
 ]

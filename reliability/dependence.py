@@ -36,8 +36,8 @@ __all__ = [
     "CloseTimeDependence",
     "DependenceCurve",
     "close_time_dependence",
+    "distance_tilt_spin",
     "plot_close_time_dependence",
-    "scenario_features",
 ]
 
 #: The regressors, in column order.
@@ -45,7 +45,7 @@ DEPENDENCE_FEATURES: tuple[str, ...] = ("distance_m", "tilt_rad", "spin_rad_s")
 _CURVES = ("distance_m", "spin_rad_s")
 
 
-def scenario_features(scenario: Scenario | Mapping[str, Any]) -> tuple[float, float, float]:
+def distance_tilt_spin(scenario: Scenario | Mapping[str, Any]) -> tuple[float, float, float]:
     """``(distance_m, tilt_rad, spin_rad_s)`` of a scenario (a :class:`Scenario` or its dict)."""
     s = scenario if isinstance(scenario, Scenario) else Scenario.from_dict(dict(scenario))
     rzz = Rotation.from_euler("xyz", s.orientation_rad).as_matrix()[2, 2]
@@ -199,7 +199,7 @@ def close_time_dependence(
     closed = ~np.isnan(t_all)
     if closed.sum() < 2:
         raise ValueError(f"close_time_dependence needs >= 2 runs that closed, got {closed.sum()}")
-    feats = np.array([scenario_features(s) for s, c in zip(scenarios, closed, strict=True) if c])
+    feats = np.array([distance_tilt_spin(s) for s, c in zip(scenarios, closed, strict=True) if c])
     t = t_all[closed]
     design = np.column_stack([np.ones(t.size), feats])
     beta, *_ = np.linalg.lstsq(design, t, rcond=None)

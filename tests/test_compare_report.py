@@ -442,7 +442,7 @@ def test_produces_missing_baseline_and_policy_then_reuses_them(
         return types.SimpleNamespace(to_dict=lambda: {"best": "step_1.zip"})
 
     monkeypatch.setattr(baseline_mod, "run_baseline", fake_baseline)
-    monkeypatch.setattr(policy_pkg, "train", fake_train, raising=False)
+    monkeypatch.setattr("policy.train.train", fake_train)
     monkeypatch.setattr(policy_pkg, "select_checkpoint", fake_select, raising=False)
     settings = _settings(model_toml, policy_total_steps=512, select_n_eval=3, select_n_confirm=5)
     out = tmp_path / "out"

@@ -197,7 +197,7 @@ def test_api_doc_lists_every_exported_name() -> None:
         "reliability.estimate",
         "reliability.compare",
         "surrogates.optimise_close_time",
-        "policy.train",
+        "policy.train.train",
         "policy.load_rule",
         "studies.compare.run",
     ],
@@ -230,7 +230,6 @@ def test_importing_studies_and_policy_does_not_import_torch() -> None:
 @pytest.mark.parametrize(
     ("wrapper", "module"),
     [
-        ("train", "policy.train"),
         ("load_rule", "policy.rule"),
         ("select_checkpoint", "policy.select"),
     ],
@@ -246,12 +245,15 @@ def test_policy_wrappers_match_their_implementations(wrapper: str, module: str) 
         assert f":param {name}:" in (lazy.__doc__ or ""), f"policy.{wrapper}: {name} undocumented"
 
 
-def test_policy_train_stays_the_function_after_the_module_is_imported() -> None:
+def test_policy_train_is_one_module_with_one_train_function() -> None:
+    """``policy.train`` is the module (no package attribute shadows it) and its ``train`` is
+    the one training function."""
+    import types
+
     import policy
-    import policy.train  # sets the package attribute unless guarded
+    import policy.train
 
-    assert inspect.isfunction(policy.train)
-    from policy import train
-
-    assert train is policy.train
-    assert policy.TrainResult is importlib.import_module("policy.train").TrainResult
+    assert type(policy) is types.ModuleType  # a plain package, no module-class hack
+    assert isinstance(policy.train, types.ModuleType)
+    assert inspect.isfunction(policy.train.train)
+    assert policy.TrainResult is policy.train.TrainResult

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from capture.scenario import DoESampler, Scenario
-from reliability import close_time_dependence, scenario_features
+from reliability import close_time_dependence, distance_tilt_spin
 
 
 @pytest.fixture(scope="module")
@@ -18,13 +18,13 @@ def doe() -> list[Scenario]:
 
 def test_scenario_features() -> None:
     s = Scenario(28.0, (0.3, 0.0, 0.0), (0.0, 0.03, -0.04))
-    d, tilt, spin = scenario_features(s)
+    d, tilt, spin = distance_tilt_spin(s)
     assert (d, spin) == (28.0, pytest.approx(0.05)) and tilt == pytest.approx(0.3)
-    assert scenario_features(s.to_dict()) == (d, tilt, spin)
+    assert distance_tilt_spin(s.to_dict()) == (d, tilt, spin)
 
 
 def test_linear_rule_has_r2_one_and_its_slopes(doe: list[Scenario]) -> None:
-    f = np.array([scenario_features(s) for s in doe])
+    f = np.array([distance_tilt_spin(s) for s in doe])
     t = 10.0 + 0.5 * f[:, 0] + 3.0 * f[:, 1] + 20.0 * f[:, 2]
     res = close_time_dependence(t, doe)
     assert res.r2 == pytest.approx(1.0, abs=1e-12) and res.n == 400
@@ -65,7 +65,7 @@ def test_bad_input_and_plot(doe: list[Scenario]) -> None:
     matplotlib.use("Agg")
     from reliability.dependence import plot_close_time_dependence
 
-    f = np.array([scenario_features(s) for s in doe])
+    f = np.array([distance_tilt_spin(s) for s in doe])
     a = close_time_dependence(10 + f[:, 0], doe)
     b = close_time_dependence(np.full(len(doe), 20.0) + 0.1 * f[:, 2], doe)
     fig = plot_close_time_dependence({"linear": a, "flat": b})

@@ -320,15 +320,9 @@ def prepare(
             _check_policy_rule(policy_rule, config, ppath)
         else:
             try:
-                import policy as policy_pkg
+                import policy.train  # noqa: F401 - training needs stable-baselines3 and torch
             except ImportError as err:
                 raise ReportInputError(f"cannot train a policy: {err}") from err
-            missing = [n for n in ("train", "select_checkpoint") if not hasattr(policy_pkg, n)]
-            if missing:
-                raise ReportInputError(
-                    "no --policy given and this tethernet cannot train one: policy has no "
-                    + ", ".join(missing)
-                )
     second_path, second_rule = _second_policy(second_policy_dir, settings, config, policy_rule)
     try:
         claim_output_dir(claimed)

@@ -41,6 +41,7 @@ def produce_policy(
     plan: Plan, runner: Any, store: Any, progress: bool, say: Callable[[str], None]
 ) -> tuple[Any, dict[str, Any]]:
     import policy as policy_pkg
+    import policy.train
 
     s = plan.settings
     if s.policy_seeds > 1:
@@ -54,7 +55,7 @@ def produce_policy(
         + (" (resuming)" if resume else "")
     )
     t0 = time.perf_counter()
-    res = policy_pkg.train(
+    res = policy.train.train(
         plan.policy_config, run_dir=run_dir, resume=resume, progress_bar=progress
     )
     info["train_wall_time_s"] = time.perf_counter() - t0
