@@ -2,7 +2,7 @@
 
 :func:`train` runs stable-baselines3's :class:`~stable_baselines3.PPO` on copies of
 :class:`policy.env.CaptureEnv` with the configuration of :mod:`policy.config` (defaults: seed
-Table 6 with the SB2 → SB3 mapping of DESIGN.md §5: ``batch_size = n_steps·n_envs/4``,
+Table 6 with the SB2 → SB3 mapping ``batch_size = n_steps·n_envs/4``,
 ``n_epochs = 4``, ``clip_range_vf = 0.2``), and keeps everything a long run needs in its run
 directory::
 
@@ -578,14 +578,18 @@ def train(
         counters = _env_counters(state, cfg.train.n_envs, root)
         point = read_resume(root)
         done = point.data["counters"]["num_timesteps"]
-        if done != state.get("global_step"):
+        rollout = stored.ppo.n_steps * stored.train.n_envs
+        noted = state.get("global_step")
+        # the resume point is written just before state.json: a kill between the two leaves
+        # it one rollout ahead, never more
+        if not (isinstance(noted, int) and 0 <= done - noted <= rollout):
             raise PolicyConfigError(
-                f"--resume {root}: resume.json counters.num_timesteps = {done} differs from "
-                f"state.json global_step = {state.get('global_step')!r} (a damaged or edited "
-                "run)"
+                f"--resume {root}: resume.json counters.num_timesteps = {done} does not fit "
+                f"state.json global_step = {noted!r} (equal, or one rollout of {rollout} "
+                "steps ahead); a damaged or edited run"
             )
         # a run never passes its budget by more than one rollout
-        most = stored.train.total_steps + stored.ppo.n_steps * stored.train.n_envs
+        most = stored.train.total_steps + rollout
         if done > most:
             raise PolicyConfigError(
                 f"--resume {root}: resume.json counters.num_timesteps = {done} is past the "

@@ -265,6 +265,63 @@ def test_4_a_signal_to_the_trainer_alone_exits_130_within_seconds(
         assert json.loads(resume.read_text())["counters"]["num_timesteps"] == step + 128
 
 
+_MID_STEP = """
+import sys
+from stable_baselines3.common.callbacks import BaseCallback
+from policy.config import PolicyConfig
+from policy.train import train
+
+
+class InterruptMidStep(BaseCallback):
+    # At the second rollout's start: the next wait on the second worker's answer raises
+    # KeyboardInterrupt after the first worker's answer was read, which is where a SIGINT to
+    # the trainer alone lands while the workers step (the hang of issue 35, made certain).
+    def _on_rollout_start(self):
+        if self.num_timesteps:
+            remote = self.training_env.remotes[1]
+            real = remote.recv
+
+            def recv():
+                remote.recv = real
+                raise KeyboardInterrupt
+
+            remote.recv = recv
+
+    def _on_step(self):
+        return True
+
+
+try:
+    train(PolicyConfig.from_toml(sys.argv[1]), sys.argv[2], progress_bar=False,
+          callbacks=[InterruptMidStep()])
+except KeyboardInterrupt:
+    sys.exit(130)
+"""
+
+
+@pytest.mark.slow  # a training process with two worker processes
+def test_4_an_interrupt_between_two_workers_answers_does_not_hang(tmp_path: Path) -> None:
+    import tomli_w
+
+    train = {"total_steps": 100_000, "n_envs": 2, "vec_env": "subproc"}
+    cfg = small_policy_config(tmp_path, {"n_steps": 64}, train)
+    (tmp_path / "c.toml").write_text(tomli_w.dumps(cfg.to_dict()))
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+        "PYTHONWARNINGS": "ignore",
+    }
+    argv = [sys.executable, "-c", _MID_STEP, str(tmp_path / "c.toml"), str(tmp_path / "run")]
+    proc = subprocess.Popen(argv, env=env, start_new_session=True, stderr=subprocess.PIPE)
+    try:
+        _, err = proc.communicate(timeout=180)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        pytest.fail("training hung in SubprocVecEnv.close after the interrupt")
+    assert proc.returncode == 130, err[-2000:]
+
+
 # ------------------------------------------------------------------ 5. verified policy files
 @pytest.fixture()
 def model_file(tmp_path: Path) -> Path:

@@ -56,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from policy.rule import ACTION_MODES, load_rule
     from policy.select import DEFAULT_CONFIRM_SEED, select_checkpoint
     from reliability.compare import compare, holm
+    from reliability.context import MonteCarlo
     from reliability.estimate import estimate
     from studies.compare.records import other_mode
 
@@ -105,15 +106,13 @@ def run(args: argparse.Namespace) -> int:
                 # Over the DoE the selection's fresh confirmation is the estimate: no rerun.
                 confirmation, seed = sel.confirmation, DEFAULT_CONFIRM_SEED
         scenarios: Any = fixed_scenario(args) if given else DoESampler("uniform")
+        study = f"evaluate:{seed}:{'doe' if not given else 'scenario'}"
+        if given:
+            study += ":" + json.dumps(scenarios.to_dict(), sort_keys=True)
         kwargs: dict[str, Any] = dict(
-            config=rule.capture_config,
-            runner=runner,
-            store=store,
-            study=f"evaluate:{seed}:{'doe' if not given else 'scenario'}",
+            mc=MonteCarlo(config=rule.capture_config, runner=runner, store=store, study=study),
             progress=not args.json and sys.stderr.isatty(),
         )
-        if given:
-            kwargs["study"] += ":" + json.dumps(scenarios.to_dict(), sort_keys=True)
         est = (
             confirmation
             if confirmation is not None
