@@ -458,24 +458,6 @@ def build_model(config: CaptureConfig) -> tuple[mujoco.MjModel, ModelIndex]:
         "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
         "rk4": mujoco.mjtIntegrator.mjINT_RK4,
     }[sim.integrator]
-    # Stages this model never uses, skipped: no joint, tendon or flex springs or dampers (the
-    # threads' spring-dampers are actuators), no gravity, no joint or tendon limits, no
-    # friction loss, no sensors, controls only ever 0 or 1 (inside their range), and no geom
-    # on the world body for parent filtering to act on.  Each stage adds exactly zero here, so
-    # the runs stay bit-identical (tests/test_physics_identity.py); a capture costs about 3%
-    # less (docs/performance.md).
-    dsbl = mujoco.mjtDisableBit
-    for flag in (
-        dsbl.mjDSBL_SPRING,
-        dsbl.mjDSBL_DAMPER,
-        dsbl.mjDSBL_GRAVITY,
-        dsbl.mjDSBL_LIMIT,
-        dsbl.mjDSBL_FRICTIONLOSS,
-        dsbl.mjDSBL_SENSOR,
-        dsbl.mjDSBL_CLAMPCTRL,
-        dsbl.mjDSBL_FILTERPARENT,
-    ):
-        opt.disableflags |= int(flag)
     masses = _add_net_nodes(spec, config)
     n_tether_points, m_tether_point = _add_chaser_and_tether_points(spec, config)
     _add_target(spec, config)

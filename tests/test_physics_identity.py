@@ -1,24 +1,20 @@
-"""Model changes that claim to keep the bits keep them (issue 30, item 3).
+"""The physics of the published runs is today's physics (issue 30, item 3).
 
-The stages ``capture.model.build_model`` disables (passive springs and dampers, gravity,
-limits, friction loss, sensors, control clamping, parent filtering) each add exactly zero in
-this model: runs with and without them are bit-identical.  And a committed full-net run of the
-published reference recomputes bit for bit under today's model and MuJoCo, so a change that
-moves the physics cannot land without a new model schema (``capture.model.MODEL_SCHEMA``).
+A committed full-net DoE run of the published reference (Table 5 noise, contact, locks)
+recomputes bit for bit under today's model and MuJoCo, so a change that moves the physics
+cannot land silently: it needs a new model schema (``capture.model.MODEL_SCHEMA``) or MuJoCo
+version, and then the published stores are another physics (``reliability.store``).
 """
 
 from __future__ import annotations
 
-import copy
 import json
 import lzma
 import sqlite3
 from pathlib import Path
 
-import mujoco
 import pytest
 
-import capture.sim
 from capture import DoESampler, simulate
 from capture.config import CaptureConfig
 from capture.model import LEGACY_PHYSICS, physics_version
@@ -26,23 +22,6 @@ from capture.records import physics_record
 
 REPO = Path(__file__).resolve().parent.parent
 BASELINE_STORE = REPO / "docs" / "results" / "full" / "baseline" / "runs.sqlite.xz"
-
-
-def test_the_disabled_stages_change_no_bit(
-    small_config: CaptureConfig, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    scenario = DoESampler().scenario_for_run(11, 3)
-    # close early: the 3 s window is spent in contact, pulling and locking
-    with_flags = simulate(scenario, 1.0, 11, 3, config=small_config)
-    model, index = capture.sim.compiled_model(small_config)
-    assert model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SPRING
-    every_stage = copy.copy(model)
-    every_stage.opt.disableflags = 0
-    monkeypatch.setattr(capture.sim, "compiled_model", lambda config: (every_stage, index))
-    assert capture.sim.CaptureSim(small_config).model.opt.disableflags == 0  # the patch holds
-    without = simulate(scenario, 1.0, 11, 3, config=small_config)
-    assert without.n_locked > 0  # the check covers the closing and the locks
-    assert with_flags.physics_fields() == without.physics_fields()
 
 
 @pytest.mark.slow  # one full-net capture (~25 s of CPU)
