@@ -120,6 +120,9 @@ def _write_tensors(path: Path, tensors: Mapping[str, Any]) -> None:
     write_bytes(path, save(dict(tensors)))
 
 
+#: The largest weights file read (the largest architecture allowed is far smaller).
+MAX_WEIGHTS_BYTES = 1 << 30
+
 #: The largest metadata file read (a policy's JSON is a few kB; a resume point's ~30 kB).
 MAX_JSON_BYTES = 16 << 20
 
@@ -183,10 +186,14 @@ def _bound_json(x: float) -> float | str:
 
 
 def _layers(where: str, value: Any) -> list[int]:
-    if not isinstance(value, list) or not all(
-        isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 4096 for v in value
+    if (
+        not isinstance(value, list)
+        or not 1 <= len(value) <= 16
+        or not all(isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 4096 for v in value)
     ):
-        raise PolicyConfigError(f"{where} = {value!r}: expected a list of layer sizes in [1, 4096]")
+        raise PolicyConfigError(
+            f"{where} = {value!r}: expected a list of 1-16 layer sizes in [1, 4096]"
+        )
     return list(value)
 
 
@@ -324,8 +331,13 @@ def _load_tensors(path: Path, sha256: str, where: str) -> dict[str, torch.Tensor
     from safetensors.torch import load as load_bytes
 
     try:
-        if path.is_symlink() or not path.is_file():
+        if not path.is_file():  # (a FIFO or device is not read: it could block or never end)
             raise PolicyConfigError(f"{where}: its weights file {path} is missing or not a file")
+        size = path.stat().st_size
+        if size > MAX_WEIGHTS_BYTES:
+            raise PolicyConfigError(
+                f"{where}: {path.name} is {size:,} bytes, over the {MAX_WEIGHTS_BYTES:,} allowed"
+            )
         data = path.read_bytes()
     except OSError as err:
         raise PolicyConfigError(f"{where}: cannot read {path} ({err.strerror or err})") from None

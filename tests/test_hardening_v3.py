@@ -103,9 +103,10 @@ def test_1_force_never_removes_links_or_anything_when_the_command_fails(
     before = _tree(proj)
     argv = ["baseline", "--quick", "--out", str(proj), "--force", "--backend", "dask"]
     argv += ["--scheduler", "tcp://127.0.0.1:1", "--scheduler-timeout-s", "1"]
-    msg = cli_error(capsys, argv)
-    assert f"holds no {MARKER}" in msg
-    assert _tree(proj) == before
+    assert main(argv) == 2
+    assert _tree(proj) == before  # (fbf2274: the three links were gone)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"holds no {MARKER}" in err[0], err
 
 
 def test_1_force_removes_exactly_the_listed_regular_files(tmp_path: Path) -> None:
@@ -156,9 +157,9 @@ def test_2_train_out_refuses_a_folder_tethernet_did_not_write(tmp_path: Path) ->
     (proj / "progress.csv").write_text("week,done\n1,3\n")
     before = _tree(proj)
     argv = ["train", "--quick", "--out", str(proj), "--total-steps", "1", "--envs", "1"]
-    msg = _one_line_exit_2(_tethernet([*argv, "--no-progress"], tmp_path, timeout=300))
-    assert f"holds no {MARKER}" in msg
-    assert _tree(proj) == before
+    proc = _tethernet([*argv, "--no-progress"], tmp_path, timeout=300)
+    assert _tree(proj) == before  # (fbf2274: config.toml replaced, progress.csv appended to)
+    assert f"holds no {MARKER}" in _one_line_exit_2(proc)
 
 
 # ------------------------------------------------------------------ 3. evaluate, links
@@ -192,10 +193,11 @@ def test_3_evaluate_select_never_writes_through_links(
     (run / "selection.json").symlink_to("../victims/v2.txt")
     (run / "evaluation.sqlite").symlink_to("../victims/made.sqlite")  # dangling
     argv = ["evaluate", str(run), "--select", "--n", "2", "--n-eval", "2"]
-    msg = cli_error(capsys, [*argv, "--backend", "serial"])
-    assert "symbolic link" in msg
-    assert (victims / "v2.txt").read_text() == "precious"
-    assert sorted(p.name for p in victims.iterdir()) == ["v2.txt"]
+    code = main([*argv, "--backend", "serial"])
+    assert (victims / "v2.txt").read_text() == "precious"  # (fbf2274: overwritten)
+    assert sorted(p.name for p in victims.iterdir()) == ["v2.txt"]  # (fbf2274: made.sqlite)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "symbolic link" in err[0], err
     # without --select the default store alone is checked (and refused) before any run
     (run / "selection.json").unlink()
     msg = cli_error(capsys, ["evaluate", str(run), "--n", "1", "--backend", "serial"])
@@ -320,6 +322,53 @@ def test_4_an_interrupt_between_two_workers_answers_does_not_hang(tmp_path: Path
         proc.wait()
         pytest.fail("training hung in SubprocVecEnv.close after the interrupt")
     assert proc.returncode == 130, err[-2000:]
+
+
+@pytest.mark.slow  # a study with two loky worker processes, signalled
+def test_4_sigterm_to_a_study_stops_its_workers_and_exits_130(tmp_path: Path) -> None:
+    toml = write_capture_toml(tmp_path / "cap.toml", 3.0)
+    store = tmp_path / "runs.sqlite"
+    argv = ["reliability", "--preset", "small", "--config", str(toml), "--n", "400"]
+    argv += ["--backend", "loky", "--workers", "2", "--store", str(store), "--no-progress"]
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+        "PYTHONWARNINGS": "ignore",
+    }
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "studies.cli", *argv],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        env=env,
+    )
+    try:
+        deadline = time.monotonic() + 240.0
+        while time.monotonic() < deadline and proc.poll() is None:
+            if store.exists() and _stored_runs(store) >= 1:
+                break
+            time.sleep(0.5)
+        assert proc.poll() is None, "the study ended before it was signalled"
+        os.kill(proc.pid, signal.SIGTERM)
+        try:
+            _, err = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            pytest.fail("the study did not stop within 60 s of SIGTERM")
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err[-2000:]
+    assert "continue with tethernet reliability" in err and "Traceback" not in err, err
+
+
+def _stored_runs(store: Path) -> int:
+    try:
+        with sqlite3.connect(f"file:{store}?mode=ro", uri=True) as conn:
+            return int(conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
+    except sqlite3.Error:
+        return 0
 
 
 # ------------------------------------------------------------------ 5. verified policy files
@@ -522,9 +571,10 @@ def test_7_compare_fixed_is_checked_before_the_policy_runs(
 ) -> None:
     run = _run_folder(tmp_path)
     argv = ["evaluate", str(run), "--n", "1", "--compare-fixed", value, "--backend", "serial"]
-    msg = cli_error(capsys, argv)
-    assert f"--compare-fixed = {float(value)}" in msg
+    code = main(argv)
     assert not (run / "evaluation.sqlite").exists()  # no run was simulated (or stored)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and f"--compare-fixed = {float(value)}" in err[0], err
 
 
 @pytest.mark.parametrize(
