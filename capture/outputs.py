@@ -146,11 +146,13 @@ def check_output_dir(path: Path, command: str, *, force: bool = False) -> Output
         raise InputError(f"output folder {path} exists and is not a directory")
     if not path.exists():
         parent = next((p for p in path.absolute().parents if p.exists()), None)
-        if parent is None or not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-            raise InputError(f"cannot create output folder {path}: {parent} is not writable")
+        if parent is None or not parent.is_dir():
+            raise InputError(f"cannot write to output directory {path}: {parent} is not a folder")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise InputError(f"cannot write to output directory {path}: {parent} cannot be written")
         return OutputDir(path, command, force, exists=False)
     if not os.access(path, os.W_OK | os.X_OK):
-        raise InputError(f"cannot write to output folder {path}: permission denied")
+        raise InputError(f"cannot write to output directory {path}: permission denied")
     try:
         empty = not any(path.iterdir())
     except OSError as err:

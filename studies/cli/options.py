@@ -90,7 +90,8 @@ def output_dir(args: argparse.Namespace, name: str, reduced: bool) -> Path:
 
 
 def add_output_options(p: Any, what: str, default: str) -> None:
-    """--out DIR and --force (a non-empty folder that is not a previous output is refused)."""
+    """--out DIR and --force (:mod:`capture.outputs`: a non-empty folder that is not a
+    previous output is refused; --force removes only the files a tethernet marker lists)."""
     p.add_argument(
         "--out",
         type=Path,
@@ -102,7 +103,9 @@ def add_output_options(p: Any, what: str, default: str) -> None:
     p.add_argument(
         "--force",
         action="store_true",
-        help="write into --out even when it holds something else (overwrites it knowingly)",
+        help="take over an --out folder another tethernet command wrote (or start afresh in "
+        "this one's): the files its marker lists as written by tethernet are removed first, "
+        "nothing else (never a link, never a folder tethernet did not write)",
     )
 
 
