@@ -610,6 +610,13 @@ class CaptureSim:
         self, scenario: Scenario | None = None, seed: int = 0, sample_index: int = 0
     ) -> Observation:
         """Start a new run; returns the first observation."""
+        self.start(scenario, seed, sample_index)
+        return self.run.observe()
+
+    def start(self, scenario: Scenario | None = None, seed: int = 0, sample_index: int = 0) -> None:
+        """Start a new run without observing it: no observation noise is drawn yet, so the
+        first :meth:`observe` sees what a closing rule's first decision sees in
+        :func:`simulate` (:mod:`capture.flights` relies on it)."""
         self._physics.reset()
         self._run = CaptureRun(
             self.model,
@@ -624,7 +631,6 @@ class CaptureSim:
         )
         mujoco.mj_forward(self._physics.model, self._physics.data)
         self._wall0, self._cpu0 = time.perf_counter(), time.thread_time()
-        return self.run.observe()
 
     def advance(self, duration_s: float | None = None) -> Observation:
         """Step the physics for ``duration_s`` (default: the control interval) or until the
