@@ -3,7 +3,7 @@
 The same frozen record is what :func:`capture.batch.simulate_batch` steps, what every
 :class:`reliability.runners.Runner` executes and
 what a study's runs are made of; with its ``(seed, sample_index)`` every random draw of the run
-is fixed (DESIGN.md §2).
+is fixed (:func:`capture.uncertainty.run_seed_sequence`).
 """
 
 from __future__ import annotations

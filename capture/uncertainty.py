@@ -129,7 +129,7 @@ class UncertaintyModel:
         launch_velocity_margin_m_s: (3,) one-shot actuation error added to the
             nominal launch-velocity magnitudes (V_x, V_y, V_z), m/s.
         close_delay_margin_s: One-shot closing delay 2σ margin, s (not in seed
-            Table 5; delay = |N(0, σ)|).
+            Table 5; delay = ``|N(0, σ)|``).
 
     Raises:
         ValueError: if a margin is non-finite, negative or not of length 3.

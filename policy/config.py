@@ -1,8 +1,9 @@
 """Policy-training configuration: ``[env]``, ``[ppo]``, ``[train]`` tables of a TOML file.
 
-Defaults (``policy/default.toml``) are seed Table 6 with the SB2 → SB3 mapping of DESIGN.md
-§5.  Every key is optional; an unknown section or key, a wrong type or a value outside its
-range raises :class:`PolicyConfigError` naming the field, the value and the allowed range.
+Defaults (``policy/default.toml``) are seed Table 6 with the SB2 → SB3 mapping of
+:mod:`policy.train`.  Every key is optional; an unknown section or key, a wrong type or a value
+outside its range raises :class:`PolicyConfigError` naming the field, the value and the
+allowed range.
 """
 
 from __future__ import annotations

@@ -43,17 +43,17 @@ episode ``i`` after ``reset(seed=s)`` is exactly run ``i`` of a reliability stud
 
 Observation (26 float32 values, :meth:`capture.sim.Observation.as_vector` order)
 ----------------------------------------------------------------------------------
-=====  ==============================  ======================  ===========================
-index  field                           seed Table 2 bounds     Box bounds used here
-=====  ==============================  ======================  ===========================
-0      time (s)                        0 … 120                 same
-1–3    target position (m)             [−10,−10,0]…[10,10,50]  same
-4–6    target Euler angles (rad)       [0, 2π]³                **widened to [−2π, 2π]³**
-7–9    target angular velocity (rad/s) [−1, 1]³                same
-10–21  4 corner positions (m), x,y,z   [−22,−22,0]…[22,22,72]  same, per corner
-22     closure flag                    {0, 1}                  [0, 1]
-23–25  launch velocity (m/s)           [1,1,1]…[5,5,10]        same
-=====  ==============================  ======================  ===========================
+=====  ================================  ======================  ===========================
+index  field                             seed Table 2 bounds     Box bounds used here
+=====  ================================  ======================  ===========================
+0      time (s)                          0 … 120                 same
+1–3    target position (m)               [−10,−10,0]…[10,10,50]  same
+4–6    target Euler angles (rad)         [0, 2π]³                **widened to [−2π, 2π]³**
+7–9    target angular velocity (rad/s)   [−1, 1]³                same
+10–21  4 corner positions (m), x,y,z     [−22,−22,0]…[22,22,72]  same, per corner
+22     closure flag                      {0, 1}                  [0, 1]
+23–25  launch velocity (m/s)             [1,1,1]…[5,5,10]        same
+=====  ================================  ======================  ===========================
 
 The Euler angles are scipy's ``"xyz"`` angles of the simulator, in (−π, π] (the middle one in
 [−π/2, π/2]) plus step-wise noise; mapping them to the seed's [0, 2π) would put a 2π jump at
@@ -117,6 +117,7 @@ __all__ = [
     "state_metrics",
 ]
 
+#: The Gymnasium id :class:`CaptureEnv` is registered under (``gymnasium.make(ENV_ID)``).
 ENV_ID = "tethernet/Capture-v0"
 
 FloatArray = NDArray[np.float64]

@@ -306,7 +306,7 @@ def position_mismatch(
     target_length_m: float,
     mode: PositionMode = "distance_over_length",
 ) -> float:
-    """The seed's position term ρ = "|q_n/q_t|" (dimensionless), see the module docstring.
+    """The seed's position term ρ = ``|q_n/q_t|`` (dimensionless), see the module docstring.
 
     :param net_com_m: (3,) net centre of mass q_n (m, world frame, chaser at the origin).
     :param target_com_m: (3,) target centre of mass q_t (m).

@@ -20,7 +20,7 @@ sensitivity.
   success to seed Table 5 noise margins and Table 4 scenario variables.
 
 Run ``i`` of a study always has the same scenario and noise for any closing rule (common
-random numbers; DESIGN.md §6).  Imports only :mod:`capture` from tethernet.
+random numbers; :mod:`reliability.estimate`).  Imports only :mod:`capture` from tethernet.
 """
 
 from reliability.compare import Comparison, compare, holm, mcnemar_exact, paired_difference_ci

@@ -2,7 +2,7 @@
 
 Two :class:`~reliability.estimate.SuccessEstimate` objects from the same study seed and
 scenario source cover the same sample indices with the same scenarios and noise run by run;
-their difference is tested on the pairs (DESIGN.md §6):
+their difference is tested on the pairs (common random numbers, :mod:`reliability.estimate`):
 
 - exact McNemar test on the discordant pairs: under H0 (equal success probabilities) the runs
   where only ``a`` succeeds, ``n_a_only``, are Binomial(``n_a_only + n_b_only``, 1/2)

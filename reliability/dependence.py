@@ -231,7 +231,7 @@ def close_time_dependence(
 def plot_close_time_dependence(
     results: Mapping[str, CloseTimeDependence] | CloseTimeDependence, axes: Any = None
 ) -> Any:
-    """Close time against distance and against |ω|: binned means (± 1 SE) and the linear
+    """Close time against distance and against ``|ω|``: binned means (± 1 SE) and the linear
     partial dependence, one colour per rule.
 
     :param results: one result, or ``{label: result}`` to compare rules (e.g. the policy and

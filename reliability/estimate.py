@@ -5,7 +5,7 @@ target's volume inside the net's convex hull (docs/cqi.md, "The success rule"); 
 verdict is reported beside it.
 A diverged run counts as a failure and is reported separately.  Every proportion comes with a
 95% Clopper–Pearson (exact) and a Wilson interval (``scipy.stats.binomtest(k, n)
-.proportion_ci``), never bare (DESIGN.md §6).
+.proportion_ci``), never bare.
 
 Run ``i`` of a study uses sample index ``i``: its noise is fixed by ``(seed, i)``
 (:func:`capture.uncertainty.run_seed_sequence`) and, over the DoE, its scenario by

@@ -4,15 +4,16 @@ A :class:`~capture.runspec.RunSpec` is one run (a *task* of a runner): what
 :func:`capture.simulate` takes (scenario, closing rule, seed, sample index, config,
 uncertainty).  Every runner's :meth:`Runner.run` returns one
 :class:`~capture.sim.CaptureOutcome` per task, *in task order*, and because every random draw
-of a run is fixed by its ``(seed, sample_index)`` (DESIGN.md §2) all runners give identical
-outcomes (:meth:`~capture.sim.CaptureOutcome.physics_fields`) for the same tasks:
+of a run is fixed by its ``(seed, sample_index)``
+(:func:`capture.uncertainty.run_seed_sequence`) all runners give identical outcomes
+(:meth:`~capture.sim.CaptureOutcome.physics_fields`) for the same tasks:
 
-=================  =======================================================================
+=====================  ===================================================================
 :class:`SerialRunner`  one run after another in this process
 :class:`BatchRunner`   many runs at once in ``mujoco.batch`` threads (:mod:`capture.batch`)
 :class:`LokyRunner`    joblib worker processes (backend ``"loky"``)
 :class:`DaskRunner`    a ``dask.distributed`` cluster through joblib's Dask backend
-=================  =======================================================================
+=====================  ===================================================================
 
 What is run is the *simulator*: by default :func:`capture.simulate`; any callable with its
 signature can stand in (synthetic models for tests; see :mod:`reliability.synthetic`).  It must

@@ -1,19 +1,19 @@
 """The launch-and-closing design space of reliability-based design optimisation (issue 15).
 
-A :class:`Design` fixes four levers of one capture (DESIGN.md §2; seed Table 1):
+A :class:`Design` fixes four levers of one capture (seed Table 1):
 
-==================  =======  =================================================================
-variable            unit     meaning
-==================  =======  =================================================================
-``speed_scale``     --       corner-mass launch speed as a multiple of the seed's |V_eb|
-                             (8.64 m/s for V_eb = (3.30, 3.54, 7.16) m/s)
-``launch_angle_deg`` deg     angle of each corner mass's launch velocity from the shooting axis
-                             (+z): the split between its radial (outward, x/y) and axial (z)
-                             parts at the scaled speed; the seed's is 34.06 deg
-``close_force_n``   N        the drawstring's constant pulling force per pair
-                             (``closing.force_n``)
-``close_time_s``    s        when closing starts (a fixed-close-time rule)
-==================  =======  =================================================================
+====================  =======  =================================================================
+variable              unit     meaning
+====================  =======  =================================================================
+``speed_scale``       --       corner-mass launch speed as a multiple of the seed's ``|V_eb|``
+                               (8.64 m/s for V_eb = (3.30, 3.54, 7.16) m/s)
+``launch_angle_deg``  deg      angle of each corner mass's launch velocity from the shooting axis
+                               (+z): the split between its radial (outward, x/y) and axial (z)
+                               parts at the scaled speed; the seed's is 34.06 deg
+``close_force_n``     N        the drawstring's constant pulling force per pair
+                               (``closing.force_n``)
+``close_time_s``      s        when closing starts (a fixed-close-time rule)
+====================  =======  =================================================================
 
 :meth:`Design.to_config` maps a design onto a :class:`~capture.config.CaptureConfig`
 (``net.launch_velocity_m_s`` and ``closing.force_n`` replaced) and :attr:`Design.close_time_s`
@@ -199,7 +199,7 @@ def seed_design(close_time_s: float = 16.0) -> Design:
 class DesignSpace:
     """Bounds of each design variable (``(lower, upper)`` in its unit; equal bounds fix it).
 
-    :param speed_scale: launch speed / seed |V_eb| (default (0.6, 1.4)).
+    :param speed_scale: launch speed / seed ``|V_eb|`` (default (0.6, 1.4)).
     :param launch_angle_deg: launch angle from +z (deg; default (20, 50)).
     :param close_force_n: drawstring force per pair (N; default (20, 100)).
     :param close_time_s: close time (s; default (8, 25)).

@@ -463,7 +463,8 @@ def optimise_design(
 ) -> DesignResult:
     """Reliability-based design optimisation, multi- or single-fidelity (module docstring).
 
-    :param space: the design space (default :class:`~surrogates.design.DesignSpace`()).
+    :param space: the design space (default: a :class:`~surrogates.design.DesignSpace` with its
+        default bounds).
     :param scenarios: a :class:`~capture.scenario.DoESampler` (default: the seed's DoE) or one
         scenario.
     :param settings: the search (:class:`DesignBOSettings`: problem form, method, budget, runs

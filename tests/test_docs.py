@@ -3,8 +3,8 @@
 - ``docs/getting_started.md``, ``docs/cqi.md`` and ``docs/cluster.md``: every ```python block
   not marked ``<!-- not-tested -->`` on the line before it is executed, in order, in one
   namespace per file, in a temporary directory; the blocks' own asserts check the results.
-- ``docs/api.md``: every name in its tables is importable as written, and every name a
-  package exports (``__all__``) is listed.
+- The API reference (Sphinx, ``docs/conf.py``): every name a package exports (``__all__``) is
+  on one of its pages.
 - The top-level API a user meets first exists, and the lazy wrappers in :mod:`policy` have
   their implementations' signatures and document every parameter.
 """
@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import inspect
 import re
 import sys
@@ -121,19 +122,45 @@ def test_cluster_doc_runs_on_a_local_dask_cluster(
     assert ns["on_dask"].records  # the example ran its estimate on the cluster
 
 
-# ------------------------------------------------------------------------------- api.md
-_API_ROW = re.compile(r"^\|\s*`([A-Za-z_][\w.]*)`\s*\|(.*)\|\s*`([\w.]+)`\s*\|\s*$")
+# ---------------------------------------------------------------------------- API reference
 PACKAGES = ("capture", "reliability", "surrogates", "policy", "studies")
 
 
-def api_rows() -> list[tuple[str, str]]:
-    """``(dotted name, defining module)`` of every table row of docs/api.md."""
-    rows = []
-    for line in (DOCS / "api.md").read_text(encoding="utf-8").splitlines():
-        m = _API_ROW.match(line)
-        if m:
-            rows.append((m.group(1), m.group(3)))
-    return rows
+def reference_modules() -> list[str]:
+    """The modules the Sphinx reference has a page for (``docs/conf.py``'s ``module_names``)."""
+    spec = importlib.util.spec_from_file_location("tethernet_docs_conf", DOCS / "conf.py")
+    assert spec is not None and spec.loader is not None
+    conf = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(conf)
+    names: list[str] = conf.module_names()
+    return names
+
+
+def test_api_reference_documents_every_exported_name() -> None:
+    """Every name a package exports (``__all__``) is rendered by the reference: a module has a
+    page; a class or function has a docstring and its defining module a page; a constant has a
+    ``#:`` comment (what autodoc renders) in a module with a page."""
+    analyzer = pytest.importorskip("sphinx.pycode").ModuleAnalyzer
+    pages = reference_modules()
+    assert len(pages) > 80 and "reliability.estimate" in pages and "studies.cli" in pages
+    problems = []
+    for pkg in PACKAGES:
+        package = importlib.import_module(pkg)
+        for name in package.__all__:
+            obj = getattr(package, name)
+            if inspect.ismodule(obj):
+                ok = obj.__name__ in pages
+            elif inspect.isclass(obj) or inspect.isfunction(obj):
+                ok = obj.__module__ in pages and bool((obj.__doc__ or "").strip())
+            else:
+                ok = any(
+                    ("", name) in analyzer.for_module(m).find_attr_docs()
+                    and getattr(importlib.import_module(m), name, None) is obj
+                    for m in pages
+                )
+            if not ok:
+                problems.append(f"{pkg}.{name}")
+    assert not problems, f"not in the API reference (no page or no docstring): {problems}"
 
 
 def resolve(dotted: str) -> Any:
@@ -156,37 +183,6 @@ def resolve(dotted: str) -> Any:
             obj = getattr(obj, part)
         return obj
     raise ImportError(dotted)
-
-
-def test_api_doc_lists_importable_names() -> None:
-    rows = api_rows()
-    assert len(rows) > 60, "docs/api.md: table rows not recognised"
-    problems = []
-    for name, module in rows:
-        try:
-            resolve(name)
-        except (ImportError, AttributeError) as err:
-            problems.append(f"{name}: not importable ({err!r})")
-            continue
-        try:
-            defined_in = importlib.import_module(module)
-        except ImportError as err:
-            problems.append(f"{name}: module column {module} not importable ({err!r})")
-            continue
-        if not hasattr(defined_in, name.rsplit(".", 1)[-1]):
-            problems.append(f"{name}: {module} has no attribute {name.rsplit('.', 1)[-1]}")
-    assert not problems, "docs/api.md is stale:\n" + "\n".join(problems)
-
-
-def test_api_doc_lists_every_exported_name() -> None:
-    listed = {name for name, _ in api_rows()}
-    missing = [
-        f"{pkg}.{name}"
-        for pkg in PACKAGES
-        for name in getattr(importlib.import_module(pkg), "__all__", ())
-        if f"{pkg}.{name}" not in listed
-    ]
-    assert not missing, f"add these exported names to docs/api.md: {missing}"
 
 
 # ------------------------------------------------------------------------------- entry points

@@ -1,9 +1,9 @@
 """``tethernet report``: the policy comparison study and its report (issue 6).
 
 Three closing rules are judged on the same common-random-number runs (run ``i`` has the same
-scenario and noise for every rule, DESIGN.md §6): the learned PPO policy, the single fixed
-close time optimised by reliability-based BO for one scenario (a ``tethernet baseline``
-report's ``best_close_time_s``) and that report's scenario-aware close time, (a) on the
+scenario and noise for every rule, :mod:`reliability.estimate`): the learned PPO policy, the
+single fixed close time optimised by reliability-based BO for one scenario (a ``tethernet
+baseline`` report's ``best_close_time_s``) and that report's scenario-aware close time, (a) on the
 baseline's own scenario, (b) over the seed Table 4 DoE and (c) per region of the DoE.  Every
 run goes through one :class:`reliability.ResultStore` in the output directory, so a rerun
 reuses the stored runs and gives identical numbers.  A policy or baseline that is not given is

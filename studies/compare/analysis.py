@@ -23,7 +23,7 @@ __all__ = [
 
 def region_edges(distance_bins: int, omega_bins: int) -> tuple[list[float], list[float]]:
     """Bin edges of the DoE regions: target distance (m) over seed Table 4's range, and
-    |angular velocity| (rad/s) from 0 to the largest |omega| the DoE box allows."""
+    ``|angular velocity|`` (rad/s) from 0 to the largest ``|omega|`` the DoE box allows."""
     import numpy as np
 
     from capture.scenario import DOE_BOUNDS
@@ -39,7 +39,7 @@ def region_edges(distance_bins: int, omega_bins: int) -> tuple[list[float], list
 
 
 def scenario_coordinates(record: Mapping[str, Any]) -> tuple[float, float]:
-    """(distance m, |angular velocity| rad/s) of a run record's scenario."""
+    """(distance m, ``|angular velocity|`` rad/s) of a run record's scenario."""
     s = record["scenario"]
     w = s["angular_velocity_rad_s"]
     return float(s["distance_m"]), float(math.sqrt(sum(float(x) ** 2 for x in w)))

@@ -142,10 +142,10 @@ class Plan:
 
 @dataclass
 class RegionCell:
-    """One DoE region (a distance bin x an |angular velocity| bin) and its rules' results.
+    """One DoE region (a distance bin x an ``|angular velocity|`` bin) and its rules' results.
 
     :ivar distance_m: the bin's (low, high) target distance (m).
-    :ivar omega_rad_s: the bin's (low, high) |angular velocity| (rad/s).
+    :ivar omega_rad_s: the bin's (low, high) ``|angular velocity|`` (rad/s).
     :ivar n: DoE runs in the cell.
     :ivar estimates: rule key -> :class:`reliability.SuccessEstimate` of the cell's runs.
     :ivar comparisons: comparison name -> :class:`reliability.Comparison`.

@@ -32,7 +32,7 @@ class CompareSettings(HasRunner):
     :param scenario_n: runs per rule on the baseline's own scenario.
     :param doe_n: runs per rule over the seed Table 4 DoE.
     :param distance_bins: DoE region bins of target distance (25-35 m).
-    :param omega_bins: DoE region bins of |angular velocity| (0 - sqrt(2) pi/18 rad/s).
+    :param omega_bins: DoE region bins of ``|angular velocity|`` (0 - sqrt(2) pi/18 rad/s).
     :param n_bootstrap: bootstrap resamples of the CQI and paired intervals.
     :param baseline_config: ``tethernet baseline`` TOML used when no baseline is given.
     :param baseline_overrides: BaselineSettings fields set over that file.

@@ -166,7 +166,7 @@ def fig_cqi(result: Any, labels: Mapping[str, str], threshold: float, path: Path
 
 
 def success_map_model(records: Sequence[Mapping[str, Any]]) -> tuple[Any, str]:
-    """A scikit-learn classifier of success from (distance m, |angular velocity| rad/s) fitted
+    """A scikit-learn classifier of success from (distance m, ``|angular velocity|`` rad/s) fitted
     to run records: standardised quadratic features, L2 logistic regression (C = 1).
 
     :return: (fitted pipeline or None when all runs share one verdict, a note).
@@ -253,7 +253,7 @@ def fig_close_times(result: Any, labels: Mapping[str, str], path: Path) -> None:
 
 
 def fig_dependence(results: Mapping[str, Any], reduced: bool, path: Path) -> bool:
-    """Close time against distance and |ω| per rule (:func:`reliability.dependence.
+    """Close time against distance and ``|ω|`` per rule (:func:`reliability.dependence.
     plot_close_time_dependence`); ``results``: label -> CloseTimeDependence."""
     from reliability.dependence import plot_close_time_dependence
 
