@@ -7,6 +7,8 @@ Schema (stdlib :mod:`sqlite3`, write-ahead log, one transaction per :meth:`Resul
     runs(study_id, rule_id, sample_index, outcome_json,
          PRIMARY KEY (study_id, rule_id, sample_index))
     meta(key TEXT PRIMARY KEY, value TEXT)        -- outcome_schema, migrated_from
+    flights(study_id, sample_index, observations BLOB,   -- counterfactual flights' sensors
+            PRIMARY KEY (study_id, sample_index))
 
 Outcome schema (``meta.outcome_schema``, :data:`OUTCOME_SCHEMA`): 2 adds the contained
 fraction and the final-window series (``window``) to every outcome, from which
@@ -122,6 +124,12 @@ CREATE TABLE IF NOT EXISTS runs (
 CREATE TABLE IF NOT EXISTS meta (
     key TEXT PRIMARY KEY,
     value TEXT
+);
+CREATE TABLE IF NOT EXISTS flights (
+    study_id TEXT NOT NULL REFERENCES studies(study_id),
+    sample_index INTEGER NOT NULL,
+    observations BLOB NOT NULL,
+    PRIMARY KEY (study_id, sample_index)
 );
 """
 
@@ -871,6 +879,42 @@ class ResultStore(ClosesOnExit):
         return len(rows)
 
     # ---- lifetime -----------------------------------------------------------------------
+    # ---- flights ------------------------------------------------------------------------
+    def add_flight(self, study_id: str, sample_index: int, observations: bytes) -> bool:
+        """Store a flight's recorded observations (an opaque, compressed blob:
+        :func:`reliability.flights.pack_observations`); returns whether it was new.  A flight
+        already stored is kept as it is (the same run gives the same observations)."""
+
+        def insert(conn: sqlite3.Connection) -> bool:
+            cur = conn.execute(
+                "INSERT INTO flights VALUES (?, ?, ?) ON CONFLICT DO NOTHING",
+                (study_id, int(sample_index), sqlite3.Binary(observations)),
+            )
+            return cur.rowcount == 1
+
+        self.require_runnable(study_id, f"the observations of flight {sample_index}")
+        return bool(self._write(insert, needed=f"flight {sample_index} is not in it"))
+
+    def flight(self, study_id: str, sample_index: int) -> bytes | None:
+        """A flight's stored observations blob, or None (also for a store from before flights
+        were stored)."""
+        if "flights" not in self._tables():
+            return None
+        row = self._conn.execute(
+            "SELECT observations FROM flights WHERE study_id = ? AND sample_index = ?",
+            (study_id, int(sample_index)),
+        ).fetchone()
+        return None if row is None else bytes(row[0])
+
+    def flights(self, study_id: str) -> set[int]:
+        """Sample indices whose observations are stored for ``study_id``."""
+        if "flights" not in self._tables():
+            return set()
+        rows = self._conn.execute(
+            "SELECT sample_index FROM flights WHERE study_id = ?", (study_id,)
+        )
+        return {int(r[0]) for r in rows}
+
     def close(self) -> None:
         """Close the database connection."""
         self._conn.close()

@@ -1,0 +1,244 @@
+"""Dense close-time tables from counterfactual flights (issue 32, item 3).
+
+:func:`build_table` flies N DoE runs of a study seed once each (:class:`capture.flights.
+FlightRecord`) and captures each at every close time of a grid, storing as it goes, in a
+:class:`~reliability.store.ResultStore`:
+
+- every outcome under the fixed rule of its close time (``fixed:24.0``), in the study that
+  :func:`reliability.estimate` uses for the same config, noise, seed and DoE, so any stored
+  outcome is also what ``tethernet reliability --doe --seed S --close-time-s T`` reads (and
+  recomputes bit for bit);
+- each flight's observations at every decision instant up to the last grid time
+  (:func:`pack_observations`: a compressed ``.npz`` of float64 columns, read back without
+  pickle), the sensors a closing rule would have read: training data for rules learned from
+  the table (issue 33).
+
+A killed build resumes where it stopped: flights whose outcomes and observations are all
+stored are not flown again.  The result is a :class:`~reliability.flight_tables.
+CloseTimeTable`.  Run ``i`` is ``(seed, i)`` whatever the worker count, so the same seed gives
+the same table on any backend.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from capture.config import CaptureConfig
+from capture.flights import FlightRecord
+from capture.records import CaptureOutcome, Observation
+from capture.scenario import DoESampler
+from capture.uncertainty import UncertaintyModel
+from capture.validation import MAX_RUNS, InputError, check_int
+from reliability._progress import progress_bar
+from reliability.estimate import rule_id_for, scenario_source
+from reliability.flight_tables import CloseTimeTable
+from reliability.store import ResultStore
+
+__all__ = [
+    "OBSERVATION_COLUMNS",
+    "FlightResult",
+    "build_table",
+    "fly",
+    "pack_observations",
+    "unpack_observations",
+]
+
+#: The columns of a packed observation (name, width), in order: 26 floats an instant.
+OBSERVATION_COLUMNS: tuple[tuple[str, int], ...] = (
+    ("time_s", 1),
+    ("target_position_m", 3),
+    ("target_orientation_rad", 3),
+    ("target_angular_velocity_rad_s", 3),
+    ("corner_positions_m", 12),
+    ("closure_flag", 1),
+    ("launch_velocity_m_s", 3),
+)
+
+
+def pack_observations(observations: Sequence[Observation]) -> bytes:
+    """A compressed ``.npz`` of the observations: ``values`` (K, 26) float64 in
+    :data:`OBSERVATION_COLUMNS` order and ``columns`` (their names, a unicode array)."""
+    rows = [
+        np.concatenate(
+            [
+                np.ravel(np.asarray(getattr(obs, name), dtype=float))
+                for name, _ in OBSERVATION_COLUMNS
+            ]
+        )
+        for obs in observations
+    ]
+    width = sum(w for _, w in OBSERVATION_COLUMNS)
+    values = np.array(rows, dtype=np.float64).reshape(len(rows), width)
+    names = np.array([name for name, _ in OBSERVATION_COLUMNS])
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, values=values, columns=names)
+    return buffer.getvalue()
+
+
+def unpack_observations(blob: bytes) -> dict[str, NDArray[np.float64]]:
+    """The observations of :func:`pack_observations`, by column: ``time_s`` (K,),
+    ``corner_positions_m`` (K, 4, 3), the others (K, 3) or (K,).  Loaded without pickle.
+
+    :raises InputError: if the blob is not such an archive.
+    """
+    try:
+        with np.load(io.BytesIO(blob), allow_pickle=False) as archive:
+            values, names = archive["values"], [str(n) for n in archive["columns"]]
+    except (ValueError, KeyError, OSError, EOFError) as err:
+        raise InputError(f"stored flight observations are unreadable ({err})") from None
+    if names != [n for n, _ in OBSERVATION_COLUMNS] or values.ndim != 2:
+        raise InputError(f"stored flight observations have columns {names}, not the expected ones")
+    out: dict[str, NDArray[np.float64]] = {}
+    start = 0
+    for name, width in OBSERVATION_COLUMNS:
+        block = values[:, start : start + width]
+        out[name] = (
+            block[:, 0]
+            if width == 1
+            else block.reshape(-1, 4, 3)
+            if name == "corner_positions_m"
+            else block
+        )
+        start += width
+    return out
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """One flight's outcomes (one per grid close time, in grid order) and observations."""
+
+    sample_index: int
+    outcomes: tuple[CaptureOutcome, ...]
+    observations: bytes
+
+
+def fly(
+    seed: int,
+    sample_index: int,
+    close_times_s: Sequence[float],
+    *,
+    config: CaptureConfig,
+    uncertainty: UncertaintyModel,
+) -> FlightResult:
+    """Fly DoE run ``(seed, sample_index)`` once and capture it at every close time."""
+    scenario = DoESampler().scenario_for_run(seed, sample_index)
+    flight = FlightRecord(scenario, seed, sample_index, config=config, uncertainty=uncertainty)
+    steps = [flight._run._to_step(float(t)) for t in close_times_s]
+    outcomes = tuple(flight.outcome_at_step(s) for s in steps)
+    last = min(max(steps) // flight.decision_steps, flight.n_decision_instants - 1)
+    observations = []
+    for k in range(last + 1):
+        obs = flight.observation(k)
+        if obs is None:  # the flight diverged before this instant
+            break
+        observations.append(obs)
+    return FlightResult(sample_index, outcomes, pack_observations(observations))
+
+
+def _grid(close_times_s: Sequence[float], deadline_s: float) -> list[float]:
+    times = [round(float(t), 9) for t in close_times_s]
+    if not times:
+        raise InputError("close_times_s is empty: give at least one close time")
+    bad = [t for t in times if not (0.0 <= t <= deadline_s)]
+    if bad:
+        raise InputError(
+            f"close time {bad[0]!r} s is outside the allowed range [0, {deadline_s:g}] s "
+            "(closing.close_deadline_s)"
+        )
+    if sorted(set(times)) != times:
+        raise InputError("close_times_s must be strictly increasing")
+    return times
+
+
+def build_table(
+    close_times_s: Sequence[float],
+    n: int,
+    seed: int,
+    *,
+    config: CaptureConfig | None = None,
+    uncertainty: UncertaintyModel | None = None,
+    store: ResultStore | None = None,
+    study: str = "default",
+    n_workers: int = 1,
+    progress: bool = False,
+) -> CloseTimeTable:
+    """The dense table of DoE runs ``0 .. n-1`` of ``seed`` over ``close_times_s``.
+
+    :param close_times_s: strictly increasing, evenly spaced close times (s), within the
+        closing deadline.
+    :param n: number of flights (DoE runs).
+    :param seed: study seed (a fresh one for a table that will train rules).
+    :param config: capture model (default seed Table 1).
+    :param uncertainty: noise model (default ``config.uncertainty``).
+    :param store: where outcomes and observations are stored as each flight finishes (None:
+        nothing is stored, nothing resumes).
+    :param study: the study's name in the store.
+    :param n_workers: processes flying in parallel (joblib/loky; 1 flies here).
+    :param progress: draw a progress bar on stderr.
+    """
+    config = config if config is not None else CaptureConfig()
+    uncertainty = uncertainty if uncertainty is not None else config.uncertainty
+    n = check_int("n", n, minimum=1, maximum=MAX_RUNS)
+    seed = check_int("seed", seed, minimum=0)
+    n_workers = check_int("n_workers", n_workers, minimum=1, maximum=1024)
+    times = _grid(close_times_s, config.closing.close_deadline_s)
+    rules = [rule_id_for(t, None, required=True) for t in times]
+    outcomes: dict[int, list[dict[str, Any]]] = {}
+    sid = ""
+    todo = list(range(n))
+    if store is not None:
+        sid = store.open_study(
+            config=config,
+            uncertainty=uncertainty,
+            seed=seed,
+            scenario_source=scenario_source(DoESampler()),
+            name=study,
+        )
+        flown = store.flights(sid)
+        stored = {rid: {int(r["sample_index"]): r for r in store.load(sid, rid)} for rid in rules}
+        todo = [i for i in todo if not (i in flown and all(i in stored[r] for r in rules))]
+        for i in set(range(n)) - set(todo):
+            outcomes[i] = [stored[r][i] for r in rules]
+        if todo:
+            store.require_runnable(sid, f"{len(todo)} flights are not in it")
+
+    def record(result: FlightResult) -> None:
+        if store is not None:
+            for rid, out in zip(rules, result.outcomes, strict=True):
+                store.add(sid, rid, [out])
+            store.add_flight(sid, result.sample_index, result.observations)
+        outcomes[result.sample_index] = [o.to_dict() for o in result.outcomes]
+
+    with progress_bar(n, f"flights of seed {seed}", progress) as bar:
+        bar.advance(n - len(todo))
+        if n_workers == 1 or len(todo) <= 1:
+            for i in todo:
+                record(fly(seed, i, times, config=config, uncertainty=uncertainty))
+                bar.advance(1)
+        else:
+            from joblib import Parallel, delayed
+
+            jobs = Parallel(n_jobs=min(n_workers, len(todo)), return_as="generator_unordered")
+            for result in jobs(
+                delayed(fly)(seed, i, times, config=config, uncertainty=uncertainty) for i in todo
+            ):
+                record(result)
+                bar.advance(1)
+    return _table(times, outcomes, seed)
+
+
+def _table(
+    times: list[float], outcomes: dict[int, list[dict[str, Any]]], seed: int
+) -> CloseTimeTable:
+    indices = sorted(outcomes)
+    success = np.array([[bool(o["success"]) for o in outcomes[i]] for i in indices])
+    cqi = np.array([[float(o["cqi"]) for o in outcomes[i]] for i in indices])
+    sampler = DoESampler()
+    scenarios = np.array([sampler.scenario_for_run(seed, i).as_vector() for i in indices])
+    return CloseTimeTable(np.array(times), success, cqi, np.array(indices), scenarios)

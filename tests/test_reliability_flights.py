@@ -1,0 +1,74 @@
+"""reliability.flights: dense close-time tables from counterfactual flights, stored as they
+go, resumable, the same on any worker count, and read by the ordinary estimate."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import capture.sim
+import reliability.flights as flights_module
+from capture import DoESampler, simulate
+from capture.config import CaptureConfig
+from capture.flights import FlightRecord
+from reliability import MonteCarlo, estimate
+from reliability.flights import build_table, unpack_observations
+from reliability.store import ResultStore
+
+SEED, N = 21, 3
+GRID = [0.5, 1.0, 1.5]
+
+
+def test_a_table_is_the_fixed_times_simulated_and_resumes(
+    tmp_path, small_config: CaptureConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:  # type: ignore[no-untyped-def]
+    path = tmp_path / "table.sqlite"
+    with ResultStore(path) as db:
+        table = build_table(GRID, N, SEED, config=small_config, store=db)
+    assert table.success.shape == (N, len(GRID))
+    scenario = DoESampler().scenario_for_run(SEED, 1)
+    direct = simulate(scenario, 1.0, SEED, 1, config=small_config)
+    assert table.cqi[1, 1] == direct.cqi and table.success[1, 1] == direct.success
+
+    # the observations stored are the flight's, at every instant up to the last grid time
+    with ResultStore(path) as db:
+        sid = db.studies()[0]["study_id"]
+        obs = unpack_observations(db.flight(sid, 1) or b"")
+    assert obs["time_s"] == pytest.approx(np.arange(16) * 0.1)
+    flight = FlightRecord(scenario, SEED, 1, config=small_config)
+    recorded = flight.observation(7)
+    assert recorded is not None
+    np.testing.assert_array_equal(obs["corner_positions_m"][7], recorded.corner_positions_m)
+
+    # resumed: nothing is flown again, the same table comes back
+    def no_flight(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a stored flight was flown again")
+
+    monkeypatch.setattr(flights_module, "fly", no_flight)
+    with ResultStore(path) as db:
+        again = build_table(GRID, N, SEED, config=small_config, store=db)
+    np.testing.assert_array_equal(again.cqi, table.cqi)
+
+    # the ordinary estimate of a fixed time reads the same runs (same study), simulating none
+    monkeypatch.setattr(capture.sim, "simulate_recorded", no_flight)
+    est = estimate(1.5, DoESampler(), N, SEED, mc=MonteCarlo(config=small_config, store=path))
+    assert [r["cqi"] for r in est.records] == table.cqi[:, 2].tolist()
+
+
+@pytest.mark.slow  # two loky worker processes
+def test_the_same_table_on_two_workers(small_config: CaptureConfig) -> None:
+    serial = build_table(GRID[:2], 2, SEED, config=small_config)
+    parallel = build_table(GRID[:2], 2, SEED, config=small_config, n_workers=2)
+    np.testing.assert_array_equal(serial.cqi, parallel.cqi)
+    np.testing.assert_array_equal(serial.sample_indices, parallel.sample_indices)
+
+
+def test_bad_grids_are_refused(small_config: CaptureConfig) -> None:
+    from capture.validation import InputError
+
+    with pytest.raises(InputError, match="outside the allowed range"):
+        build_table([1.0, 99.0], 1, 0, config=small_config)
+    with pytest.raises(InputError, match="increasing"):
+        build_table([1.0, 0.5], 1, 0, config=small_config)
+    with pytest.raises(InputError, match="stored flight observations"):
+        unpack_observations(b"not an npz")
