@@ -272,3 +272,49 @@ class CloseTimeTable:
             bad = times[off][0]
             raise ValueError(f"close time {bad!r} s is not on the table's grid")
         return self.success[np.arange(self.n_flights), j]
+
+    def summary(
+        self,
+        confidence_level: float = 0.95,
+        n_bootstrap: int = 2000,
+        seed: int = 0,
+        feature_names: Sequence[str] | None = None,
+    ) -> dict[str, Any]:
+        """Everything the table answers, as JSON-ready data: the curve, the best fixed time,
+        the hindsight bound, the windows and (with scenarios) the window centre's R²."""
+        best = self.best_fixed_time(confidence_level, n_bootstrap, seed)
+        bound = self.hindsight_bound(confidence_level)
+        windows = self.success_windows()
+        out: dict[str, Any] = {
+            "n_flights": self.n_flights,
+            "close_times_s": self.close_times_s.tolist(),
+            "confidence_level": confidence_level,
+            "success_curve": [
+                {"close_time_s": p.close_time_s, "successes": p.successes, "p": p.p, "ci": p.ci}
+                for p in self.success_curve(confidence_level)
+            ],
+            "best_fixed_time": {
+                "close_time_s": best.close_time_s,
+                "successes": best.successes,
+                "p": best.p,
+                "ci": best.ci,
+                "time_interval_s": best.time_interval_s,
+                "n_bootstrap": best.n_bootstrap,
+                "note": "chosen on these flights: its P is optimistic for them",
+            },
+            "hindsight_bound": {"successes": bound.successes, "p": bound.p, "ci": bound.ci},
+            "mean_window_width_s": self.mean_window_width_s(),
+            "flights_without_window": int(sum(w.width_s == 0 for w in windows)),
+            "flights_with_broken_window": int(
+                sum(w.width_s > 0 and not w.contiguous for w in windows)
+            ),
+        }
+        if self.scenarios is not None:
+            try:
+                out["window_centre_r2"] = self.window_centre_r2()
+            except ValueError as err:
+                out["window_centre_r2"] = None
+                out["window_centre_r2_note"] = str(err)
+            if feature_names is not None:
+                out["scenario_features"] = list(feature_names)
+        return out

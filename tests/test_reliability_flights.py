@@ -72,3 +72,27 @@ def test_bad_grids_are_refused(small_config: CaptureConfig) -> None:
         build_table([1.0, 0.5], 1, 0, config=small_config)
     with pytest.raises(InputError, match="stored flight observations"):
         unpack_observations(b"not an npz")
+
+
+def test_the_flights_command(tmp_path, tiny_toml, capsys) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from studies.cli import main
+
+    from helpers import cli_error
+
+    store = tmp_path / "t.sqlite"
+    argv = ["flights", "--preset", "small", "--config", str(tiny_toml), "--store", str(store)]
+    argv += ["--n", "2", "--seed", "4", "--grid-start-s", "0.2", "--grid-stop-s", "0.4"]
+    argv += ["--grid-step-s", "0.1", "--summary", str(tmp_path / "s.json")]
+    assert main([*argv, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["n_flights"] == 2 and out["close_times_s"] == [0.2, 0.3, 0.4]
+    assert len(out["success_curve"]) == 3 and "hindsight_bound" in out
+    assert (
+        json.loads((tmp_path / "s.json").read_text())["best_fixed_time"] == out["best_fixed_time"]
+    )
+    assert main(argv) == 0  # resumed from the store: text report
+    assert "hindsight bound" in capsys.readouterr().out
+    assert "--grid-step-s" in cli_error(capsys, [*argv[:-2], "--grid-step-s", "0"])
+    assert "--grid-stop-s" in cli_error(capsys, [*argv, "--grid-stop-s", "0.1"])

@@ -1,0 +1,149 @@
+"""``tethernet flights``: a dense close-time table from counterfactual flights (issue 32)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from studies.cli.options import (
+    UserError,
+    add_model_options,
+    add_progress_option,
+    add_seed_option,
+    check_count,
+    load_model,
+    print_json,
+    show_progress,
+)
+
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "keeps_runs", "run"]
+
+HELP = "build a dense close-time table of DoE flights (every close time on every run)"
+DESCRIPTION = (
+    "Flies N DoE runs of a study seed once each and captures each at every close time of a "
+    "grid (default every 1 s from 12 s to 36 s), storing each outcome (as the fixed rule of "
+    "its close time, readable by tethernet reliability --doe --store) and each flight's "
+    "observations at every decision instant. Then reports what the table answers with no "
+    "new simulation: P[success] against close time with Clopper-Pearson intervals, the best "
+    "fixed time over these flights with a bootstrap interval of where it lies, the hindsight "
+    "bound (the share of flights some grid time captures: no closing rule on the grid can "
+    "capture more of them), the mean success-window width and the R^2 of the window's centre "
+    "on the scenario. Resumes from the store. Use a fresh seed for a table that trains rules."
+)
+
+#: Most grid points a table may have (a capture window each per flight).
+MAX_GRID = 1000
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``tethernet flights``."""
+    p.add_argument("--n", type=int, default=200, help="number of DoE flights (default 200)")
+    add_seed_option(p)
+    p.add_argument("--grid-start-s", type=float, default=12.0, help="first close time, s (12)")
+    p.add_argument("--grid-stop-s", type=float, default=36.0, help="last close time, s (36)")
+    p.add_argument("--grid-step-s", type=float, default=1.0, help="grid spacing, s (1)")
+    p.add_argument(
+        "--store",
+        type=Path,
+        required=True,
+        metavar="FILE.sqlite",
+        help="SQLite result store: flights stored as they finish; a re-run resumes",
+    )
+    p.add_argument("--study", default="default", help="study name in the store")
+    p.add_argument(
+        "--workers", type=int, default=1, help="processes flying in parallel (default 1)"
+    )
+    p.add_argument(
+        "--summary",
+        type=Path,
+        default=None,
+        metavar="FILE.json",
+        help="also write the table's answers to this JSON file",
+    )
+    add_model_options(p)
+    p.add_argument("--json", action="store_true", help="print the table's answers as JSON")
+    add_progress_option(p)
+
+
+def keeps_runs(args: argparse.Namespace) -> bool:
+    """Every flight is stored as it finishes: a rerun continues."""
+    return True
+
+
+def grid(start_s: float, stop_s: float, step_s: float) -> list[float]:
+    """The close times ``start, start + step, ..., stop`` (s), refused with one line when not
+    a finite, increasing grid of at most :data:`MAX_GRID` points."""
+    for name, value in (("--grid-start-s", start_s), ("--grid-stop-s", stop_s)):
+        if not math.isfinite(value) or value < 0:
+            raise UserError(f"{name} = {value} must be a finite time >= 0 s")
+    if not (math.isfinite(step_s) and step_s > 0):
+        raise UserError(f"--grid-step-s = {step_s} must be a finite time > 0 s")
+    if stop_s < start_s:
+        raise UserError(f"--grid-stop-s = {stop_s} is before --grid-start-s = {start_s}")
+    n = math.floor((stop_s - start_s) / step_s + 1e-9) + 1
+    if n > MAX_GRID:
+        raise UserError(f"the grid has {n} close times; the allowed range is 1 to {MAX_GRID}")
+    return [round(start_s + k * step_s, 9) for k in range(n)]
+
+
+def run(args: argparse.Namespace) -> int:
+    """``tethernet flights``: build (or resume) the table and report it."""
+    from capture.scenario import DoESampler
+    from reliability.flights import build_table
+    from reliability.store import ResultStore, check_store_path
+
+    check_count("--n", args.n)
+    check_count("--seed", args.seed, minimum=0, maximum=2**63 - 1)
+    check_count("--workers", args.workers, 1, 1024)
+    if not args.study.strip():
+        raise UserError(f"--study = {args.study!r} must be a non-empty name")
+    times = grid(args.grid_start_s, args.grid_stop_s, args.grid_step_s)
+    config, uncertainty = load_model(args, times[-1])
+    check_store_path(args.store)
+    with ResultStore(args.store) as db:
+        table = build_table(
+            times,
+            args.n,
+            args.seed,
+            config=config,
+            uncertainty=uncertainty,
+            store=db,
+            study=args.study,
+            n_workers=args.workers,
+            progress=show_progress(args),
+        )
+    labels = DoESampler().bounds.free_labels()
+    summary = table.summary(seed=args.seed, feature_names=labels)
+    summary = {"seed": args.seed, "study": args.study, "preset": args.preset, **summary}
+    if args.summary is not None:
+        args.summary.write_text(json.dumps(summary, indent=1) + "\n")
+    if args.json:
+        print_json(summary)
+        return 0
+    best, bound = summary["best_fixed_time"], summary["hindsight_bound"]
+    print(
+        f"dense table: {table.n_flights} DoE flights of seed {args.seed} x {len(times)} close times"
+    )
+    for point in summary["success_curve"]:
+        lo, hi = point["ci"]
+        print(
+            f"  close {point['close_time_s']:6.2f} s: {point['successes']:4d}/{table.n_flights}"
+            f"  P = {point['p']:.3f} [{lo:.3f}, {hi:.3f}]"
+        )
+    lo, hi = best["ci"]
+    tlo, thi = best["time_interval_s"]
+    print(
+        f"best fixed time over these flights: {best['close_time_s']:g} s "
+        f"(the optimum lies in [{tlo:g}, {thi:g}] s), P = {best['p']:.3f} [{lo:.3f}, {hi:.3f}] "
+        "(optimistic: chosen on these flights)"
+    )
+    lo, hi = bound["ci"]
+    print(f"hindsight bound (some grid time captures): P = {bound['p']:.3f} [{lo:.3f}, {hi:.3f}]")
+    print(f"mean success-window width: {summary['mean_window_width_s']:.2f} s")
+    if summary.get("window_centre_r2") is not None:
+        features = ", ".join(labels)
+        print(f"R^2 of the window centre on the scenario ({features}): ", end="")
+        print(f"{summary['window_centre_r2']:.3f}")
+    return 0
