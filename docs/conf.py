@@ -17,6 +17,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from sphinx.ext.napoleon import Config as NapoleonConfig
+from sphinx.ext.napoleon.docstring import GoogleDocstring
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # the checkout's packages, also without an install
 
@@ -25,7 +28,7 @@ PACKAGES = ("capture", "reliability", "surrogates", "policy", "studies")
 
 project = "tethernet"
 author = "tethernet developers"
-extensions = ["sphinx.ext.autodoc", "sphinx.ext.napoleon"]
+extensions = ["sphinx.ext.autodoc"]  # and the Google-style sections below
 source_suffix = {".rst": "restructuredtext"}
 root_doc = "index"
 exclude_patterns = ["_build", "results", "fidelity_data"]
@@ -63,5 +66,22 @@ def write_module_pages(app: Any) -> None:
             page.write_text(text, encoding="utf-8")
 
 
+#: napoleon's reading of Google-style sections, used standalone (see :func:`google_sections`).
+GOOGLE_STYLE = NapoleonConfig(napoleon_numpy_docstring=False)
+
+
+def google_sections(
+    app: Any, what: str, name: str, obj: Any, options: Any, lines: list[str]
+) -> None:
+    """Google-style sections (``Attributes:``, ``Args:``, ``Returns:``) of a docstring as reST.
+
+    Not for data and attributes: napoleon (as the ``sphinx.ext.napoleon`` extension would) reads
+    their first line as ``type: text``, so a ``#:`` comment with a colon would lose its start to
+    a made-up type."""
+    if what not in ("data", "attribute"):
+        lines[:] = GoogleDocstring(lines, GOOGLE_STYLE, app, what, name, obj, options).lines()
+
+
 def setup(app: Any) -> None:
     app.connect("builder-inited", write_module_pages)
+    app.connect("autodoc-process-docstring", google_sections)
