@@ -45,8 +45,9 @@ import mujoco
 import numpy as np
 from benchmark_machine import describe_machine  # benchmarks/ is on sys.path as the script's dir
 
-from capture.batch import RunSpec, simulate_batch
+from capture.batch import simulate_batch
 from capture.config import CaptureConfig, contact_preset
+from capture.runspec import RunSpec
 from capture.scenario import Scenario
 from capture.sim import CaptureSim
 from capture.uncertainty import UncertaintyModel

@@ -239,7 +239,7 @@ class ChaserConfig(_Section, section="chaser"):
 
 @dataclass(frozen=True)
 class TargetConfig(_Section, section="target"):
-    """The debris: a free rigid cylinder (default a Zenit-2-like rocket body, DESIGN.md §3).
+    """The debris: a free rigid cylinder (default a Zenit-2-like rocket body).
 
     Its axis lies along +z (end-on to the chaser) at zero orientation.
 
@@ -426,7 +426,7 @@ class SimConfig(_Section, section="sim"):
 
 @dataclass(frozen=True)
 class CQIConfig(_Section, section="cqi"):
-    """Capture Quality Index weights and the verdict's convention (DESIGN.md §4, docs/cqi.md).
+    """Capture Quality Index weights and the verdict's convention (docs/cqi.md).
 
     Never tune these to make results look better: calibrate the physics, report the metric.
     The convention fields are those of :class:`capture.cqi.Convention`; a stored study can be
