@@ -133,16 +133,17 @@ def test_1_force_removes_exactly_the_listed_regular_files(tmp_path: Path) -> Non
     assert json.loads((out / MARKER).read_text())["command"] == "tethernet baseline"
 
 
+@pytest.mark.parametrize("command", ["baseline", "report", "design"])
 def test_1_force_checks_inputs_before_removing_anything(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str
 ) -> None:
     from capture.outputs import claim_output_dir, record_outputs, write_text
 
     out = tmp_path / "rep"
-    claim_output_dir(out, "tethernet report")
+    claim_output_dir(out, "tethernet train")
     write_text(out / "summary.json", "{}")
     record_outputs()
-    argv = ["baseline", "--quick", "--out", str(out), "--force", "--backend", "dask"]
+    argv = [command, "--quick", "--out", str(out), "--force", "--backend", "dask"]
     argv += ["--scheduler", "tcp://127.0.0.1:1", "--scheduler-timeout-s", "1"]
     assert main(argv) == 2
     capsys.readouterr()

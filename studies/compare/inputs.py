@@ -19,7 +19,17 @@ from studies.compare.settings import CompareSettings
 from studies.outputs import check_output_dir, claim_output_dir, json_ready
 from studies.runner import RUNNER_KEYS
 
-__all__ = ["find_policy_model", "prepare"]
+__all__ = ["claim_output", "find_policy_model", "prepare"]
+
+
+def claim_output(plan: Plan) -> None:
+    """Claim the report folder :func:`prepare` checked (:func:`capture.outputs.claim_output_dir`:
+    with ``--force``, the files a previous tethernet output listed are removed now)."""
+    if plan.output is not None:
+        try:
+            claim_output_dir(plan.output)
+        except InputError as err:
+            raise ReportInputError(str(err)) from err
 
 
 def _capture_config(settings: CompareSettings) -> Any:
@@ -324,10 +334,6 @@ def prepare(
             except ImportError as err:
                 raise ReportInputError(f"cannot train a policy: {err}") from err
     second_path, second_rule = _second_policy(second_policy_dir, settings, config, policy_rule)
-    try:
-        claim_output_dir(claimed)
-    except InputError as err:
-        raise ReportInputError(str(err)) from err
     return Plan(
         settings=settings,
         config=config,
@@ -345,6 +351,7 @@ def prepare(
         chosen_seed=chosen,
         second_policy_path=second_path,
         second_policy_rule=second_rule,
+        output=claimed,
     )
 
 

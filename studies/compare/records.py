@@ -138,6 +138,9 @@ class Plan:
     chosen_seed: int | None = None
     second_policy_path: Path | None = None
     second_policy_rule: Any = None
+    #: the checked output folder (:class:`capture.outputs.OutputDir`), claimed (``--force``'s
+    #: removals) only once the runner is up too
+    output: Any = None
 
 
 @dataclass

@@ -103,10 +103,12 @@ def run(
         second_policy_dir=None if second_policy_dir is None else Path(second_policy_dir),
     )
     wall: dict[str, float] = {}
-    store = ResultStore(out / "runs.sqlite")
-    try:
-        inputs.open_studies(store, plan, simulator, scenario_source)
-        with settings.runner.make_runner() as runner:
+    with settings.runner.make_runner() as runner:
+        # every input and the runner are good: only now may --force remove anything
+        inputs.claim_output(plan)
+        store = ResultStore(out / "runs.sqlite")
+        try:
+            inputs.open_studies(store, plan, simulator, scenario_source)
             t0 = time.perf_counter()
             summary_b = plan.baseline_summary
             if summary_b is None:
@@ -138,8 +140,8 @@ def run(
             t0 = time.perf_counter()
             sens = phases.sensitivity(plan, policy_rule, runner, simulator, progress)
             wall["sensitivity_s"] = time.perf_counter() - t0
-    finally:
-        store.close()
+        finally:
+            store.close()
 
     comparisons, holm, cells, dependence = _analysed(plan, estimates, alt_key)
     t0 = time.perf_counter()
