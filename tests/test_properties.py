@@ -163,6 +163,9 @@ INT_OPTIONS: list[tuple[list[str], str, tuple[int, int]]] = [
     (["baseline", "--quick", "--out", "OUT"], "--workers", WORKERS),
     (["report", "--quick", "--out", "OUT"], "--workers", WORKERS),
     (["design", "--quick", "--out", "OUT"], "--workers", WORKERS),
+    (["flights", "--preset", "small", "--store", "OUT"], "--n", (1, MAX_RUNS)),
+    (["flights", "--preset", "small", "--store", "OUT"], "--seed", (0, 2**63 - 1)),
+    (["flights", "--preset", "small", "--store", "OUT"], "--workers", WORKERS),
 ]
 FLOAT_OPTIONS: list[tuple[list[str], str, tuple[float, float, bool, bool]]] = [
     (["reliability", "--preset", "small"], "--close-time-s", (0.0, 60.0, False, False)),
@@ -174,6 +177,16 @@ FLOAT_OPTIONS: list[tuple[list[str], str, tuple[float, float, bool, bool]]] = [
     (["simulate", "--preset", "small"], "--record-interval-s", (0.0, math.inf, True, True)),
     (["baseline", "--quick", "--out", "OUT"], "--scheduler-timeout-s", (0.0, 3600.0, True, False)),
     (["design", "--quick", "--out", "OUT"], "--scheduler-timeout-s", (0.0, 3600.0, True, False)),
+    (
+        ["flights", "--preset", "small", "--store", "OUT"],
+        "--grid-step-s",
+        (0.0, math.inf, True, True),
+    ),
+    (
+        ["flights", "--preset", "small", "--store", "OUT"],
+        "--grid-start-s",
+        (0.0, math.inf, False, True),
+    ),
 ]
 
 
@@ -220,6 +233,8 @@ FILE_OPTIONS: list[tuple[list[str], str]] = [
     (["report", "--out", "OUT"], "--config"),
     (["design", "--out", "OUT"], "--config"),
     (["reliability", "--preset", "small", "--n", "1"], "--store"),
+    (["flights", "--preset", "small", "--store", "OUT"], "--config"),
+    (["flights", "--preset", "small", "--n", "1", "--grid-start-s", "0.2"], "--store"),
 ]
 
 _MARGINS = [

@@ -90,6 +90,7 @@ def grid(start_s: float, stop_s: float, step_s: float) -> list[float]:
 
 def run(args: argparse.Namespace) -> int:
     """``tethernet flights``: build (or resume) the table and report it."""
+    from capture.outputs import write_text
     from capture.scenario import DoESampler
     from reliability.flights import build_table
     from reliability.store import ResultStore, check_store_path
@@ -102,6 +103,8 @@ def run(args: argparse.Namespace) -> int:
     times = grid(args.grid_start_s, args.grid_stop_s, args.grid_step_s)
     config, uncertainty = load_model(args, times[-1])
     check_store_path(args.store)
+    if args.summary is not None and (args.summary.is_symlink() or args.summary.is_dir()):
+        raise UserError(f"--summary {args.summary} is a link or a folder; give a file to write")
     with ResultStore(args.store) as db:
         table = build_table(
             times,
@@ -118,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     summary = table.summary(seed=args.seed, feature_names=labels)
     summary = {"seed": args.seed, "study": args.study, "preset": args.preset, **summary}
     if args.summary is not None:
-        args.summary.write_text(json.dumps(summary, indent=1) + "\n")
+        write_text(args.summary, json.dumps(summary, indent=1) + "\n")  # never through a link
     if args.json:
         print_json(summary)
         return 0
