@@ -13,9 +13,9 @@ import pytest
 from capture import Scenario
 from capture.runspec import RunSpec
 from capture.sim import CaptureOutcome
-from reliability import ResultStore
+from reliability import MonteCarlo, ResultStore
 from reliability.synthetic import RunSimulator
-from surrogates.optimise import optimise_close_time
+from surrogates.optimise import BOSettings, optimise_close_time
 from surrogates.synthetic import BumpSimulator
 
 BUMP = BumpSimulator(peak_s=16.0, width_s=2.5, p_max=0.95, p_min=0.05)
@@ -42,7 +42,11 @@ def _bo(seed: int, **kw: Any) -> Any:
         **FAST,
     }
     args.update(kw)
-    return optimise_close_time(Scenario(), **args)
+    # the search's settings and where its runs go, as optimise_close_time takes them
+    mc_fields = {f.name for f in dataclasses.fields(MonteCarlo)}
+    mc = MonteCarlo(**{k: v for k, v in args.items() if k in mc_fields})
+    settings = BOSettings(**{k: v for k, v in args.items() if k not in mc_fields})
+    return optimise_close_time(Scenario(), settings, mc=mc)
 
 
 def _random_search(seed: int) -> float:
