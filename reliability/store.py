@@ -19,12 +19,16 @@ table holds schema-1 outcomes: opening it migrates it (its runs are kept as they
 (:class:`StoreFormatError`).
 
 A *study* is everything that fixes the runs apart from the closing rule: the capture config,
-the uncertainty model, the study seed, where the scenarios come from and the simulator.  Its
+the uncertainty model, the study seed, where the scenarios come from, the simulator and the
+physics (MuJoCo version and model schema, :func:`capture.model.physics_version`).  Its
 ``study_id`` is a hash of exactly that (:func:`study_key`), so the runs of any number of
 closing rules in one study are paired by sample index.  A study also has a *name* (default
 ``"default"``); opening a name with a different configuration is refused
 (:class:`StudyMismatchError`) and nothing is written, so results of two configurations are
-never mixed.  Runs are only ever inserted, never replaced.
+never mixed.  A study stored under another physics (or before the key recorded it: taken as
+:data:`capture.model.LEGACY_PHYSICS`) with the same configuration is found under its stored id,
+serves its runs and refuses new ones (:class:`PhysicsMismatchError`), so two physics are never
+mixed either.  Runs are only ever inserted, never replaced.
 
 **Several processes on one store** (issue 13): every write is an ``INSERT … ON CONFLICT DO
 NOTHING`` in a ``BEGIN IMMEDIATE`` transaction with a 60 s busy timeout, so studies started
