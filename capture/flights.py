@@ -18,7 +18,7 @@ asked at every instant in order, its episode made with the run's ``(seed, sample
 :func:`capture.simulate` makes it), captures each distinct close instant once, and gives every
 rule its outcome.  Every outcome's :meth:`~capture.records.CaptureOutcome.physics_fields` is
 bit-identical to :func:`capture.simulate` with the same rule, seed and sample index
-(``tests/test_flights.py``); only the timings differ.  A rule that never closes gets the run's
+(``tests/test_flights.py``), for runs that diverge too; only the timings differ.  A rule that never closes gets the run's
 end at the closing deadline, as in :func:`capture.simulate`.
 
 Cost: one flight to the latest close instant asked for (the deadline if a rule never closes)
@@ -119,52 +119,73 @@ class FlightRecord(SharedFlight):
         return self._observations[k] if k < self.n_instants else None
 
     # ---- captures -----------------------------------------------------------------------
-    def outcome_at_step(self, close_step: int | None) -> CaptureOutcome:
+    def outcome_at_step(self, close_step: int | None, *, decides: bool = False) -> CaptureOutcome:
         """The outcome of commanding closing at step ``close_step`` (None: never, the run
         ends at the closing deadline), branched from the latest decision instant before it.
 
-        :raises ValueError: for a step outside [0, deadline].
+        ``decides`` says whether the rule decides at every decision instant (a callable or
+        episodic rule) or not (a fixed time, None).  It matters only for a run that diverges:
+        :func:`capture.simulate` checks for divergence at its events, and a deciding rule's
+        run has one at every decision instant, a fixed time's only at its close.  So with
+        ``decides`` a divergence the flight met at a decision instant ends the run there,
+        and without it the run flies from the last instant the flight passed intact to the
+        close in one go, as the fixed rule's own run does.
+
+        :raises ValueError: for a step outside [0, deadline], or a deciding rule's close off
+            the decision instants.
         """
         if close_step is not None and not 0 <= close_step <= self.deadline_step:
             raise ValueError(
                 f"close_step = {close_step!r} is outside [0, {self.deadline_step}] "
                 "(closing.close_deadline_s)"
             )
+        if decides and close_step is not None and close_step % self.decision_steps:
+            raise ValueError(
+                f"close_step = {close_step} is not a decision instant (every "
+                f"{self.decision_steps} steps): a deciding rule closes at one"
+            )
         end = self.deadline_step if close_step is None else close_step
         k = min(end // self.decision_steps, self.n_decision_instants - 1)
         self._fly_to_instant(k)
-        if self._ended is not None and self.n_instants <= k:
-            return self._ended
+        if decides and self._ended is not None and self.n_instants <= k:
+            return self._ended  # the rule's own run stops at the same decision instant
+        k = min(k, self.n_instants - 1)  # the last instant the flight passed intact
         head = self._save()
         run, physics = self._run, self._physics
         self._restore(self._snapshots[k])
         t0, c0 = time.perf_counter(), time.thread_time()
-        flight_wall, flight_cpu = self.flight_wall_s, self.flight_cpu_s
-        self._fly_to(end)  # without observing: nothing after instant k reads the sensors
-        if run.done:
-            out = run.outcome() if self._ended is None else self._ended
-            self._restore(head)
-            return out
-        if close_step is None:
-            run.done = True  # the deadline with no close commanded, as in simulate()
-        else:
-            run.command_close()
-            while not run.done:
-                n = run.steps_to_next_event()
-                if n:
-                    physics.step(n)
-                run.handle_events(n)
+        # without observing (nothing after instant k reads the sensors) and with no event
+        # before ``end``: as the rule's own run flies from instant k
+        while not run.done and run.step < end:
+            n = run.steps_to_next_event(end)
+            if n:
+                physics.step(n)
+            run.handle_events(n)
+        if not run.done:
+            if close_step is None:
+                run.done = True  # the deadline with no close commanded, as in simulate()
+            else:
+                run.command_close()
+                while not run.done:
+                    n = run.steps_to_next_event()
+                    if n:
+                        physics.step(n)
+                    run.handle_events(n)
         # a branch reports the shared flight to its instant plus its own capture
-        run.wall_time_s = flight_wall + (time.perf_counter() - t0)
-        run.cpu_time_s = flight_cpu + (time.thread_time() - c0)
+        run.wall_time_s = self.flight_wall_s + (time.perf_counter() - t0)
+        run.cpu_time_s = self.flight_cpu_s + (time.thread_time() - c0)
         out = run.outcome()
-        self.flight_wall_s, self.flight_cpu_s = flight_wall, flight_cpu
         self._restore(head)
         return out
 
 
 def close_step(rule: ClosingRule, flight: FlightRecord) -> int | None:
-    """The step at which ``rule`` commands closing on ``flight`` (None: never).
+    """The step at which ``rule`` commands closing on ``flight`` (None: never)."""
+    return _decision(rule, flight)[0]
+
+
+def _decision(rule: ClosingRule, flight: FlightRecord) -> tuple[int | None, bool]:
+    """``(close step or None, whether the rule decides at every instant)`` on ``flight``.
 
     A fixed time closes at its own step; a callable or an episodic rule is asked at every
     decision instant, in order, with that instant's recorded observation, until it says
@@ -174,9 +195,9 @@ def close_step(rule: ClosingRule, flight: FlightRecord) -> int | None:
     deadline_s = flight.config.closing.close_deadline_s
     fixed = _as_close_time(rule, deadline_s)
     if fixed is not None:
-        return flight._run._to_step(fixed)
+        return flight._run._to_step(fixed), False
     if rule is None:
-        return None
+        return None, False
     new_episode = getattr(rule, "new_episode", None)
     decide: Callable[[Observation], bool]
     if callable(new_episode):
@@ -191,10 +212,10 @@ def close_step(rule: ClosingRule, flight: FlightRecord) -> int | None:
     for k in range(flight.n_decision_instants):
         obs = flight.observation(k)
         if obs is None:
-            return None
+            return None, True
         if bool(decide(obs)):
-            return k * flight.decision_steps
-    return None
+            return k * flight.decision_steps, True
+    return None, True
 
 
 def evaluate_rules(flight: FlightRecord, rules: Sequence[ClosingRule]) -> list[CaptureOutcome]:
@@ -204,8 +225,8 @@ def evaluate_rules(flight: FlightRecord, rules: Sequence[ClosingRule]) -> list[C
         bit-identical (but for timings) to ``capture.simulate(scenario, rule, seed,
         sample_index)``.
     """
-    steps = [close_step(rule, flight) for rule in rules]
-    by_step: dict[int | None, CaptureOutcome] = {}
-    for step in sorted({s for s in steps if s is not None}) + [None] * (None in steps):
-        by_step[step] = flight.outcome_at_step(step)
-    return [by_step[s] for s in steps]
+    decisions = [_decision(rule, flight) for rule in rules]
+    by_step: dict[tuple[int | None, bool], CaptureOutcome] = {}
+    for step, decides in sorted(set(decisions), key=lambda d: (d[0] is None, d[0] or 0, d[1])):
+        by_step[step, decides] = flight.outcome_at_step(step, decides=decides)
+    return [by_step[d] for d in decisions]

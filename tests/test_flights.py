@@ -137,3 +137,24 @@ def test_a_policy_in_each_action_mode_on_a_flight(tmp_path, monkeypatch) -> None
     for rule, out in zip(rules, evaluate_rules(flight, rules), strict=True):  # type: ignore[arg-type]
         direct = simulate(scenario, rule, SEED, INDEX, config=config)  # type: ignore[arg-type]
         assert out.physics_fields() == direct.physics_fields(), rule.actions
+
+
+def test_a_flight_that_diverges_gives_every_rule_the_diverged_run(
+    small_config: CaptureConfig,
+) -> None:
+    """A deliberately unstable step: the flight diverges before any close, and every rule's
+    outcome is the diverged run simulate() records (never dropped, never raised)."""
+    import dataclasses
+
+    unstable = dataclasses.replace(
+        small_config, sim=dataclasses.replace(small_config.sim, timestep_s=0.01)
+    )
+    scenario = DoESampler().scenario_for_run(SEED, INDEX)
+    flight = FlightRecord(scenario, SEED, INDEX, config=unstable)
+    rules: list[object] = [5.0, _near(4.0), None]
+    outs = evaluate_rules(flight, rules)  # type: ignore[arg-type]
+    for rule, out in zip(rules, outs, strict=True):
+        direct = simulate(scenario, rule, SEED, INDEX, config=unstable)  # type: ignore[arg-type]
+        assert direct.diverged and out.diverged
+        assert out.physics_fields() == direct.physics_fields(), rule
+    assert flight.observation(flight.n_decision_instants - 1) is None
