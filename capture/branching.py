@@ -143,15 +143,21 @@ class SharedFlight:
             )
         return step
 
-    def _fly_to(self, step: int) -> None:
-        """Advance the shared flight (no close commanded) to ``step``."""
+    def _run_events(self, until_step: int | None = None) -> None:
+        """The run's event loop: step to each next event and handle it, until the run is
+        done or (with ``until_step``) has reached that step."""
         run, physics = self._run, self._physics
-        t0, c0 = time.perf_counter(), time.thread_time()
-        while not run.done and run.step < step:
-            n = run.steps_to_next_event(step)
+        while not run.done and (until_step is None or run.step < until_step):
+            n = run.steps_to_next_event(until_step)
             if n:
                 physics.step(n)
             run.handle_events(n)
+
+    def _fly_to(self, step: int) -> None:
+        """Advance the shared flight (no close commanded) to ``step``."""
+        run = self._run
+        t0, c0 = time.perf_counter(), time.thread_time()
+        self._run_events(step)
         self.flight_wall_s += time.perf_counter() - t0
         self.flight_cpu_s += time.thread_time() - c0
         if run.done and self._ended is None:
@@ -190,15 +196,11 @@ class SharedFlight:
         self._fly_to(step)
         if self._ended is not None:
             return self._ended
-        run, physics = self._run, self._physics
+        run = self._run
         snap = self._save()
         t0, c0 = time.perf_counter(), time.thread_time()
         run.command_close()
-        while not run.done:
-            n = run.steps_to_next_event()
-            if n:
-                physics.step(n)
-            run.handle_events(n)
+        self._run_events()
         run.wall_time_s = self.flight_wall_s + (time.perf_counter() - t0)
         run.cpu_time_s = self.flight_cpu_s + (time.thread_time() - c0)
         out = run.outcome()

@@ -151,26 +151,18 @@ class FlightRecord(SharedFlight):
             return self._ended  # the rule's own run stops at the same decision instant
         k = min(k, self.n_instants - 1)  # the last instant the flight passed intact
         head = self._save()
-        run, physics = self._run, self._physics
+        run = self._run
         self._restore(self._snapshots[k])
         t0, c0 = time.perf_counter(), time.thread_time()
         # without observing (nothing after instant k reads the sensors) and with no event
         # before ``end``: as the rule's own run flies from instant k
-        while not run.done and run.step < end:
-            n = run.steps_to_next_event(end)
-            if n:
-                physics.step(n)
-            run.handle_events(n)
+        self._run_events(end)
         if not run.done:
             if close_step is None:
                 run.done = True  # the deadline with no close commanded, as in simulate()
             else:
                 run.command_close()
-                while not run.done:
-                    n = run.steps_to_next_event()
-                    if n:
-                        physics.step(n)
-                    run.handle_events(n)
+                self._run_events()
         # a branch reports the shared flight to its instant plus its own capture
         run.wall_time_s = self.flight_wall_s + (time.perf_counter() - t0)
         run.cpu_time_s = self.flight_cpu_s + (time.thread_time() - c0)
