@@ -161,24 +161,29 @@ def build_table(
     n: int,
     seed: int,
     *,
+    start: int = 0,
     config: CaptureConfig | None = None,
     uncertainty: UncertaintyModel | None = None,
     store: ResultStore | None = None,
+    read_stores: Sequence[ResultStore] = (),
     study: str = "default",
     n_workers: int = 1,
     progress: bool = False,
 ) -> CloseTimeTable:
-    """The dense table of DoE runs ``0 .. n-1`` of ``seed`` over ``close_times_s``.
+    """The dense table of DoE runs ``start .. start+n-1`` of ``seed`` over ``close_times_s``.
 
     :param close_times_s: strictly increasing, evenly spaced close times (s), within the
         closing deadline.
     :param n: number of flights (DoE runs).
     :param seed: study seed (a fresh one for a table that will train rules).
+    :param start: the first DoE run's index (a table built in blocks, one store a block).
     :param config: capture model (default seed Table 1).
     :param uncertainty: noise model (default ``config.uncertainty``).
     :param store: where outcomes and observations are stored as each flight finishes (None:
         nothing is stored, nothing resumes).
-    :param study: the study's name in the store.
+    :param read_stores: stores of earlier blocks of the same table (same config, noise and
+        seed), read only: a flight complete in one of them is taken from it, not flown again.
+    :param study: the study's name in the stores.
     :param n_workers: processes flying in parallel (joblib/loky; 1 flies here).
     :param progress: draw a progress bar on stderr.
     """
@@ -186,12 +191,17 @@ def build_table(
     uncertainty = uncertainty if uncertainty is not None else config.uncertainty
     n = check_int("n", n, minimum=1, maximum=MAX_RUNS)
     seed = check_int("seed", seed, minimum=0)
+    start = check_int("start", start, minimum=0, maximum=MAX_RUNS)
     n_workers = check_int("n_workers", n_workers, minimum=1, maximum=1024)
     times = _grid(close_times_s, config.closing.close_deadline_s)
     rules = [rule_id_for(t, None, required=True) for t in times]
     outcomes: dict[int, list[dict[str, Any]]] = {}
+    todo = list(range(start, start + n))
     sid = ""
-    todo = list(range(n))
+    for db in [*read_stores, *([store] if store is not None else [])]:
+        found = _stored_flights(db, rules, todo, config, uncertainty, seed, study)
+        outcomes.update(found)
+        todo = [i for i in todo if i not in found]
     if store is not None:
         sid = store.open_study(
             config=config,
@@ -200,11 +210,6 @@ def build_table(
             scenario_source=scenario_source(DoESampler()),
             name=study,
         )
-        flown = store.flights(sid)
-        stored = {rid: {int(r["sample_index"]): r for r in store.load(sid, rid)} for rid in rules}
-        todo = [i for i in todo if not (i in flown and all(i in stored[r] for r in rules))]
-        for i in set(range(n)) - set(todo):
-            outcomes[i] = [stored[r][i] for r in rules]
         if todo:
             store.require_runnable(sid, f"{len(todo)} flights are not in it")
 
@@ -215,6 +220,11 @@ def build_table(
             store.add_flight(sid, result.sample_index, result.observations)
         outcomes[result.sample_index] = [o.to_dict() for o in result.outcomes]
 
+    if todo and store is None and read_stores:
+        raise InputError(
+            f"{len(todo)} of the {n} flights (first: run {todo[0]}) are in none of the stores "
+            "read; give a store to write them to"
+        )
     with progress_bar(n, f"flights of seed {seed}", progress) as bar:
         bar.advance(n - len(todo))
         if n_workers == 1 or len(todo) <= 1:
@@ -231,6 +241,35 @@ def build_table(
                 record(result)
                 bar.advance(1)
     return _table(times, outcomes, seed)
+
+
+def _stored_flights(
+    db: ResultStore,
+    rules: list[str],
+    wanted: list[int],
+    config: CaptureConfig,
+    uncertainty: UncertaintyModel,
+    seed: int,
+    study: str,
+) -> dict[int, list[dict[str, Any]]]:
+    """The outcomes (grid order) of the wanted flights that ``db`` holds complete: every grid
+    rule's outcome and the observations."""
+    sid = db.find_study(
+        config=config,
+        uncertainty=uncertainty,
+        seed=seed,
+        scenario_source=scenario_source(DoESampler()),
+        name=study,
+    )
+    if sid is None:
+        return {}
+    flown = db.flights(sid)
+    stored = {rid: {int(r["sample_index"]): r for r in db.load(sid, rid)} for rid in rules}
+    return {
+        i: [stored[r][i] for r in rules]
+        for i in wanted
+        if i in flown and all(i in stored[r] for r in rules)
+    }
 
 
 def _table(

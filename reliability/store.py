@@ -596,15 +596,7 @@ class ResultStore(ClosesOnExit):
             configuration (the message lists what differs); nothing is written then.
         :raises ReadOnlyStoreError: if the study is new and the store cannot be written.
         """
-        if not isinstance(name, str) or not name.strip():
-            raise InputError(f"study name = {name!r} must be a non-empty string (--study)")
-        sid, desc = study_key(
-            config=config,
-            uncertainty=uncertainty,
-            seed=seed,
-            scenario_source=scenario_source,
-            simulator=simulator,
-        )
+        sid, desc = self._study_key(config, uncertainty, seed, scenario_source, simulator, name)
         found = self._find_study(sid, desc, name)
         if found is None:
             created = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
@@ -618,6 +610,43 @@ class ResultStore(ClosesOnExit):
             # A twin process may have registered the name first: check it as stored.
             found = self._find_study(sid, desc, name)
         return found if found is not None else sid
+
+    def find_study(
+        self,
+        *,
+        config: CaptureConfig,
+        uncertainty: UncertaintyModel,
+        seed: int,
+        scenario_source: Mapping[str, Any],
+        simulator: str = "capture.sim.simulate",
+        name: str = "default",
+    ) -> str | None:
+        """The ``study_id`` of a study already stored (as :meth:`open_study` would return it),
+        or None; writes nothing, so it reads a store it may not change.
+
+        :raises StudyMismatchError: if ``name`` is stored with a different configuration.
+        """
+        sid, desc = self._study_key(config, uncertainty, seed, scenario_source, simulator, name)
+        return self._find_study(sid, desc, name)
+
+    @staticmethod
+    def _study_key(
+        config: CaptureConfig,
+        uncertainty: UncertaintyModel,
+        seed: int,
+        scenario_source: Mapping[str, Any],
+        simulator: str,
+        name: str,
+    ) -> tuple[str, dict[str, Any]]:
+        if not isinstance(name, str) or not name.strip():
+            raise InputError(f"study name = {name!r} must be a non-empty string (--study)")
+        return study_key(
+            config=config,
+            uncertainty=uncertainty,
+            seed=seed,
+            scenario_source=scenario_source,
+            simulator=simulator,
+        )
 
     def _note_physics(self, sid: str, name: str, stored: Mapping[str, Any]) -> None:
         """Remember a study whose stored physics is not this one: it serves reads only."""

@@ -55,6 +55,39 @@ def test_a_table_is_the_fixed_times_simulated_and_resumes(
     assert [r["cqi"] for r in est.records] == table.cqi[:, 2].tolist()
 
 
+def test_a_table_built_in_blocks_is_the_table_built_at_once(
+    tmp_path, small_config: CaptureConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:  # type: ignore[no-untyped-def]
+    from capture.validation import InputError
+
+    grid = GRID[:2]
+    whole = build_table(grid, N, SEED, config=small_config)
+    with ResultStore(tmp_path / "a.sqlite") as first:
+        build_table(grid, 2, SEED, config=small_config, store=first)
+    with ResultStore(tmp_path / "b.sqlite") as second:
+        block = build_table(grid, 1, SEED, start=2, config=small_config, store=second)
+    assert block.sample_indices.tolist() == [2]
+    np.testing.assert_array_equal(block.cqi, whole.cqi[2:])
+
+    def no_flight(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a flight stored in a block was flown again")
+
+    monkeypatch.setattr(flights_module, "fly", no_flight)
+    readers = [ResultStore(tmp_path / "a.sqlite"), ResultStore(tmp_path / "b.sqlite")]
+    joined = build_table(grid, N, SEED, config=small_config, read_stores=readers)
+    np.testing.assert_array_equal(joined.cqi, whole.cqi)
+    np.testing.assert_array_equal(joined.sample_indices, whole.sample_indices)
+    # a table the blocks do not cover, with nowhere to write, is refused before any flight
+    with pytest.raises(InputError, match="in none of the stores"):
+        build_table(grid, N + 1, SEED, config=small_config, read_stores=readers)
+    # reading writes nothing: a store without the study stays without it
+    with ResultStore(tmp_path / "empty.sqlite") as empty:
+        build_table(grid, N, SEED, config=small_config, read_stores=[*readers, empty])
+        assert empty.studies() == []
+    for db in readers:
+        db.close()
+
+
 @pytest.mark.slow  # two loky worker processes
 def test_the_same_table_on_two_workers(small_config: CaptureConfig) -> None:
     serial = build_table(GRID[:2], 2, SEED, config=small_config)
@@ -94,5 +127,13 @@ def test_the_flights_command(tmp_path, tiny_toml, capsys) -> None:  # type: igno
     )
     assert main(argv) == 0  # resumed from the store: text report
     assert "hindsight bound" in capsys.readouterr().out
+    # a second block (run 2) in its own store, then the whole table read across both
+    block = [str(tmp_path / "u.sqlite") if a == str(store) else a for a in argv]
+    assert main([*block, "--start", "2", "--n", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["n_flights"] == 1
+    assert main([*block, "--n", "3", "--read-store", str(store), "--json"]) == 0
+    joined = json.loads(capsys.readouterr().out)
+    assert joined["n_flights"] == 3 and joined["first_run"] == 0
+    assert "--read-store" in cli_error(capsys, [*argv, "--read-store", str(tmp_path / "no")])
     assert "--grid-step-s" in cli_error(capsys, [*argv[:-2], "--grid-step-s", "0"])
     assert "--grid-stop-s" in cli_error(capsys, [*argv, "--grid-stop-s", "0.1"])

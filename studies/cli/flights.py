@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 from pathlib import Path
@@ -40,6 +41,13 @@ MAX_GRID = 1000
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``tethernet flights``."""
     p.add_argument("--n", type=int, default=200, help="number of DoE flights (default 200)")
+    p.add_argument(
+        "--start",
+        type=int,
+        default=0,
+        help="index of the first DoE run (default 0): the table is runs START .. START+N-1, "
+        "so a long table can be built in blocks, one store a block",
+    )
     add_seed_option(p)
     p.add_argument("--grid-start-s", type=float, default=12.0, help="first close time, s (12)")
     p.add_argument("--grid-stop-s", type=float, default=36.0, help="last close time, s (36)")
@@ -50,6 +58,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         required=True,
         metavar="FILE.sqlite",
         help="SQLite result store: flights stored as they finish; a re-run resumes",
+    )
+    p.add_argument(
+        "--read-store",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="FILE.sqlite",
+        help="a store of another block of this table, read only (repeatable): flights it "
+        "holds are taken from it, not flown again; with them, --n/--start may span every block",
     )
     p.add_argument("--study", default="default", help="study name in the store")
     p.add_argument(
@@ -96,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
     from reliability.store import ResultStore, check_store_path
 
     check_count("--n", args.n)
+    check_count("--start", args.start, minimum=0)
     check_count("--seed", args.seed, minimum=0, maximum=2**63 - 1)
     check_count("--workers", args.workers, 1, 1024)
     if not args.study.strip():
@@ -103,23 +121,37 @@ def run(args: argparse.Namespace) -> int:
     times = grid(args.grid_start_s, args.grid_stop_s, args.grid_step_s)
     config, uncertainty = load_model(args, times[-1])
     check_store_path(args.store)
+    for path in args.read_store:
+        if not Path(path).is_file():
+            raise UserError(f"--read-store {path} is not a store file")
+        check_store_path(path)
     if args.summary is not None and (args.summary.is_symlink() or args.summary.is_dir()):
         raise UserError(f"--summary {args.summary} is a link or a folder; give a file to write")
-    with ResultStore(args.store) as db:
+    with contextlib.ExitStack() as stack:
+        readers = [stack.enter_context(ResultStore(path)) for path in args.read_store]
+        db = stack.enter_context(ResultStore(args.store))
         table = build_table(
             times,
             args.n,
             args.seed,
+            start=args.start,
             config=config,
             uncertainty=uncertainty,
             store=db,
+            read_stores=readers,
             study=args.study,
             n_workers=args.workers,
             progress=show_progress(args),
         )
     labels = DoESampler().bounds.free_labels()
     summary = table.summary(seed=args.seed, feature_names=labels)
-    summary = {"seed": args.seed, "study": args.study, "preset": args.preset, **summary}
+    summary = {
+        "seed": args.seed,
+        "study": args.study,
+        "preset": args.preset,
+        "first_run": args.start,
+        **summary,
+    }
     if args.summary is not None:
         write_text(args.summary, json.dumps(summary, indent=1) + "\n")  # never through a link
     if args.json:
@@ -127,7 +159,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     best, bound = summary["best_fixed_time"], summary["hindsight_bound"]
     print(
-        f"dense table: {table.n_flights} DoE flights of seed {args.seed} x {len(times)} close times"
+        f"dense table: {table.n_flights} DoE flights of seed {args.seed} (runs {args.start} to "
+        f"{args.start + args.n - 1}) x {len(times)} close times"
     )
     for point in summary["success_curve"]:
         lo, hi = point["ci"]
