@@ -32,12 +32,13 @@ Example::
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from typing import Any, ClassVar, Protocol
+from typing import Any, ClassVar, Protocol, TypeVar
 
 from capture.batch import simulate_batch
 from capture.config import CaptureConfig
@@ -159,10 +160,14 @@ def _exit_with_parent() -> None:
     threading.Thread(target=watch, name="tethernet-parent-watchdog", daemon=True).start()
 
 
-def _worker_task(task: RunSpec, simulator: Simulator) -> CaptureOutcome:
-    """:func:`run_task` in a worker process that exits with its parent."""
+Item = TypeVar("Item")
+Result = TypeVar("Result")
+
+
+def _in_worker(work: Callable[[Item], Result], item: Item) -> Result:
+    """``work(item)`` in a worker process that exits with its parent."""
     _exit_with_parent()
-    return run_task(task, simulator)
+    return work(item)
 
 
 def _check_workers(name: str, value: Any) -> int:
@@ -225,6 +230,36 @@ class Runner(ClosesOnExit, ABC):
         if len(outcomes) != len(tasks):  # pragma: no cover - a backend bug
             raise RuntimeError(f"{self.name} runner returned {len(outcomes)} of {len(tasks)}")
         return outcomes
+
+    def map(
+        self,
+        work: Callable[[Item], Result],
+        items: Sequence[Item],
+        *,
+        on_done: Callable[[int], None] | None = None,
+    ) -> list[Result]:
+        """``[work(item) for item in items]``, computed where this runner runs captures, in
+        item order: the general form of :meth:`run`, for work other than one capture a task
+        (for instance one counterfactual flight that serves several closing rules,
+        :mod:`reliability.rule_flights`).  ``work`` and the items must be picklable for the
+        process and cluster runners; the batch runner computes them here, one at a time.
+
+        :param on_done: called with the number of items just finished, as they finish.
+        """
+        items = list(items)
+        if not items:
+            return []
+        return self._map(work, items, on_done if on_done is not None else (lambda k: None))
+
+    def _map(
+        self, work: Callable[[Item], Result], items: list[Item], done: Callable[[int], None]
+    ) -> list[Result]:
+        """:meth:`map`'s work (here: in this process, in order)."""
+        results = []
+        for item in items:
+            results.append(work(item))
+            done(1)
+        return results
 
     def _check_simulator(self, simulator: Simulator) -> None:
         """Raise if this runner cannot execute ``simulator``."""
@@ -354,13 +389,18 @@ class LokyRunner(Runner):
     def _run(
         self, tasks: list[RunSpec], simulator: Simulator, done: Callable[[int], None]
     ) -> list[CaptureOutcome]:
+        return self._map(functools.partial(run_task, simulator=simulator), tasks, done)
+
+    def _map(
+        self, work: Callable[[Item], Result], items: list[Item], done: Callable[[int], None]
+    ) -> list[Result]:
         jl = self._joblib
         parallel = jl.Parallel(n_jobs=self.n_jobs, backend="loky", return_as="generator")
-        outcomes = []
-        for out in parallel(jl.delayed(_worker_task)(t, simulator) for t in tasks):
-            outcomes.append(out)
+        results = []
+        for out in parallel(jl.delayed(_in_worker)(work, item) for item in items):
+            results.append(out)
             done(1)
-        return outcomes
+        return results
 
     def __repr__(self) -> str:
         return f"LokyRunner(n_jobs={self.n_jobs})"
@@ -444,14 +484,19 @@ class DaskRunner(Runner):
     def _run(
         self, tasks: list[RunSpec], simulator: Simulator, done: Callable[[int], None]
     ) -> list[CaptureOutcome]:
+        return self._map(functools.partial(run_task, simulator=simulator), tasks, done)
+
+    def _map(
+        self, work: Callable[[Item], Result], items: list[Item], done: Callable[[int], None]
+    ) -> list[Result]:
         jl = self._joblib
-        outcomes = []
+        results = []
         with jl.parallel_config(backend="dask", client=self.client):
             parallel = jl.Parallel(n_jobs=-1, return_as="generator")
-            for out in parallel(jl.delayed(_worker_task)(t, simulator) for t in tasks):
-                outcomes.append(out)
+            for out in parallel(jl.delayed(_in_worker)(work, item) for item in items):
+                results.append(out)
                 done(1)
-        return outcomes
+        return results
 
     def close(self) -> None:
         """Close the client (if this runner opened it) and the local cluster (if any)."""
