@@ -2,12 +2,13 @@
 
 :func:`select_checkpoint` evaluates every checkpoint of a training run on one Monte Carlo set
 over the DoE with the seed's noise (``n_eval`` runs, study seed ``eval_seed``, the same runs
-for every checkpoint: common random numbers), picks the best by P[success] (ties: lower mean
-CQI, then the later checkpoint), and confirms it on a *fresh* set of ``n_confirm`` runs
-(study seed ``confirm_seed``), none of which took part in the selection.  The chosen model is
-copied to ``run_dir/best_model.safetensors`` (with its ``best_model.json``) and everything is
-written to ``run_dir/selection.json``.  Runs are stored in ``run_dir/evaluation.sqlite``
-keyed by the model's ``rule_id``, so an interrupted selection resumes without rerunning anything.
+for every checkpoint: common random numbers; each run is flown once for all the checkpoints,
+:mod:`reliability.rule_flights`), picks the best by P[success] (ties: lower mean CQI, then
+the later checkpoint), and confirms it on a *fresh* set of ``n_confirm`` runs (study seed
+``confirm_seed``), none of which took part in the selection.  The chosen model is copied to
+``run_dir/best_model.safetensors`` (with its ``best_model.json``) and everything is written
+to ``run_dir/selection.json``.  Runs are stored in ``run_dir/evaluation.sqlite`` keyed by
+the model's ``rule_id``, so an interrupted selection resumes without rerunning anything.
 
 Evaluation seeds default to 1,000,000 and 2,000,000: training episodes use study seeds
 ``train.seed + i`` (small integers), so the evaluation scenarios and noise draws are never
@@ -30,6 +31,7 @@ from policy.rule import PolicyClosingRule
 from policy.serialization import copy_model, model_files
 from reliability.context import MonteCarlo
 from reliability.estimate import SuccessEstimate, estimate
+from reliability.rule_flights import estimate_rules
 from reliability.runners import Runner
 
 __all__ = [
@@ -183,7 +185,27 @@ def select_checkpoint(
             progress=progress,
         )
 
-    results = [(path, run(path, n_eval, eval_seed, "select")) for path in files]
+    # Every checkpoint on the same selection runs, each run flown once for all of them
+    # (reliability.rule_flights): the outcomes, and the runs stored, are each checkpoint's
+    # own estimate's.
+    first = rules[files[0]]
+    if all(rules[p].capture_config == first.capture_config for p in files):
+        estimates = estimate_rules(
+            [rules[p] for p in files],
+            doe,
+            n=n_eval,
+            seed=eval_seed,
+            mc=MonteCarlo(
+                config=first.capture_config,
+                runner=runner,
+                store=store,
+                study=f"select:{eval_seed}:{where}",
+            ),
+            progress=progress,
+        )
+        results = list(zip(files, estimates, strict=True))
+    else:  # checkpoints of different capture models share no flight
+        results = [(path, run(path, n_eval, eval_seed, "select")) for path in files]
     steps = [_step_of(p) for p, _ in results]
     best_i = min(range(len(results)), key=lambda i: _key((steps[i], results[i][1])))
     best = results[best_i][0]

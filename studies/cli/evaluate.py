@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     from policy.select import DEFAULT_CONFIRM_SEED, select_checkpoint
     from reliability.compare import compare, holm
     from reliability.context import MonteCarlo
-    from reliability.estimate import estimate
+    from reliability.rule_flights import estimate_rules
     from studies.compare.records import other_mode
 
     check_count("--n", args.n)
@@ -113,14 +113,6 @@ def run(args: argparse.Namespace) -> int:
             mc=MonteCarlo(config=rule.capture_config, runner=runner, store=store, study=study),
             progress=not args.json and sys.stderr.isatty(),
         )
-        est = (
-            confirmation
-            if confirmation is not None
-            else estimate(rule, scenarios, args.n, seed, **kwargs)
-        )
-        fixed = None
-        if args.compare_fixed is not None:
-            fixed = estimate(args.compare_fixed, scenarios, args.n, seed, **kwargs)
         # the other action modes, on the same runs (deterministic and sampled side by side);
         # other_mode's first, as reports show it
         modes = sorted(
@@ -128,7 +120,15 @@ def run(args: argparse.Namespace) -> int:
             key=lambda m: m != other_mode(args.actions),
         )
         others = [load_rule(rule.model_path, m) for m in modes]
-        other_ests = [estimate(o, scenarios, args.n, seed, **kwargs) for o in others]
+        # Every rule on the same runs, each run flown once for all of them (the policy itself
+        # only when the selection's confirmation is not already its estimate).
+        batch: list[Any] = [*([rule] if confirmation is None else []), *others]
+        if args.compare_fixed is not None:
+            batch.append(args.compare_fixed)
+        ests = estimate_rules(batch, scenarios, args.n, seed, **kwargs)
+        est = confirmation if confirmation is not None else ests.pop(0)
+        other_ests = ests[: len(others)]
+        fixed = ests[len(others)] if args.compare_fixed is not None else None
         controls: dict[str, Any] = {}
         if args.controls or args.select:
             controls = _controls(est, scenarios, args.n, seed, kwargs)
@@ -244,17 +244,15 @@ def _controls(
     """The policy's two state-blind controls (:func:`reliability.state_blind_controls`, from
     its close times in ``est``) on the same runs; none when no run closed."""
     from reliability.controls import state_blind_controls
-    from reliability.estimate import estimate
+    from reliability.rule_flights import estimate_rules
 
     try:
         random_rule, median_s = state_blind_controls([r["close_time_s"] for r in est.records])
     except ValueError as err:
         print(f"no state-blind controls: {err}", file=sys.stderr)
         return {}
-    return {
-        "random_close": estimate(random_rule, scenarios, n, seed, **kwargs),
-        "median_close": estimate(median_s, scenarios, n, seed, **kwargs),
-    }
+    random_est, median_est = estimate_rules([random_rule, median_s], scenarios, n, seed, **kwargs)
+    return {"random_close": random_est, "median_close": median_est}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
