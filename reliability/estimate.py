@@ -45,6 +45,7 @@ from capture.sim import CaptureOutcome, ClosingRule
 from capture.validation import MAX_RUNS, InputError, check_int
 from reliability._progress import progress_bar
 from reliability.context import MonteCarlo, monte_carlo_or_default
+from reliability.rules import Rule
 from reliability.runners import RunSpec, simulator_id
 
 __all__ = [
@@ -531,7 +532,7 @@ def _sequential_budget(
 
 
 def estimate(
-    closing_rule: ClosingRule,
+    closing_rule: ClosingRule | Rule,
     scenarios: Scenario | DoESampler,
     n: int,
     seed: int = 0,
@@ -553,7 +554,8 @@ def estimate(
     ``(seed, i)`` (common random numbers; see the module docstring).
 
     :param closing_rule: close time in s (in [0, close deadline]), a callable
-        ``Observation -> bool`` asked every control interval, or None (never close).
+        ``Observation -> bool`` asked every control interval, None (never close), or a
+        :class:`~reliability.rules.Rule` (its runnable rule, stored under its ``rule_id``).
     :param scenarios: one :class:`~capture.scenario.Scenario` for every run, or a
         :class:`~capture.scenario.DoESampler` (run ``i`` uses ``scenario_for_run(seed, i)``).
     :param n: runs of a fixed-budget study, or the first checkpoint of a sequential one (>= 1).
@@ -594,6 +596,9 @@ def estimate(
     target, limit = _sequential_budget(n, target_halfwidth, max_n, confidence_level)
     config, uncertainty = mc.capture_config, mc.noise
     source = scenario_source(scenarios)
+    if isinstance(closing_rule, Rule):  # a rule as data: its stored id and its runnable rule
+        rule_id = closing_rule.rule_id if rule_id is None else rule_id
+        closing_rule = closing_rule.closing
     _check_rule(closing_rule, config)
     rid = rule_id_for(closing_rule, rule_id, required=mc.store is not None)
     sim, run_with, study = mc.sim, mc.run_with, mc.study_name("default")

@@ -323,6 +323,7 @@ def test_policy_seeds_trains_and_selects_every_seed_then_reuses_them(
 
 def test_paired_section_says_where_the_interval_and_mcnemar_disagree(tmp_path: Path) -> None:
     from reliability.compare import Comparison, paired_difference_ci
+    from reliability.rules import RulePair, make_rule
     from studies.compare.records import CompareResult
     from studies.report.sections import ReportContext, _paired
 
@@ -333,13 +334,16 @@ def test_paired_section_says_where_the_interval_and_mcnemar_disagree(tmp_path: P
     agree = Comparison(
         "a", "b", 100, 96, 0, 0, 4, 0.96, 0.96, 0.0, (-0.05, 0.05), 1.0, 100, 0, (-1, 1)
     )
+    policy = make_rule("fixed", {"close_time_s": 14.0}, key="policy", label="policy")
+    fixed = make_rule("fixed", {"close_time_s": 20.0}, label="fixed")
     result = CompareResult(
         out_dir=tmp_path,
         summary={},
         estimates={},
         comparisons={"scenario": {"policy_vs_fixed": agree}, "doe": {"policy_vs_fixed": c}},
         regions=[],
-        rule_ids={},
+        rules={"policy": policy, "fixed": fixed},
+        pairs={"policy_vs_fixed": RulePair(policy, fixed)},
         reduced=False,
         wall_time_s={},
         holm={"scenario": {"policy_vs_fixed": 1.0}, "doe": {"policy_vs_fixed": 0.25}},

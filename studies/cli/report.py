@@ -12,7 +12,7 @@ from studies.cli.options import (
     add_settings_options,
     study_settings,
 )
-from studies.compare.records import CONTROL_KEYS, RULE_LABELS, SECOND_POLICY
+from studies.compare.records import CONTROL_KINDS, SECOND_POLICY
 
 __all__ = ["DESCRIPTION", "HELP", "add_arguments", "keeps_runs", "run"]
 
@@ -56,11 +56,10 @@ def _console_summary(res: Any) -> str:
     lines = []
     if res.reduced:
         lines.append("REDUCED run (--quick or a small net): not comparable with the seed")
-    rules = res.summary.get("rules", {})
     for section, title in (("scenario", "baseline scenario"), ("doe", "DoE (seed Table 4)")):
         lines.append(f"{title}:")
         for key, est in res.estimates[section].items():
-            label = rules.get(key, {}).get("label") or RULE_LABELS.get(key, key)
+            label = res.rules[key].label
             lines.append(
                 f"  {label:28} P[success] = {est.p_hat:.3f} "
                 f"[{est.ci_exact[0]:.3f}, {est.ci_exact[1]:.3f}] (n = {est.n}), mean CQI "
@@ -68,10 +67,10 @@ def _console_summary(res: Any) -> str:
             )
     doe = res.comparisons.get("doe", {})
     for name, c in doe.items():
-        a, b = name.split("_vs_")
-        control = b.endswith(CONTROL_KEYS)
-        if control or a == SECOND_POLICY:
-            what = f"{a} vs {b}{' control' if control else ''}".replace("_", " ")
+        pair = res.pairs[name]
+        control = pair.b.kind in CONTROL_KINDS
+        if control or pair.a.key == SECOND_POLICY:
+            what = f"{pair.a.key} vs {pair.b.key}{' control' if control else ''}".replace("_", " ")
             lines.append(
                 f"{what}: ΔP = {c.diff_success:+.3f} "
                 f"[{c.diff_success_ci[0]:+.3f}, {c.diff_success_ci[1]:+.3f}] (Newcombe), "

@@ -44,9 +44,7 @@ from studies.compare.provenance import (
     package_versions,
 )
 from studies.compare.records import (
-    COMPARISONS,
     RULE_KEYS,
-    RULE_LABELS,
     STUDY_DOE,
     STUDY_SCENARIO,
     CompareResult,
@@ -58,10 +56,8 @@ from studies.compare.study import run
 from studies.seed_reference import SEED_POLICY_MEAN_CQI, SEED_POLICY_P_SUCCESS
 
 __all__ = [
-    "COMPARISONS",
     "PACKAGES",
     "RULE_KEYS",
-    "RULE_LABELS",
     "SEED_POLICY_MEAN_CQI",
     "SEED_POLICY_P_SUCCESS",
     "STUDY_DOE",

@@ -5,10 +5,11 @@ scenario).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
-from studies.compare.records import COMPARISONS, DependenceRow, RegionCell
+from reliability.rules import RulePair
+from studies.compare.records import DependenceRow, RegionCell
 
 __all__ = [
     "close_time_stats",
@@ -69,8 +70,12 @@ def close_time_stats(est: Any) -> dict[str, Any]:
     }
 
 
-def regions(doe: Mapping[str, Any], settings: Any, cqi_threshold: float) -> list[RegionCell]:
-    """Per-region SuccessEstimates from the DoE runs (same records, split by scenario)."""
+def regions(
+    doe: Mapping[str, Any], settings: Any, cqi_threshold: float, pairs: Sequence[RulePair]
+) -> list[RegionCell]:
+    """Per-region SuccessEstimates from the DoE runs (same records, split by scenario), and in
+    each cell the paired comparison of every pair in ``pairs`` whose rules are both in
+    ``doe`` (rule key -> SuccessEstimate)."""
     from reliability import SuccessEstimate, compare
 
     d_edges, w_edges = region_edges(settings.distance_bins, settings.omega_bins)
@@ -93,9 +98,10 @@ def regions(doe: Mapping[str, Any], settings: Any, cqi_threshold: float) -> list
                         n_bootstrap=settings.n_bootstrap,
                         bootstrap_seed=settings.seed,
                     )
-                for name, a, b in COMPARISONS:
+                for pair in pairs:
+                    a, b = pair.a.key, pair.b.key
                     if a in cell.estimates and b in cell.estimates:
-                        cell.comparisons[name] = compare(
+                        cell.comparisons[pair.name] = compare(
                             cell.estimates[a],
                             cell.estimates[b],
                             n_bootstrap=settings.n_bootstrap,

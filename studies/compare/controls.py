@@ -4,32 +4,36 @@ state-blind controls (:mod:`reliability.controls`), built from its own close tim
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
+from reliability.rules import Rule
 from studies.compare import inputs
-from studies.compare.records import Plan, other_mode
+from studies.compare.records import Plan, other_mode, other_policy_key, policy_rule
+from studies.compare.records import control_rules as make_control_rules
 
 __all__ = ["control_rules", "other_mode_rule"]
 
 
-def other_mode_rule(plan: Plan, policy_path: Any) -> Any:
+def other_mode_rule(plan: Plan, policy_path: Path) -> Rule:
     """The policy loaded with its other action mode (:func:`~studies.compare.records.other_mode`),
-    checked as the first one was."""
-    rule = inputs._load_policy_rule(policy_path, other_mode(plan.settings.policy_actions))
+    checked as the first one was, keyed :func:`~studies.compare.records.other_policy_key`."""
+    actions = other_mode(plan.settings.policy_actions)
+    rule = inputs._load_policy_rule(policy_path, actions)
     inputs._check_policy_rule(rule, plan.config, policy_path)
-    return rule
+    key = other_policy_key(plan.settings.policy_actions)
+    return policy_rule(rule, policy_path, actions, key=key)
 
 
-def control_rules(policy_doe: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+def control_rules(policy: Rule, policy_doe: Any) -> tuple[dict[str, Rule], dict[str, Any]]:
     """The two state-blind controls of the policy from its DoE runs.
 
+    :param policy: the policy's :class:`~reliability.rules.Rule` (its key names the controls).
     :param policy_doe: the policy's :class:`reliability.SuccessEstimate` over the DoE (its
         records' ``close_time_s``; None: never closed).
-    :return: ``({"random_close": EmpiricalCloseTimeRule, "median_close": float}, info)``; both
+    :return: ``({key: Rule}, info)`` with the random control first, then the median one;
         empty of rules, with ``info["skipped"]`` saying why, when no DoE run closed.
     """
-    from reliability.controls import state_blind_controls
-
     times = [r.get("close_time_s") for r in policy_doe.records]
     n_closed = sum(t is not None for t in times)
     info: dict[str, Any] = {
@@ -38,10 +42,10 @@ def control_rules(policy_doe: Any) -> tuple[dict[str, Any], dict[str, Any]]:
         "n_never_closed": len(times) - n_closed,
     }
     try:
-        random_rule, median_s = state_blind_controls(times)
+        random_rule, median_rule = make_control_rules(policy, times)
     except ValueError as err:
         info["skipped"] = f"no control: {err}"
         return {}, info
     info["random_close_rule_id"] = random_rule.rule_id
-    info["median_close_time_s"] = median_s
-    return {"random_close": random_rule, "median_close": median_s}, info
+    info["median_close_time_s"] = median_rule.parameters["close_time_s"]
+    return {random_rule.key: random_rule, median_rule.key: median_rule}, info

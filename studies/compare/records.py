@@ -1,21 +1,27 @@
-"""Typed records of the comparison study: rule keys and labels, the checked inputs (:class:`Plan`),
+"""Typed records of the comparison study: its rules (:class:`reliability.rules.Rule`, keyed and
+labelled), their paired comparisons (:func:`family`), the checked inputs (:class:`Plan`),
 a DoE region's result (:class:`RegionCell`) and the study's result (:class:`CompareResult`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from capture.validation import InputError
+from reliability.rules import Rule, RulePair, make_rule
+from studies.rules import POLICY_ACTIONS as _POLICY_ACTIONS
 
 __all__ = [
-    "COMPARISONS",
     "CONTROL_KEYS",
+    "CONTROL_KINDS",
+    "FIXED",
+    "POLICY",
     "POLICY_ACTIONS",
     "RULE_KEYS",
-    "RULE_LABELS",
+    "SCENARIO_AWARE",
     "SECOND_CONTROL_KEYS",
     "SECOND_POLICY",
     "STUDY_DOE",
@@ -25,54 +31,37 @@ __all__ = [
     "Plan",
     "RegionCell",
     "ReportInputError",
+    "control_rules",
     "family",
+    "fixed_rule",
     "other_mode",
     "other_policy_key",
+    "policy_rule",
+    "scenario_aware_rule",
 ]
 
-#: Closing rules of the report, in table order, and their display labels.
-RULE_KEYS: tuple[str, ...] = ("policy", "fixed", "scenario_aware")
-RULE_LABELS: dict[str, str] = {
-    "policy": "PPO policy",
-    "fixed": "fixed close time (BO)",
-    "scenario_aware": "scenario-aware close time",
-}
+#: Keys of the report's main closing rules (:attr:`reliability.rules.Rule.key`), in table
+#: order: the policy, the fixed close time, the scenario-aware close time.
+POLICY = "policy"
+FIXED = "fixed"
+SCENARIO_AWARE = "scenario_aware"
+RULE_KEYS: tuple[str, ...] = (POLICY, FIXED, SCENARIO_AWARE)
 
-#: The state-blind controls of the policy (DoE runs only; :mod:`reliability.controls`), built
-#: from the policy's own close times over the DoE: a close time drawn per run from them, and
-#: their median as a fixed close time.
-CONTROL_KEYS: tuple[str, ...] = ("random_close", "median_close")
-RULE_LABELS.update(
-    {
-        "random_close": "random state-blind control (the policy's close times, drawn per run)",
-        "median_close": "median state-blind control (the policy's median close time)",
-    }
-)
+#: The kinds of the state-blind controls of a policy (DoE runs only;
+#: :mod:`reliability.controls`), built from the policy's own close times over the DoE: a close
+#: time drawn per run from them, and their median as a fixed close time.  A policy's controls
+#: are keyed by these kinds (the first policy's) or ``<policy key>_<kind>``.
+CONTROL_KINDS: tuple[str, ...] = ("random_close", "median_close")
+#: Keys of the first policy's controls (the kinds' names).
+CONTROL_KEYS: tuple[str, ...] = CONTROL_KINDS
 
 #: A second trained policy (``tethernet report --second-policy``, e.g. the other objective's),
 #: evaluated on the same runs and with state-blind controls of its own (these keys).
 SECOND_POLICY = "second_policy"
-SECOND_CONTROL_KEYS: tuple[str, ...] = tuple(f"{SECOND_POLICY}_{k}" for k in CONTROL_KEYS)
-RULE_LABELS.update(
-    {
-        SECOND_POLICY: "second PPO policy",
-        f"{SECOND_POLICY}_random_close": "random state-blind control of the second policy",
-        f"{SECOND_POLICY}_median_close": "median state-blind control of the second policy",
-    }
-)
+SECOND_CONTROL_KEYS: tuple[str, ...] = tuple(f"{SECOND_POLICY}_{k}" for k in CONTROL_KINDS)
 
-#: Paired comparisons reported: (name, rule a, rule b); differences are a - b.
-COMPARISONS: tuple[tuple[str, str, str], ...] = (
-    ("policy_vs_fixed", "policy", "fixed"),
-    ("policy_vs_scenario_aware", "policy", "scenario_aware"),
-    ("scenario_aware_vs_fixed", "scenario_aware", "fixed"),
-)
-
-
-#: The policy action modes a report accepts: :data:`policy.rule.ACTION_MODES`, repeated here
-#: so that reading a settings file does not import the policy package (torch); a test keeps
-#: the two equal.
-POLICY_ACTIONS: tuple[str, ...] = ("deterministic", "stochastic", "median")
+#: The policy action modes a report accepts (:data:`studies.rules.POLICY_ACTIONS`).
+POLICY_ACTIONS: tuple[str, ...] = _POLICY_ACTIONS
 
 
 def other_mode(actions: str) -> str:
@@ -83,30 +72,97 @@ def other_mode(actions: str) -> str:
 
 
 def other_policy_key(actions: str) -> str:
-    """Rule key of the policy evaluated in its other action mode, e.g. ``policy_stochastic``."""
-    return f"policy_{other_mode(actions)}"
+    """Key of the policy evaluated in its other action mode, e.g. ``policy_stochastic``."""
+    return f"{POLICY}_{other_mode(actions)}"
 
 
-def family(rule_keys: Any, actions: str) -> tuple[tuple[str, str, str], ...]:
-    """Every paired comparison of a section whose rules are ``rule_keys``: :data:`COMPARISONS`,
-    the policy against each state-blind control, the policy's other action mode against the
-    fixed and scenario-aware rules and against the policy, and a second policy (when given)
-    against the fixed and scenario-aware rules, its own controls and the policy."""
-    alt = other_policy_key(actions)
-    extra = (
-        ("policy_vs_random_close", "policy", "random_close"),
-        ("policy_vs_median_close", "policy", "median_close"),
-        (f"{alt}_vs_fixed", alt, "fixed"),
-        (f"{alt}_vs_scenario_aware", alt, "scenario_aware"),
-        (f"{alt}_vs_policy", alt, "policy"),
-        *(
-            (f"{SECOND_POLICY}_vs_{b}", SECOND_POLICY, b)
-            for b in ("fixed", "scenario_aware", *SECOND_CONTROL_KEYS)
-        ),
-        (f"policy_vs_{SECOND_POLICY}", "policy", SECOND_POLICY),
+def policy_rule(closing: Any, path: Path, actions: str, *, key: str = POLICY) -> Rule:
+    """The report's policy rule (``key`` ``"policy"``, its other mode
+    :func:`other_policy_key`, or :data:`SECOND_POLICY`) around a loaded and checked policy.
+
+    :param closing: the loaded policy (a :class:`policy.rule.PolicyClosingRule`).
+    :param path: where it was loaded from.
+    :param actions: its action mode (one of :data:`POLICY_ACTIONS`).
+    """
+    if key == SECOND_POLICY:
+        objective = (getattr(closing, "meta", None) or {}).get("env", {}).get("objective", "seed")
+        label = f"second PPO policy ({objective} objective, {actions} actions)"
+    else:
+        label = f"PPO policy ({actions} actions)"
+    params = {"path": str(path), "actions": actions}
+    return make_rule("policy", params, key=key, label=label, closing=closing)
+
+
+def fixed_rule(close_time_s: float) -> Rule:
+    """The fixed close time (s) the baseline's BO chose (key :data:`FIXED`)."""
+    return make_rule("fixed", {"close_time_s": close_time_s}, key=FIXED)
+
+
+def scenario_aware_rule(closing: Any, path: Path) -> Rule:
+    """The baseline's scenario-aware close time (key :data:`SCENARIO_AWARE`), loaded from
+    ``path``."""
+    return make_rule("scenario_aware", {"path": str(path)}, key=SCENARIO_AWARE, closing=closing)
+
+
+def control_rules(policy: Rule, close_times_s: Sequence[Any]) -> tuple[Rule, Rule]:
+    """The two state-blind controls of ``policy`` from its DoE close times (None: never
+    closed): the random one and the median one, keyed ``random_close`` / ``median_close`` for
+    the first policy and ``<key>_random_close`` / ... for another.
+
+    :raises ValueError: when no run closed (no median).
+    """
+    from reliability.controls import median_close_time
+
+    first = policy.key == POLICY
+    prefix = "" if first else f"{policy.key}_"
+    median_s = median_close_time(close_times_s)
+    random_label = (
+        "random state-blind control (the policy's close times, drawn per run)"
+        if first
+        else "random state-blind control of the second policy"
     )
-    keys = set(rule_keys)
-    return tuple(c for c in (*COMPARISONS, *extra) if c[1] in keys and c[2] in keys)
+    median_label = (
+        f"median state-blind control (the policy's median close time, {median_s:.2f} s)"
+        if first
+        else f"median state-blind control of the second policy ({median_s:.2f} s)"
+    )
+    source = {"from_rule_id": policy.rule_id}
+    random_rule = make_rule(
+        "random_close",
+        {"close_times_s": list(close_times_s), **source},
+        key=f"{prefix}random_close",
+        label=random_label,
+    )
+    median_rule = make_rule(
+        "median_close",
+        {"close_time_s": median_s, **source},
+        key=f"{prefix}median_close",
+        label=median_label,
+    )
+    return random_rule, median_rule
+
+
+def family(rules: Mapping[str, Rule], actions: str) -> tuple[RulePair, ...]:
+    """Every paired comparison among ``rules`` (key -> :class:`~reliability.rules.Rule`) that
+    the report makes, in report order: the policy against the fixed and scenario-aware rules,
+    the scenario-aware rule against the fixed one, the policy against each state-blind
+    control, the policy's other action mode against the fixed and scenario-aware rules and
+    against the policy, a second policy (when given) against the fixed and scenario-aware
+    rules and its own controls, and the policy against the second policy.  A pair whose rule
+    is missing from ``rules`` is left out."""
+    alt = other_policy_key(actions)
+    order = (
+        (POLICY, FIXED),
+        (POLICY, SCENARIO_AWARE),
+        (SCENARIO_AWARE, FIXED),
+        *((POLICY, k) for k in CONTROL_KEYS),
+        (alt, FIXED),
+        (alt, SCENARIO_AWARE),
+        (alt, POLICY),
+        *((SECOND_POLICY, b) for b in (FIXED, SCENARIO_AWARE, *SECOND_CONTROL_KEYS)),
+        (POLICY, SECOND_POLICY),
+    )
+    return tuple(RulePair(rules[a], rules[b]) for a, b in order if a in rules and b in rules)
 
 
 #: Study names of the comparison runs in the result store.
@@ -206,11 +262,14 @@ class CompareResult:
 
     :ivar out_dir: the report directory.
     :ivar summary: the content of ``summary.json``.
-    :ivar estimates: section (``"scenario"``, ``"doe"``) -> rule key (:data:`RULE_KEYS`) ->
+    :ivar estimates: section (``"scenario"``, ``"doe"``) -> rule key (``rules``) ->
         :class:`reliability.SuccessEstimate` (the scenario-aware rule only when available).
     :ivar comparisons: section -> comparison name -> :class:`reliability.Comparison`.
     :ivar regions: per DoE region, a :class:`RegionCell`.
-    :ivar rule_ids: rule key -> the id its runs are stored under.
+    :ivar rules: rule key -> :class:`reliability.rules.Rule` (kind, label, stored-run id,
+        parameters), in table order.
+    :ivar pairs: comparison name (:attr:`~reliability.rules.RulePair.name`, the key of
+        ``comparisons``) -> the :class:`~reliability.rules.RulePair` it compares.
     :ivar reduced: REDUCED settings (``--quick`` or a small preset).
     :ivar wall_time_s: wall time per phase (s).
     :ivar holm: section -> comparison name -> Holm-adjusted McNemar p-value, adjusted across
@@ -224,12 +283,18 @@ class CompareResult:
     estimates: dict[str, dict[str, Any]]
     comparisons: dict[str, dict[str, Any]]
     regions: list[RegionCell]
-    rule_ids: dict[str, str]
+    rules: dict[str, Rule]
+    pairs: dict[str, RulePair]
     reduced: bool
     wall_time_s: dict[str, float]
     holm: dict[str, dict[str, float]] = field(default_factory=dict)
     dependence: dict[str, DependenceRow] = field(default_factory=dict)
     seeds: Any = None
+
+    @property
+    def rule_ids(self) -> dict[str, str]:
+        """Rule key -> the id its runs are stored under."""
+        return {key: rule.rule_id for key, rule in self.rules.items()}
 
     @property
     def report_html(self) -> Path:

@@ -11,6 +11,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from reliability.rules import Rule, RulePair
 from studies.compare import controls, inputs, phases
 from studies.compare.analysis import (
     conventions,
@@ -22,16 +23,20 @@ from studies.compare.analysis import (
 )
 from studies.compare.provenance import describe_config, git_state, package_versions, read_text
 from studies.compare.records import (
+    FIXED,
+    POLICY,
     RULE_KEYS,
-    RULE_LABELS,
+    SCENARIO_AWARE,
     SECOND_POLICY,
     STUDY_DOE,
     STUDY_SCENARIO,
     CompareResult,
     Plan,
     family,
-    other_mode,
+    fixed_rule,
     other_policy_key,
+    policy_rule,
+    scenario_aware_rule,
 )
 from studies.compare.settings import CompareSettings, apply_quick, load_settings
 from studies.outputs import dumps, json_ready, progress_printer, write_text
@@ -115,11 +120,11 @@ def run(
                 summary_b = phases.produce_baseline(plan, store, simulator, progress, say)
             wall["baseline_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            policy_rule, policy_info = _policy(plan, runner, store, progress, say)
+            policy, policy_info = _policy(plan, runner, store, progress, say)
             wall["policy_s"] = time.perf_counter() - t0
 
             fixed = float(summary_b["best_close_time_s"])
-            rules, rule_ids, sa_note = _rules(plan, policy_rule, fixed, say)
+            rules, sa_note = _rules(plan, policy, fixed, say)
             t0 = time.perf_counter()
             evaluate = functools.partial(
                 _evaluate,
@@ -130,22 +135,22 @@ def run(
                 progress=progress,
                 say=say,
             )
-            estimates = evaluate(rules, rule_ids)
+            estimates = evaluate(rules)
             alt_key = other_policy_key(settings.policy_actions)
             extra, control_info, second_info = _evaluate_policy_extras(
-                plan, alt_key, estimates, rule_ids, evaluate, say
+                plan, rules, estimates, evaluate, say
             )
             rules = {**rules, **extra}
             wall["evaluation_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            sens = phases.sensitivity(plan, policy_rule, runner, simulator, progress)
+            sens = phases.sensitivity(plan, policy.closing, runner, simulator, progress)
             wall["sensitivity_s"] = time.perf_counter() - t0
         finally:
             store.close()
 
-    comparisons, holm, cells, dependence = _analysed(plan, estimates, alt_key)
+    pairs, comparisons, holm, cells, dependence = _analysed(plan, rules, estimates, alt_key)
     t0 = time.perf_counter()
-    render_info = _rendered(plan, policy_rule, simulator, out / "figures")
+    render_info = _rendered(plan, policy.closing, simulator, out / "figures")
     wall["render_s"] = time.perf_counter() - t0
     progress_csv = phases.find_progress_csv(plan.policy_path)
     training = phases.read_progress(progress_csv) if progress_csv is not None else None
@@ -155,7 +160,6 @@ def run(
         settings=settings,
         plan=plan,
         rules=rules,
-        rule_ids=rule_ids,
         fixed=fixed,
         sa_note=sa_note,
         estimates=estimates,
@@ -181,7 +185,8 @@ def run(
         estimates=estimates,
         comparisons=comparisons,
         regions=cells,
-        rule_ids=rule_ids,
+        rules=rules,
+        pairs={p.name: p for p in pairs},
         reduced=settings.reduced,
         wall_time_s=wall,
         holm=holm,
@@ -195,36 +200,44 @@ def run(
 
 def _policy(
     plan: Plan, runner: Any, store: Any, progress: bool, say: Callable[[str], None]
-) -> tuple[Any, dict[str, Any]]:
+) -> tuple[Rule, dict[str, Any]]:
     """The policy given, or trained and selected now, and its summary entry."""
     if plan.policy_rule is None:
         rule, info = phases.produce_policy(plan, runner, store, progress, say)
     else:
         rule, info = plan.policy_rule, {"produced": False}
     info.update(phases.policy_info(plan.policy_path))
-    return rule, info
+    return policy_rule(rule, plan.policy_path, plan.settings.policy_actions), info
 
 
 def _analysed(
-    plan: Plan, estimates: dict[str, dict[str, Any]], alt_key: str
-) -> tuple[dict[str, dict[str, Any]], Any, Any, Any]:
-    """The paired comparisons of every section, their Holm adjustment, the DoE regions of the
-    main rules and the close-time dependence on the scenario."""
+    plan: Plan, rules: Mapping[str, Rule], estimates: dict[str, dict[str, Any]], alt_key: str
+) -> tuple[tuple[RulePair, ...], dict[str, dict[str, Any]], Any, Any, Any]:
+    """The report's pairs of rules, their paired comparisons in every section (where both
+    rules ran), their Holm adjustment, the DoE regions of the main rules and the close-time
+    dependence on the scenario."""
     from reliability import compare
 
     settings = plan.settings
+    pairs = family(rules, settings.policy_actions)
     comparisons: dict[str, dict[str, Any]] = {}
     for section, ests in estimates.items():
         comparisons[section] = {
-            name: compare(ests[a], ests[b], n_bootstrap=settings.n_bootstrap, seed=settings.seed)
-            for name, a, b in family(ests, settings.policy_actions)
+            p.name: compare(
+                ests[p.a.key], ests[p.b.key], n_bootstrap=settings.n_bootstrap, seed=settings.seed
+            )
+            for p in pairs
+            if p.a.key in ests and p.b.key in ests
         }
-    main_doe = {k: e for k, e in estimates["doe"].items() if k in RULE_KEYS}
-    cells = regions(main_doe, settings, plan.config.cqi.threshold)
-    dependence = state_dependence(
-        estimates["doe"], ("policy", alt_key, SECOND_POLICY, "scenario_aware", "random_close")
+    main = {k: r for k, r in rules.items() if k in RULE_KEYS}
+    main_doe = {k: e for k, e in estimates["doe"].items() if k in main}
+    cells = regions(
+        main_doe, settings, plan.config.cqi.threshold, family(main, settings.policy_actions)
     )
-    return comparisons, holm_family(comparisons), cells, dependence
+    dependence = state_dependence(
+        estimates["doe"], (POLICY, alt_key, SECOND_POLICY, SCENARIO_AWARE, "random_close")
+    )
+    return pairs, comparisons, holm_family(comparisons), cells, dependence
 
 
 def _rendered(plan: Plan, policy_rule: Any, simulator: Any, fig_dir: Path) -> dict[str, Any]:
@@ -251,47 +264,40 @@ def _resolved_settings(
 
 def _evaluate_policy_extras(
     plan: Plan,
-    alt_key: str,
+    rules: Mapping[str, Rule],
     estimates: dict[str, dict[str, Any]],
-    rule_ids: dict[str, str],
     evaluate: Callable[..., dict[str, dict[str, Any]]],
     say: Callable[[str], None],
-) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any] | None]:
+) -> tuple[dict[str, Rule], dict[str, Any], dict[str, Any] | None]:
     """The policy's other action mode on the same runs of both sections, then its two
     state-blind controls (from its DoE close times) on the same DoE runs, and a second
-    policy's controls; their estimates are merged into ``estimates`` and their ids into
-    ``rule_ids``.  Returns the extra rules, the controls' description and the second policy's
-    summary entry (None without one)."""
-    more: dict[str, Any] = {alt_key: controls.other_mode_rule(plan, plan.policy_path)}
-    rule_ids[alt_key] = _rule_id(more[alt_key])
-    _merge(estimates, evaluate(more, rule_ids))
-    control, control_info = _evaluate_controls("policy", estimates, rule_ids, evaluate, say)
-    second: dict[str, Any] = {}
+    policy's controls; their estimates are merged into ``estimates``.  Returns the extra
+    rules, the controls' description and the second policy's summary entry (None without
+    one)."""
+    alt = controls.other_mode_rule(plan, plan.policy_path)
+    more = {alt.key: alt}
+    _merge(estimates, evaluate(more))
+    control, control_info = _evaluate_controls(rules[POLICY], estimates, evaluate, say)
+    second: dict[str, Rule] = {}
     second_info = None
     if plan.second_policy_path is not None:
-        second, info = _evaluate_controls(SECOND_POLICY, estimates, rule_ids, evaluate, say)
+        second, info = _evaluate_controls(rules[SECOND_POLICY], estimates, evaluate, say)
         second_info = {**phases.policy_info(plan.second_policy_path), "controls": info}
     return {**more, **control, **second}, control_info, second_info
 
 
 def _evaluate_controls(
-    key: str,
+    policy: Rule,
     estimates: dict[str, dict[str, Any]],
-    rule_ids: dict[str, str],
     evaluate: Callable[..., dict[str, dict[str, Any]]],
     say: Callable[[str], None],
-) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The two state-blind controls of the policy ``key`` (from its DoE close times) on the
-    same DoE runs, merged into ``estimates``; keyed ``random_close`` / ``median_close`` for
-    the policy, ``<key>_random_close`` / ... for another.  Returns the rules and their
-    description."""
-    control, info = controls.control_rules(estimates["doe"][key])
+) -> tuple[dict[str, Rule], dict[str, Any]]:
+    """The two state-blind controls of ``policy`` (from its DoE close times) on the same DoE
+    runs, merged into ``estimates``.  Returns the rules and their description."""
+    control, info = controls.control_rules(policy, estimates["doe"][policy.key])
     if "skipped" in info:
-        say(f"state-blind controls of {RULE_LABELS[key]}: {info['skipped']}")
-    if key != "policy":
-        control = {f"{key}_{k}": r for k, r in control.items()}
-    rule_ids.update({k: _rule_id(r) for k, r in control.items()})
-    _merge(estimates, evaluate(control, rule_ids, sections=("doe",)))
+        say(f"state-blind controls of {policy.label}: {info['skipped']}")
+    _merge(estimates, evaluate(control, sections=("doe",)))
     return control, info
 
 
@@ -299,8 +305,7 @@ def _summary(
     *,
     settings: Any,
     plan: Any,
-    rules: Any,
-    rule_ids: Any,
+    rules: Mapping[str, Rule],
     fixed: Any,
     sa_note: Any,
     estimates: Any,
@@ -327,15 +332,7 @@ def _summary(
             if settings.reduced
             else "full settings"
         ),
-        "rules": {
-            key: {
-                "label": _label(key, settings.policy_actions, rules[key]),
-                "rule_id": rule_ids[key],
-                **({"close_time_s": fixed} if key == "fixed" else {}),
-                **({"close_time_s": float(rules[key])} if key == "median_close" else {}),
-            }
-            for key in rules
-        },
+        "rules": {key: _rule_entry(rule) for key, rule in rules.items()},
         "scenario_aware_note": sa_note or None,
         "scenario": plan.scenario.to_dict(),
         "capture_config": describe_config(plan.config),
@@ -421,44 +418,37 @@ def _summary(
 
 
 def _rules(
-    plan: Plan, policy_rule: Any, fixed: float, say: Callable[[str], None]
-) -> tuple[dict[str, Any], dict[str, str], str]:
-    """The closing rules to compare (the scenario-aware one when the baseline has it), their
-    stored-run ids and a note when the scenario-aware rule is missing."""
-    rules: dict[str, Any] = {"policy": policy_rule, "fixed": fixed}
+    plan: Plan, policy: Rule, fixed: float, say: Callable[[str], None]
+) -> tuple[dict[str, Rule], str]:
+    """The closing rules to compare, by key (the scenario-aware one when the baseline has
+    it), and a note when the scenario-aware rule is missing."""
+    rules: dict[str, Rule] = {POLICY: policy, FIXED: fixed_rule(fixed)}
     if plan.second_policy_rule is not None:
-        rules[SECOND_POLICY] = plan.second_policy_rule
+        assert plan.second_policy_path is not None
+        rules[SECOND_POLICY] = policy_rule(
+            plan.second_policy_rule,
+            plan.second_policy_path,
+            plan.settings.policy_actions,
+            key=SECOND_POLICY,
+        )
     sa_path = plan.baseline_dir / "scenario_aware.json"
     sa_note = ""
     if sa_path.is_file():
-        sa_rule = inputs._load_scenario_aware(sa_path)
-        rules["scenario_aware"] = sa_rule
+        rules[SCENARIO_AWARE] = scenario_aware_rule(inputs._load_scenario_aware(sa_path), sa_path)
     else:
         sa_note = f"not evaluated: baseline report {plan.baseline_dir} has no scenario_aware.json"
         say(f"scenario-aware close time {sa_note}")
-    return rules, {key: _rule_id(rule) for key, rule in rules.items()}, sa_note
+    return rules, sa_note
 
 
-def _rule_id(rule: Any) -> str:
-    """The id a rule's runs are stored under: its ``rule_id``, or ``fixed:<t>`` for a time."""
-    rid = getattr(rule, "rule_id", None)
-    return rid if isinstance(rid, str) else f"fixed:{float(rule)!r}"
-
-
-def _label(key: str, actions: str, rule: Any) -> str:
-    """Display label of a rule key (the policy's with its action mode)."""
-    if key == "policy":
-        return f"{RULE_LABELS['policy']} ({actions} actions)"
-    if key == other_policy_key(actions):
-        return f"{RULE_LABELS['policy']} ({other_mode(actions)} actions)"
-    if key == SECOND_POLICY:
-        objective = (getattr(rule, "meta", None) or {}).get("env", {}).get("objective", "seed")
-        return f"{RULE_LABELS[key]} ({objective} objective, {actions} actions)"
-    if key == "median_close":
-        return f"{RULE_LABELS[key][:-1]}, {float(rule):.2f} s)"
-    if key == f"{SECOND_POLICY}_median_close":
-        return f"{RULE_LABELS[key]} ({float(rule):.2f} s)"
-    return RULE_LABELS[key]
+def _rule_entry(rule: Rule) -> dict[str, Any]:
+    """A rule's entry in ``summary.json``: label, stored-run id and, for the fixed time and the
+    first policy's median control, the close time (the second policy's median control has
+    none: the published summaries keep their keys)."""
+    entry: dict[str, Any] = {"label": rule.label, "rule_id": rule.rule_id}
+    if rule.key in (FIXED, "median_close"):
+        entry["close_time_s"] = rule.parameters["close_time_s"]
+    return entry
 
 
 def _merge(into: dict[str, dict[str, Any]], more: Mapping[str, Mapping[str, Any]]) -> None:
@@ -468,8 +458,7 @@ def _merge(into: dict[str, dict[str, Any]], more: Mapping[str, Mapping[str, Any]
 
 def _evaluate(
     plan: Plan,
-    rules: Mapping[str, Any],
-    rule_ids: Mapping[str, str],
+    rules: Mapping[str, Rule],
     runner: Any,
     store: Any,
     simulator: Any,
@@ -494,15 +483,13 @@ def _evaluate(
         )
         estimates[section] = {}
         for key, rule in rules.items():
-            label = _label(key, settings.policy_actions, rule)
-            say(f"{section}: {label} ({rule_ids[key]}), {n} runs")
+            say(f"{section}: {rule.label} ({rule.rule_id}), {n} runs")
             estimates[section][key] = estimate(
                 rule,
                 source,
                 n=n,
                 seed=settings.seed,
                 mc=mc,
-                rule_id=rule_ids[key],
                 n_bootstrap=settings.n_bootstrap,
                 progress=progress,
             )

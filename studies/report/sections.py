@@ -11,10 +11,9 @@ from typing import Any
 
 from studies.compare.analysis import close_time_stats
 from studies.compare.records import (
-    CONTROL_KEYS,
+    CONTROL_KINDS,
+    POLICY,
     RULE_KEYS,
-    RULE_LABELS,
-    SECOND_CONTROL_KEYS,
     SECOND_POLICY,
     CompareResult,
 )
@@ -100,12 +99,16 @@ def _introduction(ctx: ReportContext) -> list[Block]:
             "end of the capture window with the target enclosed by the net.",
         )
     )
-    alt = [k for k in s["rules"] if k.startswith("policy_")]
+    alt = [
+        r
+        for r in ctx.result.rules.values()
+        if r.kind == "policy" and r.key not in (POLICY, SECOND_POLICY)
+    ]
     b.append(
         Block(
             "p",
             "Also on the same runs: the policy "
-            + (f"with {ctx.labels[alt[0]].split('(')[-1].rstrip(')')}, " if alt else "")
+            + (f"with {alt[0].parameters['actions']} actions, " if alt else "")
             + "so its deterministic and sampled evaluations stand side by side"
             + (
                 ", and over the DoE its two state-blind controls, which close at the policy's "
@@ -197,7 +200,8 @@ def _paired(ctx: ReportContext) -> list[Block]:
     disagree = []
     for section in ("scenario", "doe"):
         for name, c in result.comparisons[section].items():
-            a, bb = name.split("_vs_")
+            pair = result.pairs[name]
+            a, bb = pair.a.key, pair.b.key
             rows.append(
                 (
                     section,
@@ -275,15 +279,13 @@ def _controls(ctx: ReportContext) -> list[Block]:
     s = ctx.result.summary
     second = s.get("second_policy") or {}
     b: list[Block] = [Block("h2", "State-blind controls")]
-    b += _controls_of(ctx, "policy", s.get("controls") or {}, CONTROL_KEYS)
+    b += _controls_of(ctx, POLICY, s.get("controls") or {})
     if second:
-        b += _controls_of(ctx, SECOND_POLICY, second.get("controls") or {}, SECOND_CONTROL_KEYS)
+        b += _controls_of(ctx, SECOND_POLICY, second.get("controls") or {})
     return b
 
 
-def _controls_of(
-    ctx: ReportContext, key: str, info: dict[str, Any], control_keys: tuple[str, ...]
-) -> list[Block]:
+def _controls_of(ctx: ReportContext, key: str, info: dict[str, Any]) -> list[Block]:
     """The paragraphs on the state-blind controls of the policy ``key``."""
     labels = ctx.labels
     if "skipped" in info:
@@ -302,14 +304,14 @@ def _controls_of(
         )
     ]
     doe = ctx.result.comparisons.get("doe", {})
-    for control in control_keys:
-        name = f"{key}_vs_{control}"
-        if name in doe:
+    for name, c in doe.items():
+        pair = ctx.result.pairs[name]
+        if pair.a.key == key and pair.b.kind in CONTROL_KINDS:
             b.append(
                 Block(
                     "p",
                     beats_sentence(
-                        labels[key], labels[control], doe[name], ctx.result.holm["doe"][name]
+                        labels[key], labels[pair.b.key], c, ctx.result.holm["doe"][name]
                     ),
                 )
             )
@@ -665,8 +667,6 @@ def build(
     result: Any, training: list[dict[str, float]] | None, config: Any, fig_dir: Path
 ) -> list[Block]:
     """Every section's blocks, in order (figures written to ``fig_dir`` on the way)."""
-    labels = dict(RULE_LABELS)
-    for key, rule in result.summary.get("rules", {}).items():
-        labels[key] = rule.get("label", labels.get(key, key))
+    labels = {key: rule.label for key, rule in result.rules.items()}
     ctx = ReportContext(result, labels, float(config.cqi.threshold), fig_dir, training)
     return [blk for section in SECTIONS for blk in section(ctx)]

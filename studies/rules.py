@@ -1,0 +1,99 @@
+"""The rule kinds whose closing rules live in :mod:`policy` or :mod:`surrogates`, registered in
+the one registry of :mod:`reliability.rules` (importing this module registers them).
+
+- ``"policy"``: a trained PPO policy, ``{"path": <run dir or .safetensors>, "actions":
+  "deterministic" | "stochastic" | "median"}``; rule id ``policy:<sha12>`` (``:stochastic``,
+  ``:median``), :func:`policy.load_rule`.
+- ``"scenario_aware"``: the scenario-aware close-time map of a baseline report,
+  ``{"path": <scenario_aware.json>}``; rule id ``scenario-aware:<sha12>``,
+  :class:`surrogates.scenario_aware.ScenarioAwareCloseTime`.
+
+A new kind (e.g. a rule learned from counterfactual flights, loaded from its JSON + npz file
+and exposing ``rule_id``) is one more class here::
+
+    @register_rule_kind
+    class LearnedStopKind(RuleKind):
+        kind = "learned_stop"
+        label = "learned stopping rule"
+
+        @classmethod
+        def check(cls, parameters):
+            return {"path": existing_path(cls, parameters, "path")}
+
+        @classmethod
+        def build(cls, parameters):
+            from policy.learned import LearnedStoppingRule     # the rule's own module
+
+            return LearnedStoppingRule.load(parameters["path"])
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from capture.records import ClosingRule
+from reliability.rules import RuleKind, register_rule_kind
+
+__all__ = ["POLICY_ACTIONS", "PolicyKind", "ScenarioAwareKind", "existing_path"]
+
+#: The policy action modes: :data:`policy.rule.ACTION_MODES`, repeated here so that checking a
+#: settings file does not import the policy package (torch); a test keeps the two equal.
+POLICY_ACTIONS: tuple[str, ...] = ("deterministic", "stochastic", "median")
+
+
+def existing_path(kind: type[RuleKind], parameters: Mapping[str, Any], name: str) -> str:
+    """``parameters[name]`` as the text of a path that exists; a one-line ``ValueError``
+    naming the kind and the field otherwise."""
+    value = parameters.get(name)
+    if not isinstance(value, str | Path) or not str(value).strip():
+        raise ValueError(f"rule kind {kind.kind!r}: {name} = {value!r} must be a path")
+    if not Path(value).exists():
+        raise ValueError(f"rule kind {kind.kind!r}: {name} = {str(value)!r} does not exist")
+    return str(value)
+
+
+@register_rule_kind
+class PolicyKind(RuleKind):
+    """A trained PPO policy with its action mode."""
+
+    kind = "policy"
+    label = "PPO policy"
+
+    @classmethod
+    def check(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
+        actions = parameters.get("actions", "deterministic")
+        if actions not in POLICY_ACTIONS:
+            raise ValueError(
+                f"rule kind 'policy': actions = {actions!r} must be one of "
+                f"{', '.join(POLICY_ACTIONS)}"
+            )
+        return {"path": str(parameters.get("path", "")), "actions": actions}
+
+    @classmethod
+    def build(cls, parameters: Mapping[str, Any]) -> ClosingRule:
+        from policy import load_rule
+
+        path = Path(existing_path(cls, parameters, "path"))
+        rule: ClosingRule = load_rule(path, parameters["actions"])
+        return rule
+
+
+@register_rule_kind
+class ScenarioAwareKind(RuleKind):
+    """The scenario-aware close-time map fitted by the baseline study."""
+
+    kind = "scenario_aware"
+    label = "scenario-aware close time"
+
+    @classmethod
+    def check(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
+        return {"path": str(parameters.get("path", ""))}
+
+    @classmethod
+    def build(cls, parameters: Mapping[str, Any]) -> ClosingRule:
+        from surrogates.scenario_aware import ScenarioAwareCloseTime
+
+        rule: ClosingRule = ScenarioAwareCloseTime.load(existing_path(cls, parameters, "path"))
+        return rule
