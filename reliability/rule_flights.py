@@ -48,6 +48,7 @@ from reliability.estimate import (
     rule_id_for,
     scenario_source,
 )
+from reliability.rules import Rule
 from reliability.runners import simulator_id
 
 __all__ = ["FlightTask", "estimate_rules", "fly_rules"]
@@ -78,7 +79,7 @@ def fly_rules(task: FlightTask) -> list[CaptureOutcome]:
 
 
 def estimate_rules(
-    closing_rules: Sequence[ClosingRule],
+    closing_rules: Sequence[ClosingRule | Rule],
     scenarios: Scenario | DoESampler,
     n: int,
     seed: int = 0,
@@ -98,18 +99,25 @@ def estimate_rules(
     loses at most the flights in progress.
 
     :param closing_rules: close times (s), callables, episodic rules (a policy, a state-blind
-        control) or None, at least one; their ids must differ.
+        control), None or :class:`~reliability.rules.Rule` s, at least one; their ids must
+        differ.
     :param rule_ids: each rule's id, or None for the rule's own (as :func:`estimate`).
     :return: one :class:`~reliability.estimate.SuccessEstimate` per rule, in rule order.
     :raises ValueError: on no rules, ids that repeat, or a rule :func:`estimate` refuses.
     """
     mc = monte_carlo_or_default(mc)
-    rules = list(closing_rules)
-    if not rules:
+    given = list(closing_rules)
+    if not given:
         raise ValueError("closing_rules is empty: give at least one closing rule")
-    ids = list(rule_ids) if rule_ids is not None else [None] * len(rules)
-    if len(ids) != len(rules):
-        raise ValueError(f"rule_ids has {len(ids)} entries for {len(rules)} closing rules")
+    ids = list(rule_ids) if rule_ids is not None else [None] * len(given)
+    if len(ids) != len(given):
+        raise ValueError(f"rule_ids has {len(ids)} entries for {len(given)} closing rules")
+    # rules as data (reliability.rules.Rule): their runnable rule, stored under their id
+    ids = [
+        r.rule_id if isinstance(r, Rule) and rid is None else rid
+        for r, rid in zip(given, ids, strict=True)
+    ]
+    rules = [r.closing if isinstance(r, Rule) else r for r in given]
     n = check_int("n", n, minimum=1, maximum=MAX_RUNS)
     seed = check_int("seed", seed, minimum=0)
     confidence_level = _check_level(confidence_level)

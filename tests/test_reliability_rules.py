@@ -194,3 +194,21 @@ def test_compare_family_is_typed_pairs_in_report_order() -> None:
     assert pairs[0].b.rule_id == "fixed:24.15"
     without = {k: r for k, r in rules.items() if k != "scenario_aware"}
     assert "scenario_aware" not in {p.b.key for p in family(without, "stochastic")}
+
+
+def test_shared_flights_take_rules_as_data(tiny_config: CaptureConfig, tmp_path: Path) -> None:
+    from reliability.rule_flights import estimate_rules
+
+    fixed = make_rule("fixed", {"close_time_s": 15.0})
+    control = make_rule("random_close", {"close_times_s": [14.0, 16.0, None]}, key="ctl")
+    sim = ScenarioBumpSimulator()
+    mc = MonteCarlo(config=tiny_config, simulator=sim, store=tmp_path / "runs.sqlite")
+    got = estimate_rules([fixed, control], Scenario(distance_m=30.0), 8, 5, mc=mc, n_bootstrap=0)
+    assert [e.rule_id for e in got] == ["fixed:15.0", control.rule_id]
+    for rule, est in zip((fixed, control), got, strict=True):
+        bare = MonteCarlo(config=tiny_config, simulator=sim)
+        alone = estimate(rule.closing, Scenario(30.0), 8, 5, rule_id="x", mc=bare, n_bootstrap=0)
+        assert [r["success"] for r in est.records] == [r["success"] for r in alone.records]
+        assert [r["close_time_s"] for r in est.records] == [
+            r["close_time_s"] for r in alone.records
+        ]
