@@ -28,6 +28,7 @@ from studies.cli import (
     baseline,
     design,
     evaluate,
+    export,
     flights,
     reliability,
     report,
@@ -50,6 +51,7 @@ COMMANDS: dict[str, Command] = {
     "train": train,
     "evaluate": evaluate,
     "report": report,
+    "export": export,
     "design": design,
 }
 

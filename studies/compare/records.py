@@ -8,11 +8,14 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from capture.validation import InputError
 from reliability.rules import Rule, RulePair, make_rule
 from studies.rules import POLICY_ACTIONS as _POLICY_ACTIONS
+
+if TYPE_CHECKING:
+    from reliability.outcomes import OutcomeTable
 
 __all__ = [
     "CONTROL_KEYS",
@@ -295,6 +298,25 @@ class CompareResult:
     def rule_ids(self) -> dict[str, str]:
         """Rule key -> the id its runs are stored under."""
         return {key: rule.rule_id for key, rule in self.rules.items()}
+
+    def outcomes(self) -> OutcomeTable:
+        """Every run of the study, one row each (:class:`reliability.outcomes.OutcomeTable`):
+        the section's study name (:data:`STUDY_SCENARIO`, :data:`STUDY_DOE`), the rule's key,
+        kind and stored id, the run's identity, scenario and outcome."""
+        from reliability.outcomes import OutcomeTable
+
+        study = {"scenario": STUDY_SCENARIO, "doe": STUDY_DOE}
+        return OutcomeTable.concat(
+            OutcomeTable.from_records(
+                est.records,
+                rule_id=est.rule_id,
+                study=study.get(section, section),
+                rule_key=key,
+                rule_kind=self.rules[key].kind,
+            )
+            for section, ests in self.estimates.items()
+            for key, est in ests.items()
+        )
 
     @property
     def report_html(self) -> Path:
