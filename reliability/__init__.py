@@ -10,6 +10,11 @@ sensitivity.
 - :func:`compare` -> :class:`Comparison`: paired difference of two rules on the same runs
   (exact McNemar, Newcombe's paired ΔP interval, paired bootstrap of ΔCQI); :func:`holm`
   adjusts a family's p-values.
+- :class:`Rule` (:mod:`reliability.rules`): a closing rule as data (key, kind, label, stored-run
+  id, parameters) of a kind in the one registry (:func:`register_rule_kind`, :func:`make_rule`);
+  :class:`RulePair`, a paired comparison of two.
+- :class:`OutcomeTable` (:mod:`reliability.outcomes`): runs as typed columns, one row per run;
+  ``to_pandas()``, Parquet, CSV (``tethernet export``).
 - :func:`state_blind_controls` (:mod:`reliability.controls`): a per-run random close time from
   a policy's own close-time distribution, and its median as a fixed time.
 - :func:`close_time_dependence` (:mod:`reliability.dependence`): R² of a rule's close time on
@@ -28,6 +33,16 @@ from reliability.context import MonteCarlo
 from reliability.controls import EmpiricalCloseTimeRule, median_close_time, state_blind_controls
 from reliability.dependence import CloseTimeDependence, close_time_dependence, distance_tilt_spin
 from reliability.estimate import Statistic, SuccessEstimate, estimate
+from reliability.outcomes import OutcomeTable
+from reliability.rules import (
+    Rule,
+    RuleKind,
+    RulePair,
+    make_rule,
+    register_rule_kind,
+    rule_kind,
+    rule_kinds,
+)
 from reliability.runners import (
     BACKENDS,
     BatchRunner,
@@ -58,7 +73,11 @@ __all__ = [
     "Factor",
     "LokyRunner",
     "MonteCarlo",
+    "OutcomeTable",
     "ResultStore",
+    "Rule",
+    "RuleKind",
+    "RulePair",
     "RunSpec",
     "Runner",
     "SchedulerUnreachableError",
@@ -74,10 +93,14 @@ __all__ = [
     "distance_tilt_spin",
     "estimate",
     "holm",
+    "make_rule",
     "make_runner",
     "mcnemar_exact",
     "median_close_time",
     "paired_difference_ci",
+    "register_rule_kind",
+    "rule_kind",
+    "rule_kinds",
     "sensitivity",
     "state_blind_controls",
 ]

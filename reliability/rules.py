@@ -10,27 +10,36 @@ runnable closing rule handed to the simulation (a close time in s, a callable, a
 two rules; its :attr:`RulePair.name` (``"<key a>_vs_<key b>"``) only serialises it and is
 never parsed back.
 
-A kind is one :class:`RuleKind` subclass registered once with :func:`register_rule_kind`::
+A kind is one :class:`RuleKind` subclass registered once with :func:`register_rule_kind`
+(:class:`DistanceBelowKind`, the toy kind of ``docs/rules.md``, is the whole pattern: a frozen
+dataclass that is its own closing rule)::
 
     @register_rule_kind
-    class DistanceBelow(RuleKind):
+    @dataclass(frozen=True)
+    class DistanceBelowKind(RuleKind):
         kind = "distance_below"
-        label = "close when the observed distance falls below a threshold"
+        label = "close when the observed net-target distance falls below a threshold"
+        distance_m: float
+        min_time_s: float = 0.0
 
         @classmethod
-        def check(cls, parameters):
-            return {"distance_m": positive_float(parameters, "distance_m")}
+        def check(cls, parameters): ...            # one-line ValueError on bad parameters
 
         @classmethod
         def build(cls, parameters):
-            return DistanceBelowRule(parameters["distance_m"])   # has a rule_id
+            return cls(parameters["distance_m"], parameters["min_time_s"])
 
-    rule = make_rule("distance_below", {"distance_m": 28.0}, key="near")
+        @property
+        def rule_id(self): return f"distance-below:{self.distance_m!r}..."
+
+        def __call__(self, obs): ...               # close now?
+
+    rule = make_rule("distance_below", {"distance_m": 4.0}, key="near")
 
 This module holds the kinds that need only :mod:`capture` and :mod:`reliability` (a fixed close
-time and the two state-blind controls); kinds whose closing rule lives in :mod:`policy` or
-:mod:`surrogates` (a trained policy, the scenario-aware map, learned rules) register from
-:mod:`studies.rules`, so :mod:`reliability` never imports them.
+time, the two state-blind controls and the toy ``distance_below``); kinds whose closing rule
+lives in :mod:`policy` or :mod:`surrogates` (a trained policy, the scenario-aware map, learned
+rules) register from :mod:`studies.rules`, so :mod:`reliability` never imports them.
 """
 
 from __future__ import annotations
@@ -41,10 +50,13 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, ClassVar, TypeVar
 
-from capture.records import ClosingRule
+import numpy as np
+
+from capture.records import ClosingRule, Observation
 from reliability.controls import EmpiricalCloseTimeRule
 
 __all__ = [
+    "DistanceBelowKind",
     "FixedTimeKind",
     "MedianCloseKind",
     "RandomCloseKind",
@@ -150,7 +162,7 @@ class RuleKind:
         raise NotImplementedError(f"rule kind {cls.kind!r} cannot build its rule from parameters")
 
     @classmethod
-    def rule_id(cls, closing: ClosingRule, parameters: Mapping[str, Any]) -> str:
+    def stored_id(cls, closing: ClosingRule, parameters: Mapping[str, Any]) -> str:
         """The id its runs are stored under: the closing rule's own ``rule_id``, or
         ``"fixed:<t>"`` for a close time (as :func:`reliability.estimate.rule_id_for`).
 
@@ -238,7 +250,7 @@ def make_rule(
         key=kind if key is None else key,
         kind=kind,
         label=cls.label if label is None else label,
-        rule_id=cls.rule_id(run, params),
+        rule_id=cls.stored_id(run, params),
         parameters=params,
         closing=run,
     )
@@ -322,3 +334,54 @@ class RandomCloseKind(RuleKind):
     @classmethod
     def build(cls, parameters: Mapping[str, Any]) -> ClosingRule:
         return EmpiricalCloseTimeRule(list(parameters["close_times_s"]))
+
+
+@register_rule_kind
+@dataclass(frozen=True)
+class DistanceBelowKind(RuleKind):
+    """The toy kind of the docs, and its own closing rule: close at the first decision at or
+    after ``min_time_s`` where the observed distance from the net's mouth (the centroid of
+    the four observed corner masses) to the observed target centre falls below
+    ``distance_m``.  Parameters ``{"distance_m": d, "min_time_s": t}`` (``min_time_s``
+    optional, default 0); rule id ``distance-below:<d>`` (``:after:<t>`` with a ``min_time_s``).
+
+    :ivar distance_m: the threshold (m), > 0.
+    :ivar min_time_s: no close before this time (s), >= 0.
+    """
+
+    kind = "distance_below"
+    label = "close when the observed net-target distance falls below a threshold"
+
+    distance_m: float
+    min_time_s: float = 0.0
+
+    @classmethod
+    def check(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
+        _only(cls, parameters, ("distance_m", "min_time_s"))
+        distance_m = parameters.get("distance_m")
+        if (
+            isinstance(distance_m, bool)
+            or not isinstance(distance_m, int | float)
+            or not (math.isfinite(distance_m) and distance_m > 0.0)
+        ):
+            raise ValueError(f"distance_m = {distance_m!r} must be a finite distance > 0 m")
+        min_time_s = non_negative_time_s({"min_time_s": 0.0, **parameters}, "min_time_s")
+        return {"distance_m": float(distance_m), "min_time_s": min_time_s}
+
+    @classmethod
+    def build(cls, parameters: Mapping[str, Any]) -> ClosingRule:
+        return cls(float(parameters["distance_m"]), float(parameters.get("min_time_s", 0.0)))
+
+    @property
+    def rule_id(self) -> str:
+        """``distance-below:<d>`` (``:after:<t>`` when ``min_time_s`` > 0)."""
+        after = f":after:{self.min_time_s!r}" if self.min_time_s > 0.0 else ""
+        return f"distance-below:{self.distance_m!r}{after}"
+
+    def __call__(self, obs: Observation) -> bool:
+        """Close now? (one observation of the run)."""
+        if obs.time_s < self.min_time_s - 1e-9:
+            return False
+        mouth = np.asarray(obs.corner_positions_m, dtype=float).reshape(4, 3).mean(axis=0)
+        gap = np.asarray(obs.target_position_m, dtype=float) - mouth
+        return bool(np.linalg.norm(gap) < self.distance_m)

@@ -8,13 +8,13 @@ the one registry of :mod:`reliability.rules` (importing this module registers th
   ``{"path": <scenario_aware.json>}``; rule id ``scenario-aware:<sha12>``,
   :class:`surrogates.scenario_aware.ScenarioAwareCloseTime`.
 
-A new kind (e.g. a rule learned from counterfactual flights, loaded from its JSON + npz file
-and exposing ``rule_id``) is one more class here::
+A new kind is one more class here.  A rule learned from counterfactual flights (loaded from
+its JSON + npz file, exposing ``rule_id``), for instance::
 
     @register_rule_kind
-    class LearnedStopKind(RuleKind):
-        kind = "learned_stop"
-        label = "learned stopping rule"
+    class LearnedRuleKind(RuleKind):
+        kind = "learned"
+        label = "stopping rule learned from counterfactual flights"
 
         @classmethod
         def check(cls, parameters):
@@ -22,9 +22,13 @@ and exposing ``rule_id``) is one more class here::
 
         @classmethod
         def build(cls, parameters):
-            from policy.learned import LearnedStoppingRule     # the rule's own module
+            from surrogates.learned_rules import load_learned_rule
 
-            return LearnedStoppingRule.load(parameters["path"])
+            return load_learned_rule(parameters["path"])     # its rule_id keys the runs
+
+A compare TOML then evaluates it with ``[[rules]] key = "learned" kind = "learned"
+parameters = { path = "rule.json" }`` (a relative ``path`` is resolved against the TOML's
+folder).
 """
 
 from __future__ import annotations

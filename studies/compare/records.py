@@ -145,14 +145,17 @@ def control_rules(policy: Rule, close_times_s: Sequence[Any]) -> tuple[Rule, Rul
     return random_rule, median_rule
 
 
-def family(rules: Mapping[str, Rule], actions: str) -> tuple[RulePair, ...]:
+def family(
+    rules: Mapping[str, Rule], actions: str, extra: Sequence[str] = ()
+) -> tuple[RulePair, ...]:
     """Every paired comparison among ``rules`` (key -> :class:`~reliability.rules.Rule`) that
     the report makes, in report order: the policy against the fixed and scenario-aware rules,
     the scenario-aware rule against the fixed one, the policy against each state-blind
     control, the policy's other action mode against the fixed and scenario-aware rules and
     against the policy, a second policy (when given) against the fixed and scenario-aware
-    rules and its own controls, and the policy against the second policy.  A pair whose rule
-    is missing from ``rules`` is left out."""
+    rules and its own controls, and the policy against the second policy; then each rule
+    of ``extra`` (the keys of the settings file's ``[[rules]]``) against the fixed close time
+    and against the policy.  A pair whose rule is missing from ``rules`` is left out."""
     alt = other_policy_key(actions)
     order = (
         (POLICY, FIXED),
@@ -164,6 +167,7 @@ def family(rules: Mapping[str, Rule], actions: str) -> tuple[RulePair, ...]:
         (alt, POLICY),
         *((SECOND_POLICY, b) for b in (FIXED, SCENARIO_AWARE, *SECOND_CONTROL_KEYS)),
         (POLICY, SECOND_POLICY),
+        *((key, other) for key in extra for other in (FIXED, POLICY)),
     )
     return tuple(RulePair(rules[a], rules[b]) for a, b in order if a in rules and b in rules)
 

@@ -14,7 +14,13 @@ from capture.config import PRESETS, is_reduced_preset
 from capture.settings import apply_quick as apply_quick_table
 from capture.settings import load_toml
 from capture.validation import MAX_RUNS, check_int
-from studies.compare.records import POLICY_ACTIONS, ReportInputError
+from studies.compare.records import (
+    CONTROL_KEYS,
+    POLICY_ACTIONS,
+    RULE_KEYS,
+    SECOND_POLICY,
+    ReportInputError,
+)
 from studies.runner import RUNNER_KEYS, HasRunner, field_label, runner_section
 
 __all__ = ["CompareSettings", "apply_quick", "load_settings"]
@@ -63,6 +69,10 @@ class CompareSettings(HasRunner):
     :param workers: runner workers.
     :param scheduler: Dask scheduler address (backend dask; None: a local cluster).
     :param scheduler_timeout_s: how long to try to reach it (s).
+    :param rules: more closing rules to compare, from the file's ``[[rules]]`` tables: each
+        ``{"key": ..., "kind": ..., "label": ... (optional), "parameters": {...}}``, a kind
+        of :func:`reliability.rules.rule_kinds` with its parameters; each is run on the same
+        runs of both sections and compared with the fixed close time and the policy.
     :param reduced: REDUCED settings (``--quick`` or a small preset); every output says so.
     :param quick_applied: the ``[quick]`` section was applied (the baseline then starts from
         its own ``[quick]`` settings).
@@ -103,6 +113,7 @@ class CompareSettings(HasRunner):
     workers: int = 2
     scheduler: str | None = None
     scheduler_timeout_s: float = 10.0
+    rules: tuple[dict[str, Any], ...] = ()
     reduced: bool = False
     quick_applied: bool = False
     quick: dict[str, Any] = field(default_factory=dict, repr=False)
@@ -155,12 +166,66 @@ class CompareSettings(HasRunner):
             )
         if is_reduced_preset(self.preset) and not self.reduced:
             object.__setattr__(self, "reduced", True)
+        object.__setattr__(self, "rules", _checked_rules(self.rules))
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain, JSON-serialisable dict of the effective settings (``quick`` left out)."""
+        """Plain, JSON-serialisable dict of the effective settings (``quick`` left out, and
+        ``rules`` when there are none, as before they existed)."""
         out = dataclasses.asdict(self)
         out.pop("quick")
+        if not out["rules"]:
+            out.pop("rules")
+        else:
+            out["rules"] = [dict(r) for r in self.rules]
         return out
+
+
+#: Keys the report gives its own rules (a ``[[rules]]`` key may not take one), and prefixes.
+_RESERVED_KEYS = (*RULE_KEYS, *CONTROL_KEYS, SECOND_POLICY)
+_RESERVED_PREFIXES = ("policy_", f"{SECOND_POLICY}_")
+
+
+def _checked_rules(entries: Any) -> tuple[dict[str, Any], ...]:
+    """The ``[[rules]]`` entries checked (key, kind, label, parameters) and normalised; a
+    one-line :class:`ReportInputError` naming the entry and the field otherwise."""
+    from reliability.rules import rule_kind
+
+    if not isinstance(entries, list | tuple):
+        raise ReportInputError(f"rules = {entries!r} must be a list of [[rules]] tables")
+    out: list[dict[str, Any]] = []
+    for i, entry in enumerate(entries):
+        where = f"[[rules]] #{i + 1}"
+        if not isinstance(entry, Mapping):
+            raise ReportInputError(f"{where} = {entry!r} must be a table")
+        unknown = sorted(set(entry) - {"key", "kind", "label", "parameters"})
+        if unknown:
+            raise ReportInputError(
+                f"{where}: unknown field(s) {', '.join(unknown)}; allowed: key, kind, label, "
+                "parameters"
+            )
+        key, kind, label = entry.get("key"), entry.get("kind"), entry.get("label")
+        if not isinstance(key, str) or not key.isidentifier():
+            raise ReportInputError(f"{where}: key = {key!r} must be a name (letters, _, digits)")
+        if key in _RESERVED_KEYS or key.startswith(_RESERVED_PREFIXES):
+            raise ReportInputError(
+                f"{where}: key = {key!r} is the report's own; choose another (not "
+                f"{', '.join(_RESERVED_KEYS)}, nor policy_* / second_policy_*)"
+            )
+        if key in {r["key"] for r in out}:
+            raise ReportInputError(f"{where}: key = {key!r} is given twice")
+        if label is not None and (not isinstance(label, str) or not label.strip()):
+            raise ReportInputError(f"{where}: label = {label!r} must be a non-empty text")
+        params = entry.get("parameters", {})
+        if not isinstance(params, Mapping):
+            raise ReportInputError(f"{where}: parameters = {params!r} must be a table")
+        try:
+            checked = rule_kind(str(kind)).check(dict(params))
+        except ValueError as err:
+            raise ReportInputError(f"{where} ({key}): {err}") from None
+        out.append(
+            {"key": key, "kind": kind, **({"label": label} if label else {}), "parameters": checked}
+        )
+    return tuple(out)
 
 
 #: Upper bounds of the counts (run budgets: MAX_RUNS).
@@ -261,9 +326,12 @@ def load_settings(path: str | Path | None = None, *, quick: bool = False) -> Com
         "source",
         "reduced",
         "quick_applied",
+        "rules",
     }
     sections = {s for s, _ in _KEYS} | {"quick"}
     values: dict[str, Any] = {"source": str(path.resolve())}
+    if "rules" in data:
+        values["rules"] = _rules_table(data.pop("rules"), path)
     for section, table in data.items():
         if section not in sections or not isinstance(table, dict):
             raise ReportInputError(
@@ -294,6 +362,22 @@ def load_settings(path: str | Path | None = None, *, quick: bool = False) -> Com
             values[name] = str(p if p.is_absolute() else (path.parent / p).resolve())
     settings = CompareSettings(**values)
     return apply_quick(settings) if quick else settings
+
+
+def _rules_table(entries: Any, path: Path) -> list[Any]:
+    """The ``[[rules]]`` tables of ``path`` with a relative ``parameters.path`` resolved
+    against the file's folder (checked by :class:`CompareSettings`)."""
+    if not isinstance(entries, list):
+        raise ReportInputError(f"{path}: rules must be [[rules]] tables, got {entries!r}")
+    out: list[Any] = []
+    for entry in entries:
+        params = entry.get("parameters") if isinstance(entry, Mapping) else None
+        if isinstance(params, Mapping) and isinstance(params.get("path"), str):
+            p = Path(params["path"])
+            params = {**params, "path": str(p if p.is_absolute() else (path.parent / p).resolve())}
+            entry = {**entry, "parameters": params}
+        out.append(entry)
+    return out
 
 
 def apply_quick(settings: CompareSettings) -> CompareSettings:

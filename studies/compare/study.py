@@ -11,7 +11,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from reliability.rules import Rule, RulePair
+from reliability.rules import Rule, RulePair, make_rule
 from studies.compare import controls, inputs, phases
 from studies.compare.analysis import (
     conventions,
@@ -32,6 +32,7 @@ from studies.compare.records import (
     STUDY_SCENARIO,
     CompareResult,
     Plan,
+    ReportInputError,
     family,
     fixed_rule,
     other_policy_key,
@@ -107,6 +108,8 @@ def run(
         force=force,
         second_policy_dir=None if second_policy_dir is None else Path(second_policy_dir),
     )
+    # the settings file's [[rules]], built now: a bad one is refused before any long work
+    extra = {entry["key"]: settings_rule(entry) for entry in settings.rules}
     wall: dict[str, float] = {}
     with settings.runner.make_runner() as runner:
         # every input and the runner are good: only now may --force remove anything
@@ -125,6 +128,7 @@ def run(
 
             fixed = float(summary_b["best_close_time_s"])
             rules, sa_note = _rules(plan, policy, fixed, say)
+            rules.update(extra)
             t0 = time.perf_counter()
             evaluate = functools.partial(
                 _evaluate,
@@ -219,7 +223,7 @@ def _analysed(
     from reliability import compare
 
     settings = plan.settings
-    pairs = family(rules, settings.policy_actions)
+    pairs = family(rules, settings.policy_actions, [r["key"] for r in settings.rules])
     comparisons: dict[str, dict[str, Any]] = {}
     for section, ests in estimates.items():
         comparisons[section] = {
@@ -332,7 +336,10 @@ def _summary(
             if settings.reduced
             else "full settings"
         ),
-        "rules": {key: _rule_entry(rule) for key, rule in rules.items()},
+        "rules": {
+            key: _rule_entry(rule, key in {r["key"] for r in settings.rules})
+            for key, rule in rules.items()
+        },
         "scenario_aware_note": sa_note or None,
         "scenario": plan.scenario.to_dict(),
         "capture_config": describe_config(plan.config),
@@ -441,13 +448,30 @@ def _rules(
     return rules, sa_note
 
 
-def _rule_entry(rule: Rule) -> dict[str, Any]:
+def settings_rule(entry: Mapping[str, Any]) -> Rule:
+    """The :class:`~reliability.rules.Rule` of one checked ``[[rules]]`` entry of the settings
+    (:attr:`CompareSettings.rules`), built by its registered kind.
+
+    :raises ReportInputError: when its kind cannot build it (e.g. a file it names is bad).
+    """
+    try:
+        return make_rule(
+            entry["kind"], entry["parameters"], key=entry["key"], label=entry.get("label")
+        )
+    except (OSError, ValueError) as err:
+        raise ReportInputError(f"[[rules]] {entry['key']}: {err}") from None
+
+
+def _rule_entry(rule: Rule, from_settings: bool) -> dict[str, Any]:
     """A rule's entry in ``summary.json``: label, stored-run id and, for the fixed time and the
     first policy's median control, the close time (the second policy's median control has
-    none: the published summaries keep their keys)."""
+    none: the published summaries keep their keys); a rule of the settings' ``[[rules]]``
+    also has its kind and parameters."""
     entry: dict[str, Any] = {"label": rule.label, "rule_id": rule.rule_id}
     if rule.key in (FIXED, "median_close"):
         entry["close_time_s"] = rule.parameters["close_time_s"]
+    if from_settings:
+        entry.update(kind=rule.kind, parameters=dict(rule.parameters))
     return entry
 
 

@@ -118,6 +118,20 @@ def _introduction(ctx: ReportContext) -> list[Block]:
             ),
         )
     )
+    extra = [e["key"] for e in (s.get("provenance") or {}).get("settings", {}).get("rules", [])]
+    if extra:
+        rules = ctx.result.rules
+        b.append(
+            Block(
+                "p",
+                "From the settings file's [[rules]], on the same runs of both sections and "
+                "compared with the fixed close time and the policy: "
+                + "; ".join(
+                    f"{rules[k].label} (kind {rules[k].kind}, {rules[k].rule_id})" for k in extra
+                )
+                + ".",
+            )
+        )
     return b
 
 
