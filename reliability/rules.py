@@ -63,6 +63,7 @@ __all__ = [
     "Rule",
     "RuleKind",
     "RulePair",
+    "fixed_close_time_of",
     "make_rule",
     "non_negative_time_s",
     "register_rule_kind",
@@ -291,6 +292,21 @@ class FixedTimeKind(RuleKind):
     @classmethod
     def build(cls, parameters: Mapping[str, Any]) -> ClosingRule:
         return float(parameters["close_time_s"])
+
+
+def fixed_close_time_of(rule_id: str) -> float | None:
+    """The close time (s) of a stored fixed-time rule id, the inverse of the id
+    :class:`FixedTimeKind` writes (``"fixed:24.15"`` -> 24.15; also the older ``"fixed:16"``
+    of some committed stores); None for any other id.  The one place that reads the format,
+    for stores whose rules are known only by their ids."""
+    prefix = "fixed:"
+    if not isinstance(rule_id, str) or not rule_id.startswith(prefix):
+        return None
+    try:
+        t = float(rule_id[len(prefix) :])
+    except ValueError:
+        return None
+    return t if math.isfinite(t) else None
 
 
 @register_rule_kind

@@ -112,6 +112,7 @@ def run(
 def load_estimates(store: Path) -> dict[tuple[str, float], Any]:
     """(model label, close time s) -> :class:`reliability.SuccessEstimate` of the stored runs."""
     from reliability import ResultStore, SuccessEstimate
+    from reliability.rules import fixed_close_time_of
 
     out: dict[tuple[str, float], Any] = {}
     if not store.exists():
@@ -123,9 +124,9 @@ def load_estimates(store: Path) -> dict[tuple[str, float], Any]:
             if sid is None:
                 continue
             for rule_id in db.rules(sid):
-                records = db.load(sid, rule_id)
-                if records and rule_id.startswith("fixed:"):
-                    t = float(rule_id.split(":", 1)[1])
+                t = fixed_close_time_of(rule_id)
+                records = db.load(sid, rule_id) if t is not None else []
+                if records and t is not None:
                     out[(label, t)] = SuccessEstimate.from_outcomes(records, rule_id)
     return out
 

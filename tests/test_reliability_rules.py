@@ -212,3 +212,13 @@ def test_shared_flights_take_rules_as_data(tiny_config: CaptureConfig, tmp_path:
         assert [r["close_time_s"] for r in est.records] == [
             r["close_time_s"] for r in alone.records
         ]
+
+
+def test_fixed_close_time_of_inverts_the_fixed_id() -> None:
+    from reliability.rules import fixed_close_time_of
+
+    for t in (24.15, 25.200000000000003, 0.0, 16.0):
+        assert fixed_close_time_of(make_rule("fixed", {"close_time_s": t}).rule_id) == t
+    assert fixed_close_time_of("fixed:16") == 16.0  # the older ids of docs/results/fidelity
+    for rid in ("policy:abc", "fixed:x", "fixed:nan", "state-blind:1", "distance-below:3.0"):
+        assert fixed_close_time_of(rid) is None
