@@ -58,6 +58,18 @@ def existing_path(kind: type[RuleKind], parameters: Mapping[str, Any], name: str
     return str(value)
 
 
+def _only_keys(
+    kind: type[RuleKind], parameters: Mapping[str, Any], allowed: tuple[str, ...]
+) -> None:
+    """Refuse parameters a kind does not take (a typo must not pass silently)."""
+    extra = sorted(set(parameters) - set(allowed))
+    if extra:
+        raise ValueError(
+            f"rule kind {kind.kind!r} takes {', '.join(allowed)}; unknown parameter(s) "
+            f"{', '.join(extra)}"
+        )
+
+
 @register_rule_kind
 class PolicyKind(RuleKind):
     """A trained PPO policy with its action mode."""
@@ -73,14 +85,14 @@ class PolicyKind(RuleKind):
                 f"rule kind 'policy': actions = {actions!r} must be one of "
                 f"{', '.join(POLICY_ACTIONS)}"
             )
-        return {"path": str(parameters.get("path", "")), "actions": actions}
+        _only_keys(cls, parameters, ("path", "actions"))
+        return {"path": existing_path(cls, parameters, "path"), "actions": actions}
 
     @classmethod
     def build(cls, parameters: Mapping[str, Any]) -> ClosingRule:
         from policy import load_rule
 
-        path = Path(existing_path(cls, parameters, "path"))
-        rule: ClosingRule = load_rule(path, parameters["actions"])
+        rule: ClosingRule = load_rule(Path(parameters["path"]), parameters["actions"])
         return rule
 
 
@@ -93,11 +105,12 @@ class ScenarioAwareKind(RuleKind):
 
     @classmethod
     def check(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
-        return {"path": str(parameters.get("path", ""))}
+        _only_keys(cls, parameters, ("path",))
+        return {"path": existing_path(cls, parameters, "path")}
 
     @classmethod
     def build(cls, parameters: Mapping[str, Any]) -> ClosingRule:
         from surrogates.scenario_aware import ScenarioAwareCloseTime
 
-        rule: ClosingRule = ScenarioAwareCloseTime.load(existing_path(cls, parameters, "path"))
+        rule: ClosingRule = ScenarioAwareCloseTime.load(parameters["path"])
         return rule

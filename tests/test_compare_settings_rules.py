@@ -77,6 +77,12 @@ def test_rules_tables_are_checked_when_the_file_is_read(tmp_path: Path) -> None:
         ),
         'key = "x"\nkind = "fixed"\ncolour = 3': r"unknown field\(s\) colour",
         'key = "a b"\nkind = "fixed"': "key = 'a b' must be a name",
+        'key = "p2"\nkind = "policy"\nparameters = { path = "nowhere" }': (
+            r"\(p2\): rule kind 'policy': path = '.*nowhere' does not exist"
+        ),
+        'key = "p2"\nkind = "policy"\nparameters = { path = ".", action = "x" }': (
+            r"unknown parameter\(s\) action"
+        ),
     }
     for body, message in bad.items():
         with pytest.raises(ReportInputError, match=message):
@@ -147,3 +153,34 @@ def test_a_toy_kind_is_evaluated_by_the_report_from_the_settings_file(
     kinds = {(k, kd) for k, kd in zip(table["rule_key"], table["rule_kind"], strict=True)}
     assert ("near", "distance_below") in kinds and ("fixed", "fixed") in kinds
     assert len(table) == sum(e.n for ests in res.estimates.values() for e in ests.values())
+
+
+def test_a_settings_policy_of_another_capture_model_is_refused_before_any_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import policy
+
+    extra = tmp_path / "other_policy"
+    extra.mkdir()
+    entry = f'key = "p2"\nkind = "policy"\nparameters = {{ path = "{extra.name}" }}'
+    path = _toml(tmp_path, f"\n[[rules]]\n{entry}\n")
+    config = CaptureConfig.from_toml(tmp_path / "model.toml", preset("small"))
+    patch_compare_loaders(monkeypatch, lambda where, actions="deterministic": FakePolicy(config))
+    other = FakePolicy(preset("full"), rule_id="policy:other")
+    monkeypatch.setattr(policy, "load_rule", lambda where, actions="deterministic": other)
+    write_baseline_dir(tmp_path, tmp_path / "model.toml")
+    (tmp_path / "policy").mkdir()
+    (tmp_path / "policy" / "best_model.zip").write_bytes(b"fake")
+    sim = ScenarioBumpSimulator()
+    calls: list[Any] = []
+    monkeypatch.setattr(sim.__class__, "simulate_run", lambda self, run: calls.append(run))
+    with pytest.raises(ReportInputError, match=r"other_policy was trained on .*preset 'full'"):
+        run(
+            path,
+            policy_dir=tmp_path / "policy",
+            baseline_dir=tmp_path / "baseline",
+            out_dir=tmp_path / "out",
+            progress=False,
+            simulator=sim,
+        )
+    assert calls == []

@@ -110,6 +110,9 @@ def run(
     )
     # the settings file's [[rules]], built now: a bad one is refused before any long work
     extra = {entry["key"]: settings_rule(entry) for entry in settings.rules}
+    for rule in extra.values():
+        if rule.kind == "policy":  # trained on the capture model every rule is judged on
+            inputs._check_policy_rule(rule.closing, plan.config, Path(rule.parameters["path"]))
     wall: dict[str, float] = {}
     with settings.runner.make_runner() as runner:
         # every input and the runner are good: only now may --force remove anything
