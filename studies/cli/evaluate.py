@@ -58,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from reliability.compare import compare, holm
     from reliability.context import MonteCarlo
     from reliability.rule_flights import estimate_rules
+    from reliability.rules import RulePair, make_rule
     from studies.compare.records import other_mode
 
     check_count("--n", args.n)
@@ -120,25 +121,37 @@ def run(args: argparse.Namespace) -> int:
             key=lambda m: m != other_mode(args.actions),
         )
         others = [load_rule(rule.model_path, m) for m in modes]
+        # the rules as data: the policy and its other modes keyed by their action mode in the
+        # mode comparisons ("stochastic_vs_deterministic"), the fixed time, the controls
+        policy = _policy_rule(make_rule, rule, "policy")
+        other_rules = [_policy_rule(make_rule, o, o.actions) for o in others]
+        fixed_rule = (
+            None
+            if args.compare_fixed is None
+            else make_rule("fixed", {"close_time_s": args.compare_fixed})
+        )
         # Every rule on the same runs, each run flown once for all of them (the policy itself
         # only when the selection's confirmation is not already its estimate).
-        batch: list[Any] = [*([rule] if confirmation is None else []), *others]
-        if args.compare_fixed is not None:
-            batch.append(args.compare_fixed)
+        batch: list[Any] = [*([policy] if confirmation is None else []), *other_rules]
+        if fixed_rule is not None:
+            batch.append(fixed_rule)
         ests = estimate_rules(batch, scenarios, args.n, seed, **kwargs)
         est = confirmation if confirmation is not None else ests.pop(0)
         other_ests = ests[: len(others)]
         fixed = ests[len(others)] if args.compare_fixed is not None else None
+        control_rules: dict[str, Any] = {}
         controls: dict[str, Any] = {}
         if args.controls or args.select:
-            controls = _controls(est, scenarios, args.n, seed, kwargs)
-    pairs: dict[str, Any] = {}
-    if fixed is not None:
-        pairs["policy_vs_fixed"] = compare(est, fixed)
+            control_rules, controls = _controls(policy, est, scenarios, args.n, seed, kwargs)
+    compared: list[tuple[RulePair, Any]] = []
+    if fixed is not None and fixed_rule is not None:
+        compared.append((RulePair(policy, fixed_rule), compare(est, fixed)))
     for key, ctl in controls.items():
-        pairs[f"policy_vs_{key}"] = compare(est, ctl)
-    for other, other_est in zip(others, other_ests, strict=True):
-        pairs[f"{other.actions}_vs_{args.actions}"] = compare(other_est, est)
+        compared.append((RulePair(policy, control_rules[key]), compare(est, ctl)))
+    as_mode = policy.with_key(args.actions)
+    for other, other_est in zip(other_rules, other_ests, strict=True):
+        compared.append((RulePair(other, as_mode), compare(other_est, est)))
+    pairs = {pair.name: c for pair, c in compared}
     adjusted = dict(zip(pairs, holm([c.mcnemar_pvalue for c in pairs.values()]), strict=True))
     decisions = {
         m.actions: _decisions(m, e) for m, e in ((rule, est), *zip(others, other_ests, strict=True))
@@ -238,21 +251,28 @@ def _print_decisions(d: dict[str, Any]) -> None:
     print(f"  R² of its close time on distance, tilt and spin (linear): {where}")
 
 
+def _policy_rule(make_rule: Any, loaded: Any, key: str) -> Any:
+    """The :class:`~reliability.rules.Rule` of a loaded policy, keyed ``key``."""
+    params = {"path": str(loaded.model_path), "actions": loaded.actions}
+    return make_rule("policy", params, key=key, closing=loaded)
+
+
 def _controls(
-    est: Any, scenarios: Any, n: int, seed: int, kwargs: dict[str, Any]
-) -> dict[str, Any]:
-    """The policy's two state-blind controls (:func:`reliability.state_blind_controls`, from
-    its close times in ``est``) on the same runs; none when no run closed."""
-    from reliability.controls import state_blind_controls
+    policy: Any, est: Any, scenarios: Any, n: int, seed: int, kwargs: dict[str, Any]
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The policy's two state-blind controls (:func:`studies.compare.records.control_rules`,
+    from its close times in ``est``) on the same runs: their Rules and estimates by key
+    (``random_close``, ``median_close``); none when no run closed."""
     from reliability.rule_flights import estimate_rules
+    from studies.compare.records import control_rules
 
     try:
-        random_rule, median_s = state_blind_controls([r["close_time_s"] for r in est.records])
+        rules = control_rules(policy, [r["close_time_s"] for r in est.records])
     except ValueError as err:
         print(f"no state-blind controls: {err}", file=sys.stderr)
-        return {}
-    random_est, median_est = estimate_rules([random_rule, median_s], scenarios, n, seed, **kwargs)
-    return {"random_close": random_est, "median_close": median_est}
+        return {}, {}
+    ests = estimate_rules(list(rules), scenarios, n, seed, **kwargs)
+    return {r.key: r for r in rules}, {r.key: e for r, e in zip(rules, ests, strict=True)}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
