@@ -63,13 +63,16 @@ from capture.scenario import Scenario
 from capture.validation import MAX_RUNS, check_int
 from reliability.context import MonteCarlo, monte_carlo_or_default, settings_or_default
 from reliability.estimate import SuccessEstimate, estimate
+from surrogates.loop import TARGET, Budget, Candidate, LoopIteration, LoopState, run_loop
 from surrogates.models import CQIGP, DTYPE, SuccessGP, torch_threads
 
 __all__ = [
     "BOSettings",
+    "CloseTimeSpace",
     "EvaluatedPoint",
     "IterationRecord",
     "OptimisationResult",
+    "close_time_budget",
     "evaluate_point",
     "log_noisy_expected_improvement",
     "optimise_close_time",
@@ -104,6 +107,11 @@ class EvaluatedPoint:
     mean_cqi: float
     var_mean_cqi: float
     rule_id: str
+
+    @property
+    def fidelity(self) -> str:
+        """The one fidelity of a close-time search (:data:`surrogates.loop.TARGET`)."""
+        return TARGET
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -375,9 +383,12 @@ def _fit_cqi(points: Sequence[EvaluatedPoint], bounds: tuple[float, float]) -> C
     )
 
 
-def _incumbent(
-    gp: SuccessGP, points: Sequence[EvaluatedPoint], grid: np.ndarray
-) -> tuple[float, tuple[float, float, float], float]:
+#: The close-time search's recommendation: (incumbent close time (s), its (mean, lower,
+#: upper) posterior P[success], max gain over the grid).
+_Incumbent = tuple[float, tuple[float, float, float], float]
+
+
+def _incumbent(gp: SuccessGP, points: Sequence[EvaluatedPoint], grid: np.ndarray) -> _Incumbent:
     """(incumbent close time, its (mean, lower, upper), max gain over the grid)."""
     xs = np.array([p.close_time_s for p in points])
     mean, lower, upper = gp.predict(xs)
@@ -455,6 +466,56 @@ def _settings_record(
 
 
 # ------------------------------------------------------------------------------ optimiser
+@dataclass(frozen=True)
+class CloseTimeSpace:
+    """The close time as a one-dimensional design space of :func:`surrogates.loop.run_loop`.
+
+    A candidate is ``(TARGET, (t,))`` with ``t`` the close time in s (one fidelity).
+
+    :param bounds_s: ``(t_lo, t_hi)`` (s), already validated (:func:`validate_bounds`).
+    :param resolution_s: close times are rounded to ``t_lo + k * resolution_s`` (s), > 0.
+    """
+
+    bounds_s: tuple[float, float]
+    resolution_s: float = 0.01
+
+    dim = 1
+
+    def snap_time(self, t: float) -> float:
+        """``t`` rounded to the resolution and clipped to the bounds (s)."""
+        lo, hi = self.bounds_s
+        steps = round((t - lo) / self.resolution_s)
+        return float(min(hi, max(lo, round(lo + steps * self.resolution_s, 9))))
+
+    def snap(self, candidate: Candidate) -> Candidate:
+        """A candidate with its close time snapped (:meth:`snap_time`)."""
+        fidelity, (t,) = candidate
+        return fidelity, (self.snap_time(t),)
+
+    def initial_design(self, n: int, seed: int) -> list[Candidate]:
+        """``n`` close times of a 1-D Latin hypercube (one per equal-width stratum of the
+        bounds, ``scipy.stats.qmc.LatinHypercube(d=1, seed=seed)``), snapped, sorted,
+        repeats dropped."""
+        from scipy.stats import qmc
+
+        lo, hi = self.bounds_s
+        unit = qmc.LatinHypercube(d=1, seed=seed).random(n)[:, 0]
+        design: list[float] = []
+        for u in sorted(unit):
+            t = self.snap_time(lo + float(u) * (hi - lo))
+            if t not in design:
+                design.append(t)
+        return [(TARGET, (t,)) for t in design]
+
+
+def close_time_budget(bo: BOSettings) -> Budget:
+    """The :class:`~surrogates.loop.Budget` of a close-time search (``bo`` checked): one
+    fidelity, ``budget_runs`` runs, the last batch cut to what the budget affords."""
+    return Budget(
+        total_runs=bo.budget_runs, runs_per_point=bo.runs_per_point, batch_size=bo.batch_size
+    )
+
+
 def optimise_close_time(
     scenario: Scenario | None,
     settings: BOSettings | None = None,
@@ -465,7 +526,10 @@ def optimise_close_time(
 ) -> OptimisationResult:
     """Maximise P[success] of a fixed close time for one scenario by Bayesian optimisation.
 
-    See the module docstring for the algorithm, the stopping rule and resumption.
+    See the module docstring for the algorithm, the stopping rule and resumption.  The search
+    is :func:`surrogates.loop.run_loop` over a :class:`CloseTimeSpace` with a
+    :class:`~surrogates.models.SuccessGP`, the acquisition below, the budget of
+    :func:`close_time_budget` and the max-gain stopping rule.
 
     :param scenario: the scenario every run uses (None: nominal).
     :param settings: the search (:class:`BOSettings`: bounds, budget, runs per point, batch
@@ -480,8 +544,6 @@ def optimise_close_time(
     :raises ValueError: on empty/inverted bounds, bounds outside [0, deadline], a budget below
         the initial design, or other invalid values (the message names them).
     """
-    from scipy.stats import qmc
-
     bo = settings_or_default(BOSettings, settings, caller="optimise_close_time")
     mc = monte_carlo_or_default(mc)
     acquisition = acquisition if acquisition is not None else log_noisy_expected_improvement
@@ -490,89 +552,74 @@ def optimise_close_time(
     scenario = scenario if scenario is not None else Scenario()
     bo = bo.checked(config.closing.close_deadline_s)
     assert bo.n_initial is not None and bo.confirm_seed is not None
-    bounds, budget_runs, runs_per_point = bo.bounds_s, bo.budget_runs, bo.runs_per_point
-    batch_size, seed, rng_seed, n_init = bo.batch_size, bo.seed, bo.rng_seed, bo.n_initial
-    confirm_n, c_seed, resolution_s = bo.confirm_n, bo.confirm_seed, bo.resolution_s
+    bounds, runs_per_point, seed = bo.bounds_s, bo.runs_per_point, bo.seed
     settings_record = _settings_record(scenario, bo, acquisition, study)
-
-    def snap(t: float) -> float:
-        steps = round((t - bounds[0]) / resolution_s)
-        return float(min(bounds[1], max(bounds[0], round(bounds[0] + steps * resolution_s, 9))))
-
-    points: list[EvaluatedPoint] = []
+    space = CloseTimeSpace(bounds, bo.resolution_s)
+    grid = np.linspace(bounds[0], bounds[1], GRID_POINTS)
     iterations: list[IterationRecord] = []
-    evaluated: set[float] = set()
-
-    def evaluate(ctx: MonteCarlo, times: Sequence[float], iteration: int) -> None:
-        for t in times:
-            pt = evaluate_point(t, scenario, runs_per_point, seed, iteration=iteration, mc=ctx)
-            points.append(pt)
-            evaluated.add(t)
-            log.info("bo/eval iteration=%d close_time_s=%g k=%d n=%d", iteration, t, pt.k, pt.n)
+    chosen = acquisition
 
     with mc.replace(config=config, study=study).opened() as ctx:
+
+        def evaluate(candidate: Candidate, iteration: int) -> EvaluatedPoint:
+            (t,) = candidate[1]
+            pt = evaluate_point(t, scenario, runs_per_point, seed, iteration=iteration, mc=ctx)
+            log.info("bo/eval iteration=%d close_time_s=%g k=%d n=%d", iteration, t, pt.k, pt.n)
+            return pt
+
+        def propose(state: LoopState[SuccessGP, _Incumbent]) -> list[Candidate]:
+            raw = _propose(state.model, bounds, state.q, state.seed, bo, chosen)
+            return [(TARGET, (t,)) for t in raw]
+
+        def report(it: LoopIteration[_Incumbent]) -> None:
+            inc_t, inc_post, gain = it.recommendation
+            record = IterationRecord(
+                iteration=it.iteration,
+                n_points=it.n_points,
+                runs_used=it.runs[TARGET],
+                incumbent_close_time_s=inc_t,
+                incumbent_mean=inc_post[0],
+                incumbent_lower=inc_post[1],
+                incumbent_upper=inc_post[2],
+                max_gain=gain,
+                proposed_s=tuple(c[1][0] for c in it.proposed),
+            )
+            iterations.append(record)
+            log.info(
+                "bo/iteration=%d incumbent_s=%g mean=%.4f max_gain=%.4f runs_used=%d",
+                it.iteration,
+                inc_t,
+                inc_post[0],
+                gain,
+                record.runs_used,
+            )
+            if on_iteration is not None:
+                on_iteration(record)
+
         with torch.random.fork_rng(), torch_threads(bo.torch_num_threads):
-            # Initial design: 1-D Latin hypercube, one point per stratum of the bounds.
-            unit = qmc.LatinHypercube(d=1, seed=rng_seed).random(n_init)[:, 0]
-            design: list[float] = []
-            for u in sorted(unit):
-                t = snap(bounds[0] + float(u) * (bounds[1] - bounds[0]))
-                if t not in design:
-                    design.append(t)
-            evaluate(ctx, design, 0)
-            iteration = 0
-            stop_reason = ""
-            while True:
-                torch.manual_seed(rng_seed * 100_003 + iteration)
-                gp = _fit(points, bounds)
-                grid = np.linspace(bounds[0], bounds[1], GRID_POINTS)
-                inc_t, inc_post, gain = _incumbent(gp, points, grid)
-                runs_used = sum(p.n for p in points)
-                remaining = budget_runs - runs_used
-                q = min(batch_size, remaining // runs_per_point)
-                proposed: list[float] = []
-                if gain < bo.tolerance:
-                    stop_reason = "converged"
-                elif q < 1:
-                    stop_reason = "budget"
-                else:
-                    raw = _propose(gp, bounds, q, rng_seed * 100_003 + iteration, bo, acquisition)
-                    for t in (snap(c) for c in raw):
-                        if t not in evaluated and t not in proposed:
-                            proposed.append(t)
-                    if not proposed:
-                        stop_reason = "no new candidates"
-                record = IterationRecord(
-                    iteration=iteration,
-                    n_points=len(points),
-                    runs_used=runs_used,
-                    incumbent_close_time_s=inc_t,
-                    incumbent_mean=inc_post[0],
-                    incumbent_lower=inc_post[1],
-                    incumbent_upper=inc_post[2],
-                    max_gain=gain,
-                    proposed_s=tuple(proposed),
-                )
-                iterations.append(record)
-                log.info(
-                    "bo/iteration=%d incumbent_s=%g mean=%.4f max_gain=%.4f runs_used=%d",
-                    iteration,
-                    inc_t,
-                    inc_post[0],
-                    gain,
-                    runs_used,
-                )
-                if on_iteration is not None:
-                    on_iteration(record)
-                if stop_reason:
-                    break
-                iteration += 1
-                evaluate(ctx, proposed, iteration)
+            loop = run_loop(
+                space.initial_design(bo.n_initial, bo.rng_seed),
+                evaluate,
+                lambda points: _fit(points, bounds),
+                lambda gp, points, _evaluated: _incumbent(gp, points, grid),
+                propose,
+                close_time_budget(bo),
+                snap=space.snap,
+                converged=lambda rec: rec[2] < bo.tolerance,
+                rng_seed=bo.rng_seed,
+                on_iteration=report,
+            )
+        points = loop.points
+        inc_t, inc_post, _ = loop.recommendation
         cqi_gp = _fit_cqi(points, bounds)
         confirmation = None
-        if confirm_n > 0:
+        if bo.confirm_n > 0:
             confirmation = estimate(
-                inc_t, scenario, n=confirm_n, seed=c_seed, mc=ctx.replace(study=f"{study}:confirm")
+                inc_t,
+                scenario,
+                n=bo.confirm_n,
+                seed=bo.confirm_seed,
+                mc=ctx.replace(study=f"{study}:confirm"),
             )
         return OptimisationResult(
             best_close_time_s=inc_t,
@@ -581,8 +628,8 @@ def optimise_close_time(
             points=tuple(points),
             iterations=tuple(iterations),
             runs_used=sum(p.n for p in points),
-            stop_reason=stop_reason,
+            stop_reason=loop.stop_reason,
             settings=settings_record,
-            model=gp,
+            model=loop.model,
             cqi_model=cqi_gp,
         )
