@@ -1,0 +1,182 @@
+"""``docs/results/learned/``: closing rules learned from flights and their learning curves
+(issue 33, item 5).
+
+Reads a training table and a held-out table (dense close-time tables of DoE flights of two
+seeds, :func:`reliability.flights.build_table`; read only, nothing is flown), then
+
+1. trains every rule kind (:data:`surrogates.learned_rules.KINDS`) on the first k training
+   flights for each k of ``--sizes`` and evaluates it on the held-out flights by lookups
+   (:func:`surrogates.learning_curve.learning_curve`);
+2. writes to ``--out``: each rule trained on the most flights (``rules/KIND.json`` +
+   ``.npz``, loadable by :func:`surrogates.learned_rules.load_learned_rule`), every rule of
+   the curve (``rules/KIND-kK.*``), ``learning_curve.json``, ``learning_curve.png`` and
+   ``README.md`` (the table of P[success] with intervals, ΔP against the reference fixed
+   time with Newcombe's interval and the exact McNemar p, the gap fraction).
+
+Usage (once the held-out table exists; see ``docs/learned_rules.md``)::
+
+    python -m studies.learned_rules \\
+        --train docs/results/flights/runs-000-015.sqlite ... --train-seed 32000 --n-train 200 \\
+        --held-out HELD.sqlite --held-out-seed S --n-held-out 200 --out docs/results/learned
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from surrogates.flight_data import TrainingFlights
+from surrogates.learned_rules import KINDS, LearnedClosingRule
+from surrogates.learning_curve import LearningCurve, learning_curve
+
+__all__ = ["main", "write_results"]
+
+DEFAULT_GRID = [float(t) for t in range(12, 37)]
+
+
+def _fmt_ci(ci: Sequence[float]) -> str:
+    return f"[{ci[0]:.3f}, {ci[1]:.3f}]"
+
+
+def _markdown(curve: LearningCurve) -> str:
+    ref = curve.reference
+    lines = [
+        "# Closing rules learned from flights: learning curves on held-out flights",
+        "",
+        f"Training table: seed {curve.training.get('seed')}, "
+        f"{len(curve.training.get('sample_indices', []))} flights; held-out table: seed "
+        f"{curve.held_out.get('seed')}, {len(curve.held_out.get('sample_indices', []))} flights.",
+        "",
+        f"Reference fixed time {curve.reference_time_s:g} s (best on the whole training table): "
+        f"P = {ref['p']:.3f} {_fmt_ci(ref['ci'])} on the held-out flights. Held-out best fixed "
+        f"time (optimistic) {curve.held_out_best_fixed['close_time_s']:g} s: P = "
+        f"{curve.held_out_best_fixed['p']:.3f}. Hindsight bound: P = "
+        f"{curve.hindsight_bound['p']:.3f} {_fmt_ci(curve.hindsight_bound['ci'])}.",
+        "",
+        "| rule | k | P[success] | 95% CI | ΔP vs fixed | Newcombe CI | McNemar p | gap fraction |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for p in curve.points:
+        v = p.vs_reference
+        gap = v["gap_fraction"]
+        lines.append(
+            f"| {p.kind} | {p.k} | {p.p:.3f} | {_fmt_ci(p.ci)} | {v['delta_p']:+.3f} | "
+            f"{_fmt_ci(v['delta_p_ci_newcombe'])} | {v['mcnemar_exact_p']:.3g} | "
+            f"{'n/a' if math.isnan(gap) else f'{gap:+.2f}'} |"
+        )
+    beaten = [
+        p
+        for p in curve.points
+        if p.vs_reference["mcnemar_exact_p"] < 0.05 and p.vs_reference["delta_p"] > 0
+    ]
+    lines += [
+        "",
+        "Plainly: "
+        + (
+            "no rule beats the reference fixed time (exact McNemar p < 0.05) on these flights."
+            if not beaten
+            else "rules that beat the reference fixed time (exact McNemar p < 0.05, unadjusted): "
+            + ", ".join(f"{p.kind} (k={p.k})" for p in beaten)
+            + "."
+        ),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _figure(curve: LearningCurve, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for kind in sorted({p.kind for p in curve.points}):
+        pts = [p for p in curve.points if p.kind == kind]
+        x = [p.k for p in pts]
+        y = [p.p for p in pts]
+        err = [[p.p - p.ci[0] for p in pts], [p.ci[1] - p.p for p in pts]]
+        ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=kind)
+    ax.axhline(
+        curve.reference["p"], color="k", ls="--", label=f"fixed {curve.reference_time_s:g} s"
+    )
+    ax.axhline(curve.hindsight_bound["p"], color="grey", ls=":", label="hindsight bound")
+    ax.set_xscale("log")
+    ax.set_xlabel("training flights")
+    ax.set_ylabel("P[success] on held-out flights")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_results(
+    train: TrainingFlights,
+    held_out: TrainingFlights,
+    out: Path,
+    *,
+    sizes: Sequence[int] = (25, 50, 100, 200),
+    kinds: Sequence[str] = KINDS,
+    seed: int = 0,
+    figure: bool = True,
+    **kwargs: Any,
+) -> LearningCurve:
+    """Run the learning curve and write every file of the module docstring under ``out``."""
+    rules_dir = out / "rules"
+    rules_dir.mkdir(parents=True, exist_ok=True)
+    largest = (
+        max(k for k in sizes if k <= train.n_flights)
+        if any(k <= train.n_flights for k in sizes)
+        else 0
+    )
+
+    def save(rule: LearnedClosingRule, k: int) -> None:
+        rule.save(rules_dir / f"{rule.kind}-k{k}")
+        if k == largest:
+            rule.save(rules_dir / rule.kind)
+
+    curve = learning_curve(
+        train, held_out, sizes=sizes, kinds=kinds, seed=seed, on_rule=save, **kwargs
+    )
+    (out / "learning_curve.json").write_text(
+        json.dumps(curve.to_dict(), indent=2, allow_nan=True) + "\n", encoding="utf-8"
+    )
+    (out / "README.md").write_text(_markdown(curve), encoding="utf-8")
+    if figure:
+        _figure(curve, out / "learning_curve.png")
+    return curve
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m studies.learned_rules", description=__doc__.split("\n\n")[0]
+    )
+    ap.add_argument("--train", nargs="+", required=True, help="training table stores (read only)")
+    ap.add_argument("--train-seed", type=int, required=True)
+    ap.add_argument("--n-train", type=int, required=True)
+    ap.add_argument("--held-out", nargs="+", required=True, help="held-out table stores")
+    ap.add_argument("--held-out-seed", type=int, required=True)
+    ap.add_argument("--n-held-out", type=int, required=True)
+    ap.add_argument("--grid", type=float, nargs="+", default=DEFAULT_GRID, help="grid times (s)")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[25, 50, 100, 200])
+    ap.add_argument("--kinds", nargs="+", default=list(KINDS), choices=list(KINDS))
+    ap.add_argument("--seed", type=int, default=0, help="seed of the fits (folds, Sobol, BO)")
+    ap.add_argument("--out", type=Path, default=Path("docs/results/learned"))
+    args = ap.parse_args(argv)
+    if args.train_seed == args.held_out_seed:
+        ap.error("--held-out-seed must differ from --train-seed (held-out flights are fresh)")
+    train = TrainingFlights.from_stores(args.train, args.train_seed, args.grid, args.n_train)
+    held = TrainingFlights.from_stores(
+        args.held_out, args.held_out_seed, args.grid, args.n_held_out
+    )
+    curve = write_results(train, held, args.out, sizes=args.sizes, kinds=args.kinds, seed=args.seed)
+    print(_markdown(curve))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
