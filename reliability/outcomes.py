@@ -236,6 +236,57 @@ class OutcomeTable:
             out.append({name: _python(self._columns[name][i]) for name in self.column_names})
         return out
 
+    def select(self, **equal: Any) -> OutcomeTable:
+        """The rows whose columns equal the given values, e.g.
+        ``table.select(study="compare:doe", rule_key="policy")``.
+
+        :raises KeyError: for an unknown column.
+        """
+        mask = np.ones(len(self), dtype=bool)
+        for name, value in equal.items():
+            mask &= np.asarray(self[name] == value, dtype=bool)
+        return OutcomeTable({c.name: self._columns[c.name][mask] for c in COLUMNS})
+
+    def records(self) -> list[dict[str, Any]]:
+        """The rows as run records (the fields :class:`~reliability.SuccessEstimate` and the
+        analyses read: identity, scenario, verdict, CQI, locks, close time, cost); NaN and
+        null become None as in a stored record."""
+        out = []
+        for row in self.rows():
+            rec = {k: (None if _blank(v) else v) for k, v in row.items()}
+            rec["scenario"] = {
+                "distance_m": row["distance_m"],
+                "orientation_rad": [row[f"orientation_{a}_rad"] for a in "xyz"],
+                "angular_velocity_rad_s": [row[f"angular_velocity_{a}_rad_s"] for a in "xyz"],
+            }
+            out.append(rec)
+        return out
+
+    def success_estimate(self, *, n_bootstrap: int = 2000, bootstrap_seed: int = 0) -> Any:
+        """P[success] of the table's runs (:meth:`reliability.SuccessEstimate.from_outcomes`):
+        the same numbers as an estimate of the stored records.
+
+        :raises ValueError: when the table holds runs of several rules or studies (select one
+            first), no run, or a run without the CQI-only verdict.
+        """
+        from reliability.estimate import SuccessEstimate
+
+        for name in ("rule_id", "study"):
+            values = sorted(set(self._columns[name]))
+            if len(values) != 1:
+                raise ValueError(
+                    f"success_estimate needs the runs of one {name}, got {values[:5]}: select "
+                    "one first"
+                )
+        if any(v is None for v in self._columns["cqi_only_success"]):
+            raise ValueError("a run has no cqi_only_success (an old outcome schema)")
+        return SuccessEstimate.from_outcomes(
+            self.records(),
+            str(self._columns["rule_id"][0]),
+            n_bootstrap=n_bootstrap,
+            bootstrap_seed=bootstrap_seed,
+        )
+
     def to_pandas(self) -> Any:
         """A ``pandas.DataFrame`` with one dtype per column (``string``, ``int64``, ``float64``,
         ``bool``, nullable ``boolean`` for the ``"bool?"`` columns).

@@ -105,3 +105,27 @@ def test_tethernet_export_names_the_report_keys(
     assert "must end in .parquet or .csv" in capsys.readouterr().err
     assert main(["export", str(tmp_path / "none"), "--out", str(out), "--force"]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_analyses_over_the_table_give_the_estimates_of_the_records(
+    store: tuple[Path, dict],
+) -> None:
+    from reliability import SuccessEstimate, compare
+
+    path, records = store
+    table = OutcomeTable.from_store(path)
+    ests = {}
+    for rid, recs in records.items():
+        got = table.select(study="compare:doe", rule_id=rid).success_estimate(n_bootstrap=50)
+        want = SuccessEstimate.from_outcomes(recs, rid, n_bootstrap=50)
+        for name in ("n", "k", "p_hat", "ci_exact", "n_locked_hist", "sample_indices"):
+            assert getattr(got, name) == getattr(want, name), name
+        assert got.cqi["mean"] == want.cqi["mean"]
+        ests[rid] = (got, want)
+    (a, a0), (b, b0) = ests.values()
+    assert compare(a, b).to_dict() == compare(a0, b0).to_dict()
+    assert len(table.select(rule_id="fixed:15.0")) == 7 and len(table.select(study="x")) == 0
+    with pytest.raises(ValueError, match="needs the runs of one rule_id"):
+        table.success_estimate()
+    with pytest.raises(KeyError, match="no column 'colour'"):
+        table.select(colour="red")
