@@ -25,13 +25,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from surrogates.flight_data import TrainingFlights
 from surrogates.learned_rules import KINDS, LearnedClosingRule
-from surrogates.learning_curve import LearningCurve, learning_curve
+from surrogates.learning_curve import FITTERS, LearningCurve, learning_curve
 
 __all__ = ["main", "write_results"]
 
@@ -123,9 +123,17 @@ def write_results(
     kinds: Sequence[str] = KINDS,
     seed: int = 0,
     figure: bool = True,
+    contextual_bootstrap: int = 20,
+    fitters: dict[str, Callable[..., LearnedClosingRule]] | None = None,
     **kwargs: Any,
 ) -> LearningCurve:
-    """Run the learning curve and write every file of the module docstring under ``out``."""
+    """Run the learning curve and write every file of the module docstring under ``out``.
+
+    :param contextual_bootstrap: bootstrap resamples of the contextual rule's parameters for
+        the rule trained on the most flights (its uncertainty, in its file's ``fit``).
+    :param fitters: kind -> fit function (default
+        :data:`surrogates.learning_curve.FITTERS`).
+    """
     rules_dir = out / "rules"
     rules_dir.mkdir(parents=True, exist_ok=True)
     largest = (
@@ -139,8 +147,24 @@ def write_results(
         if k == largest:
             rule.save(rules_dir / rule.kind)
 
+    fitters = dict(FITTERS if fitters is None else fitters)
+    plain = fitters["contextual"]
+
+    def contextual(sub: TrainingFlights, **kw: Any) -> LearnedClosingRule:
+        if sub.n_flights == largest and contextual_bootstrap:
+            kw = dict(kw, n_bootstrap=contextual_bootstrap)
+        return plain(sub, **kw)
+
+    fitters["contextual"] = contextual
     curve = learning_curve(
-        train, held_out, sizes=sizes, kinds=kinds, seed=seed, on_rule=save, **kwargs
+        train,
+        held_out,
+        sizes=sizes,
+        kinds=kinds,
+        seed=seed,
+        on_rule=save,
+        fitters=fitters,
+        **kwargs,
     )
     (out / "learning_curve.json").write_text(
         json.dumps(curve.to_dict(), indent=2, allow_nan=True) + "\n", encoding="utf-8"

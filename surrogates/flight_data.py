@@ -184,21 +184,30 @@ class TrainingFlights:
         """(N, 4) each flight's launch-time scenario estimate."""
         return np.stack([launch_features(row) for row in self.launch])
 
-    def subset(self, rows: Sequence[int] | NDArray[np.int64]) -> TrainingFlights:
-        """The flights ``rows`` (positions, not sample indices), provenance noting them."""
+    def subset(
+        self, rows: Sequence[int] | NDArray[np.int64], *, resample: bool = False
+    ) -> TrainingFlights:
+        """The flights ``rows`` (positions, not sample indices), provenance noting them.
+
+        :param resample: rows may repeat (a bootstrap resample): the copies are numbered
+            0 .. len(rows)-1 and the provenance keeps the original indices.
+        """
         r = np.asarray(rows, dtype=np.int64)
         if r.size == 0:
             raise ValueError("subset needs at least one flight")
         t = self.table
+        original = [int(i) for i in t.sample_indices[r]]
         table = CloseTimeTable(
             t.close_times_s,
             t.success[r],
             t.cqi[r],
-            t.sample_indices[r],
+            np.arange(r.size) if resample else t.sample_indices[r],
             None if t.scenarios is None else t.scenarios[r],
         )
         prov = dict(self.provenance)
-        prov["sample_indices"] = [int(i) for i in t.sample_indices[r]]
+        prov["sample_indices"] = original
+        if resample:
+            prov["resampled"] = True
         return TrainingFlights(table, self.observations[r], self.launch[r], prov)
 
     def first(self, k: int) -> TrainingFlights:

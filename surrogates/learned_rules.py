@@ -961,7 +961,7 @@ def _fit_contextual(
         thetas = []
         for b in range(n_bootstrap):
             rows = rng.integers(0, flights.n_flights, flights.n_flights)
-            sub = flights.subset(rows)
+            sub = flights.subset(rows, resample=True)
             zb = z[rows]
             thetas.append(
                 _optimise_contextual(

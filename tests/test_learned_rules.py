@@ -327,6 +327,7 @@ def test_a_learning_curve_on_held_out_flights(
         kinds=("lsm", "contextual"),
         fitters=fitters,
         figure=False,
+        contextual_bootstrap=2,
     )
     assert [(p.kind, p.k) for p in curve.points] == [
         ("lsm", 10),
@@ -348,6 +349,9 @@ def test_a_learning_curve_on_held_out_flights(
     assert big.p >= 0.9 and big.vs_reference["mcnemar_exact_p"] < 1e-6
     assert 0.8 < big.vs_reference["gap_fraction"] <= 1.0
     assert load_learned_rule(tmp_path / "rules" / "lsm.json").rule_id == big.rule_id
+    # the contextual rule on the most flights carries its bootstrap over flights
+    ctx = load_learned_rule(tmp_path / "rules" / "contextual.json")
+    assert ctx.fit["bootstrap"]["n"] == 2 and len(ctx.fit["bootstrap"]["theta_interval"]) == 5
     assert (tmp_path / "learning_curve.json").is_file() and "lsm" in (
         tmp_path / "README.md"
     ).read_text()
