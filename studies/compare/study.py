@@ -493,31 +493,30 @@ def _evaluate(
     say: Callable[[str], None],
     sections: tuple[str, ...] = ("scenario", "doe"),
 ) -> dict[str, dict[str, Any]]:
-    """section -> rule key -> SuccessEstimate: every rule on the same runs of each section."""
+    """section -> rule key -> SuccessEstimate: every rule on the same runs of each section
+    (the sections are run sets of :func:`reliability.evaluation.evaluate`)."""
     from capture.scenario import DoESampler
-    from reliability import MonteCarlo, estimate
+    from reliability import MonteCarlo
+    from reliability.evaluation import RunSet, evaluate
 
     settings = plan.settings
-    estimates: dict[str, dict[str, Any]] = {}
-    for section, source, n, study in (
-        ("scenario", plan.scenario, settings.scenario_n, STUDY_SCENARIO),
-        ("doe", DoESampler(), settings.doe_n, STUDY_DOE),
-    ):
-        if section not in sections or not rules:
-            continue
-        mc = MonteCarlo(
-            config=plan.config, runner=runner, store=store, study=study, simulator=simulator
+    run_sets = [
+        rs
+        for rs in (
+            RunSet("scenario", STUDY_SCENARIO, plan.scenario, settings.scenario_n, settings.seed),
+            RunSet("doe", STUDY_DOE, DoESampler(), settings.doe_n, settings.seed),
         )
-        estimates[section] = {}
-        for key, rule in rules.items():
-            say(f"{section}: {rule.label} ({rule.rule_id}), {n} runs")
-            estimates[section][key] = estimate(
-                rule,
-                source,
-                n=n,
-                seed=settings.seed,
-                mc=mc,
-                n_bootstrap=settings.n_bootstrap,
-                progress=progress,
-            )
-    return estimates
+        if rs.name in sections
+    ]
+    if not rules:
+        return {}
+    mc = MonteCarlo(config=plan.config, runner=runner, store=store, simulator=simulator)
+    done = evaluate(
+        list(rules.values()),
+        run_sets,
+        mc=mc,
+        n_bootstrap=settings.n_bootstrap,
+        progress=progress,
+        say=say,
+    )
+    return {name: dict(ests) for name, ests in done.estimates.items()}

@@ -1,0 +1,65 @@
+"""reliability.evaluation: a study as data, rules x run sets evaluated into estimates and one
+typed outcome table, each (run set, rule) the estimate reliability.estimate gives alone."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from capture.config import CaptureConfig
+from capture.scenario import DoESampler, Scenario
+from reliability import MonteCarlo, ResultStore, estimate
+from reliability.evaluation import RunSet, evaluate
+from reliability.rules import make_rule
+from surrogates.synthetic import ScenarioBumpSimulator
+
+
+def test_rules_by_run_sets(tiny_config: CaptureConfig, tmp_path: Path) -> None:
+    sim = ScenarioBumpSimulator()
+    rules = [
+        make_rule("fixed", {"close_time_s": 15.0}),
+        make_rule("distance_below", {"distance_m": 30.0, "min_time_s": 14.0}, key="near"),
+    ]
+    sets = [
+        RunSet("nominal", "t:nominal", Scenario(distance_m=30.0), 3, 7),
+        RunSet("doe", "t:doe", DoESampler(), 6, 8),
+    ]
+    store = tmp_path / "runs.sqlite"
+    said: list[str] = []
+    mc = MonteCarlo(config=tiny_config, simulator=sim, store=store)
+    ev = evaluate(rules, sets, mc=mc, n_bootstrap=0, say=said.append)
+    assert list(ev.estimates) == ["nominal", "doe"] and list(ev.estimates["doe"]) == [
+        "fixed",
+        "near",
+    ]
+    assert said[0] == "nominal: fixed close time (BO) (fixed:15.0), 3 runs"
+    for rs in sets:
+        for rule in rules:
+            got = ev.estimates[rs.name][rule.key]
+            bare = MonteCarlo(config=tiny_config, simulator=sim)
+            alone = estimate(rule.closing, rs.scenarios, rs.n, rs.seed, rule_id="x", mc=bare)
+            assert [r["success"] for r in got.records] == [r["success"] for r in alone.records]
+            assert got.rule_id == rule.rule_id
+    with ResultStore(store) as db:
+        assert sorted(s["name"] for s in db.studies()) == ["t:doe", "t:nominal"]
+    table = ev.table()
+    assert len(table) == 2 * (3 + 6)
+    assert set(zip(table["study"], table["rule_key"], table["rule_kind"], strict=True)) == {
+        (s, k, kind)
+        for s in ("t:nominal", "t:doe")
+        for k, kind in (("fixed", "fixed"), ("near", "distance_below"))
+    }
+    with pytest.raises(ValueError, match="must each be unique"):
+        evaluate([rules[0], rules[0]], sets, mc=mc)
+
+
+def test_bad_run_sets_are_one_line() -> None:
+    with pytest.raises(ValueError, match=r"RunSet\.n = 0 must be an integer >= 1"):
+        RunSet("a", "s", DoESampler(), 0, 1)
+    with pytest.raises(ValueError, match=r"RunSet\.seed = -1 must be an integer >= 0"):
+        RunSet("a", "s", DoESampler(), 3, -1)
+    with pytest.raises(ValueError, match=r"RunSet\.study = '' must be a non-empty string"):
+        RunSet("a", "", DoESampler(), 3, 1)
+    with pytest.raises(ValueError, match="must be a Scenario or a DoESampler, got float"):
+        RunSet("a", "s", 30.0, 3, 1)  # type: ignore[arg-type]
