@@ -443,6 +443,24 @@ class LearnedClosingRule:
                 ) from None
             self._sa = sa
 
+    def check(self, config: Any) -> LearnedClosingRule:
+        """This rule on a capture model (:class:`capture.config.CaptureConfig`): every grid
+        time must be a decision instant of it and before its closing deadline (else the rule
+        could not close where its table says).  Returns ``self``.
+
+        :raises LearnedRuleError: naming the first grid time that is not.
+        """
+        control = float(config.sim.control_interval_s)
+        deadline = float(config.closing.close_deadline_s)
+        for t in self.close_times_s:
+            k = round(float(t) / control)
+            if abs(k * control - t) > _TIME_TOL_S or not 0.0 <= t < deadline:
+                raise LearnedRuleError(
+                    f"grid time {float(t)!r} s is not a decision instant (every {control:g} s) "
+                    f"in [0, {deadline:g}) s of this capture model"
+                )
+        return self
+
     # ---- deciding -----------------------------------------------------------------------
     def grid_index(self, t_s: float) -> int | None:
         """The grid index of a decision time (within 1e-6 s), or None between grid times."""

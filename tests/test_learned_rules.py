@@ -148,6 +148,12 @@ def test_a_rule_decides_at_grid_instants_only_and_closes_at_the_last(
     assert rule.decide_at(len(GRID) - 1, last, train.launch[0], None) is True
     with pytest.raises(LearnedRuleError, match="t = 0"):
         rule.new_episode(0, 0)(_observation(train, 0, 12.0))
+    assert rule.check(CaptureConfig()) is rule
+    late = dataclasses.replace(
+        CaptureConfig(), closing=dataclasses.replace(CaptureConfig().closing, close_deadline_s=20.0)
+    )
+    with pytest.raises(LearnedRuleError, match=r"grid time 20\.0 s"):
+        rule.check(late)
 
 
 def _observation(flights: TrainingFlights, i: int, t_s: float):  # type: ignore[no-untyped-def]
