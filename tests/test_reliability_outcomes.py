@@ -60,6 +60,7 @@ def test_missing_values_and_bad_records() -> None:
         OutcomeTable.from_records([{"seed": 1, "sample_index": 0}], rule_id="x")
     with pytest.raises(ValueError, match="missing"):
         OutcomeTable({"cqi": [1.0]})
+    pytest.importorskip("pandas")  # comes with SALib (the sensitivity extra)
     df = table.to_pandas()
     assert str(df["target_contained"].dtype) == "boolean" and df["target_contained"].isna().all()
     assert str(df["rule_id"].dtype) == "string" and str(df["n_locked"].dtype) == "int64"
@@ -67,7 +68,7 @@ def test_missing_values_and_bad_records() -> None:
 
 def test_parquet_and_csv_round_trip(store: tuple[Path, dict], tmp_path: Path) -> None:
     pytest.importorskip("pyarrow")
-    import pandas as pd
+    pd = pytest.importorskip("pandas")
 
     table = OutcomeTable.from_store(store[0], study="compare:doe")
     back = pd.read_parquet(table.to_parquet(tmp_path / "t.parquet"))
@@ -86,7 +87,7 @@ def test_tethernet_export_names_the_report_keys(
     store: tuple[Path, dict], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     pytest.importorskip("pyarrow")
-    import pandas as pd
+    pd = pytest.importorskip("pandas")
 
     path = store[0]
     summary = {"rules": {"fixed": {"rule_id": "fixed:15.0"}, "late": {"rule_id": "fixed:17.5"}}}
