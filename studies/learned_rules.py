@@ -29,6 +29,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from studies.cli.options import add_model_options, load_model
 from surrogates.flight_data import TrainingFlights
 from surrogates.learned_rules import KINDS, LearnedClosingRule
 from surrogates.learning_curve import FITTERS, LearningCurve, learning_curve
@@ -190,14 +191,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--kinds", nargs="+", default=list(KINDS), choices=list(KINDS))
     ap.add_argument("--seed", type=int, default=0, help="seed of the fits (folds, Sobol, BO)")
     ap.add_argument("--out", type=Path, default=Path("docs/results/learned"))
+    ap.add_argument("--no-figure", action="store_true", help="write no learning_curve.png")
+    add_model_options(ap)
     args = ap.parse_args(argv)
     if args.train_seed == args.held_out_seed:
         ap.error("--held-out-seed must differ from --train-seed (held-out flights are fresh)")
-    train = TrainingFlights.from_stores(args.train, args.train_seed, args.grid, args.n_train)
-    held = TrainingFlights.from_stores(
-        args.held_out, args.held_out_seed, args.grid, args.n_held_out
+    config, uncertainty = load_model(args)
+    train = TrainingFlights.from_stores(
+        args.train, args.train_seed, args.grid, args.n_train, config=config, uncertainty=uncertainty
     )
-    curve = write_results(train, held, args.out, sizes=args.sizes, kinds=args.kinds, seed=args.seed)
+    held = TrainingFlights.from_stores(
+        args.held_out,
+        args.held_out_seed,
+        args.grid,
+        args.n_held_out,
+        config=config,
+        uncertainty=uncertainty,
+    )
+    curve = write_results(
+        train,
+        held,
+        args.out,
+        sizes=args.sizes,
+        kinds=args.kinds,
+        seed=args.seed,
+        figure=not args.no_figure,
+    )
     print(_markdown(curve))
     return 0
 

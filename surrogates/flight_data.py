@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 
 from capture.config import CaptureConfig
 from capture.scenario import DoESampler
+from capture.uncertainty import UncertaintyModel
 from capture.validation import InputError
 from reliability.estimate import scenario_source
 from reliability.flight_tables import CloseTimeTable
@@ -272,18 +273,29 @@ class TrainingFlights:
         *,
         start: int = 0,
         config: CaptureConfig | None = None,
+        uncertainty: UncertaintyModel | None = None,
         study: str = "default",
     ) -> TrainingFlights:
         """Read DoE flights ``start .. start+n-1`` of ``seed`` from table stores (read only;
         nothing is flown: every flight must be complete in one of them).
 
+        :param config: the table's capture model (default seed Table 1).
+        :param uncertainty: its noise model (default ``config.uncertainty``).
         :raises InputError: if a flight is in none of the stores.
         """
         config = config if config is not None else CaptureConfig()
+        uncertainty = uncertainty if uncertainty is not None else config.uncertainty
         dbs = [ResultStore(p) for p in stores]  # opened read-only; nothing is written
         try:
             table = build_table(
-                close_times_s, n, seed, start=start, config=config, read_stores=dbs, study=study
+                close_times_s,
+                n,
+                seed,
+                start=start,
+                config=config,
+                uncertainty=uncertainty,
+                read_stores=dbs,
+                study=study,
             )
             columns: list[dict[str, FloatArray]] = []
             study_ids: list[str] = []
@@ -292,7 +304,7 @@ class TrainingFlights:
                 for db in dbs:
                     sid = db.find_study(
                         config=config,
-                        uncertainty=config.uncertainty,
+                        uncertainty=uncertainty,
                         seed=seed,
                         scenario_source=scenario_source(DoESampler()),
                         name=study,

@@ -286,12 +286,22 @@ def _varied_rules(flights: TrainingFlights) -> list[LearnedClosingRule]:
     return [thr, lsm, ctx]
 
 
+@pytest.fixture(scope="module")
+def tiny_tables(tmp_path_factory: pytest.TempPathFactory, tiny_config: CaptureConfig) -> Path:
+    """Two stores of tiny dense tables (small net, 0.5 s capture window), seeds 23 and 24."""
+    root = tmp_path_factory.mktemp("tables")
+    for seed in (SEED, SEED + 1):
+        with ResultStore(root / f"seed{seed}.sqlite") as db:
+            build_table(SIM_GRID, N, seed, config=tiny_config, store=db)
+    return root
+
+
 def test_a_learned_rule_simulated_gets_the_tables_outcome_bit_for_bit(
-    tiny_config: CaptureConfig, tmp_path: Path
+    tiny_config: CaptureConfig, tiny_tables: Path, tmp_path: Path
 ) -> None:
-    path = tmp_path / "table.sqlite"
+    path = tiny_tables / f"seed{SEED}.sqlite"
     with ResultStore(path) as db:
-        table = build_table(SIM_GRID, N, SEED, config=tiny_config, store=db)
+        table = build_table(SIM_GRID, N, SEED, config=tiny_config, read_stores=[db])
     assert np.all(np.isfinite(table.cqi))  # no run diverged: see docs/learned_rules.md
     flights = TrainingFlights.from_stores([path], SEED, SIM_GRID, N, config=tiny_config)
     np.testing.assert_array_equal(flights.table.cqi, table.cqi)
@@ -361,6 +371,33 @@ def test_a_learning_curve_on_held_out_flights(
     assert (tmp_path / "learning_curve.json").is_file() and "lsm" in (
         tmp_path / "README.md"
     ).read_text()
+
+
+def test_the_study_script_writes_the_results_from_stores(
+    tiny_tables: Path, tiny_toml: Path, tmp_path: Path
+) -> None:
+    from studies.learned_rules import main
+
+    out = tmp_path / "learned"
+    common = ["--grid", *map(str, SIM_GRID), "--config", str(tiny_toml), "--preset", "small"]
+    argv = [
+        "--train", str(tiny_tables / f"seed{SEED}.sqlite"), "--train-seed", str(SEED),
+        "--n-train", str(N), "--held-out", str(tiny_tables / f"seed{SEED + 1}.sqlite"),
+        "--held-out-seed", str(SEED + 1), "--n-held-out", str(N), "--sizes", "3", "4",
+        "--kinds", "lsm", "scenario-aware", "--out", str(out), "--no-figure", *common,
+    ]  # fmt: skip
+    assert main(argv) == 0
+    curve = json.loads((out / "learning_curve.json").read_text())
+    assert [(p["kind"], p["k"]) for p in curve["points"]] == [
+        ("lsm", 3), ("scenario-aware", 3), ("lsm", 4), ("scenario-aware", 4)
+    ]  # fmt: skip
+    assert curve["training"]["seed"] == SEED and curve["held_out"]["seed"] == SEED + 1
+    rule = load_learned_rule(out / "rules" / "lsm.json")
+    assert rule.training["sample_indices"] == list(range(N)) and rule.training["study_ids"]
+    assert "Plainly:" in (out / "README.md").read_text()
+    same = [a if a != str(SEED + 1) else str(SEED) for a in argv]
+    with pytest.raises(SystemExit):
+        main(same)
 
 
 def test_a_learning_curve_refuses_tables_on_other_grids(train: TrainingFlights) -> None:
