@@ -7,7 +7,7 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from studies.cli.options import (
     UserError,
@@ -21,6 +21,10 @@ from studies.cli.options import (
     print_json,
 )
 from studies.seed_reference import SEED_POLICY_MEAN_CQI, SEED_POLICY_P_SUCCESS
+
+if TYPE_CHECKING:
+    from policy.rule import PolicyClosingRule
+    from reliability.rules import Rule
 
 __all__ = ["DESCRIPTION", "HELP", "add_arguments", "keeps_runs", "run"]
 
@@ -123,8 +127,8 @@ def run(args: argparse.Namespace) -> int:
         others = [load_rule(rule.model_path, m) for m in modes]
         # the rules as data: the policy and its other modes keyed by their action mode in the
         # mode comparisons ("stochastic_vs_deterministic"), the fixed time, the controls
-        policy = _policy_rule(make_rule, rule, "policy")
-        other_rules = [_policy_rule(make_rule, o, o.actions) for o in others]
+        policy = _policy_rule(rule, "policy")
+        other_rules = [_policy_rule(o, o.actions) for o in others]
         fixed_rule = (
             None
             if args.compare_fixed is None
@@ -139,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         est = confirmation if confirmation is not None else ests.pop(0)
         other_ests = ests[: len(others)]
         fixed = ests[len(others)] if args.compare_fixed is not None else None
-        control_rules: dict[str, Any] = {}
+        control_rules: dict[str, Rule] = {}
         controls: dict[str, Any] = {}
         if args.controls or args.select:
             control_rules, controls = _controls(policy, est, scenarios, args.n, seed, kwargs)
@@ -149,8 +153,8 @@ def run(args: argparse.Namespace) -> int:
     for key, ctl in controls.items():
         compared.append((RulePair(policy, control_rules[key]), compare(est, ctl)))
     as_mode = policy.with_key(args.actions)
-    for other, other_est in zip(other_rules, other_ests, strict=True):
-        compared.append((RulePair(other, as_mode), compare(other_est, est)))
+    for other_rule, other_est in zip(other_rules, other_ests, strict=True):
+        compared.append((RulePair(other_rule, as_mode), compare(other_est, est)))
     pairs = {pair.name: c for pair, c in compared}
     adjusted = dict(zip(pairs, holm([c.mcnemar_pvalue for c in pairs.values()]), strict=True))
     decisions = {
@@ -251,15 +255,17 @@ def _print_decisions(d: dict[str, Any]) -> None:
     print(f"  R² of its close time on distance, tilt and spin (linear): {where}")
 
 
-def _policy_rule(make_rule: Any, loaded: Any, key: str) -> Any:
+def _policy_rule(loaded: PolicyClosingRule, key: str) -> Rule:
     """The :class:`~reliability.rules.Rule` of a loaded policy, keyed ``key``."""
+    from reliability.rules import make_rule
+
     params = {"path": str(loaded.model_path), "actions": loaded.actions}
     return make_rule("policy", params, key=key, closing=loaded)
 
 
 def _controls(
-    policy: Any, est: Any, scenarios: Any, n: int, seed: int, kwargs: dict[str, Any]
-) -> tuple[dict[str, Any], dict[str, Any]]:
+    policy: Rule, est: Any, scenarios: Any, n: int, seed: int, kwargs: dict[str, Any]
+) -> tuple[dict[str, Rule], dict[str, Any]]:
     """The policy's two state-blind controls (:func:`studies.compare.records.control_rules`,
     from its close times in ``est``) on the same runs: their Rules and estimates by key
     (``random_close``, ``median_close``); none when no run closed."""

@@ -6,9 +6,12 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from studies.cli.options import UserError
+
+if TYPE_CHECKING:
+    from reliability.outcomes import OutcomeTable
 
 __all__ = ["DESCRIPTION", "FORMATS", "HELP", "add_arguments", "run"]
 
@@ -103,10 +106,10 @@ def _store_and_keys(path: Path) -> tuple[Path, dict[str, str]]:
     return store, keys
 
 
-def _with_keys(table: Any, keys: dict[str, str]) -> Any:
+def _with_keys(table: OutcomeTable, keys: dict[str, str]) -> OutcomeTable:
     """``table`` with its ``rule_key`` column read from ``keys`` (rule id -> key)."""
     from reliability.outcomes import COLUMNS, OutcomeTable
 
-    columns = {c.name: table[c.name] for c in COLUMNS}
+    columns: dict[str, Any] = {c.name: table[c.name] for c in COLUMNS}
     columns["rule_key"] = [keys.get(str(rid), str(rid)) for rid in table["rule_id"]]
     return OutcomeTable(columns)

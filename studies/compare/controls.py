@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from reliability.estimate import SuccessEstimate
 from reliability.rules import Rule
 from studies.compare import inputs
 from studies.compare.records import Plan, other_mode, other_policy_key, policy_rule
@@ -25,7 +26,9 @@ def other_mode_rule(plan: Plan, policy_path: Path) -> Rule:
     return policy_rule(rule, policy_path, actions, key=key)
 
 
-def control_rules(policy: Rule, policy_doe: Any) -> tuple[dict[str, Rule], dict[str, Any]]:
+def control_rules(
+    policy: Rule, policy_doe: SuccessEstimate
+) -> tuple[dict[str, Rule], dict[str, Any]]:
     """The two state-blind controls of the policy from its DoE runs.
 
     :param policy: the policy's :class:`~reliability.rules.Rule` (its key names the controls).

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from capture.records import ClosingRule
 from capture.validation import InputError
 from reliability.rules import Rule, RulePair, make_rule
 from studies.rules import POLICY_ACTIONS as _POLICY_ACTIONS
@@ -79,7 +80,7 @@ def other_policy_key(actions: str) -> str:
     return f"{POLICY}_{other_mode(actions)}"
 
 
-def policy_rule(closing: Any, path: Path, actions: str, *, key: str = POLICY) -> Rule:
+def policy_rule(closing: ClosingRule, path: Path, actions: str, *, key: str = POLICY) -> Rule:
     """The report's policy rule (``key`` ``"policy"``, its other mode
     :func:`other_policy_key`, or :data:`SECOND_POLICY`) around a loaded and checked policy.
 
@@ -101,7 +102,7 @@ def fixed_rule(close_time_s: float) -> Rule:
     return make_rule("fixed", {"close_time_s": close_time_s}, key=FIXED)
 
 
-def scenario_aware_rule(closing: Any, path: Path) -> Rule:
+def scenario_aware_rule(closing: ClosingRule, path: Path) -> Rule:
     """The baseline's scenario-aware close time (key :data:`SCENARIO_AWARE`), loaded from
     ``path``."""
     return make_rule("scenario_aware", {"path": str(path)}, key=SCENARIO_AWARE, closing=closing)
