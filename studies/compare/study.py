@@ -9,7 +9,7 @@ import sys
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from reliability.rules import Rule, RulePair, make_rule
 from studies.compare import controls, inputs, phases
@@ -31,7 +31,9 @@ from studies.compare.records import (
     STUDY_DOE,
     STUDY_SCENARIO,
     CompareResult,
+    DependenceRow,
     Plan,
+    RegionCell,
     ReportInputError,
     family,
     fixed_rule,
@@ -47,6 +49,10 @@ from studies.seed_reference import (
     SEED_POLICY_MEAN_CQI,
     SEED_POLICY_P_SUCCESS,
 )
+
+if TYPE_CHECKING:
+    from reliability.compare import Comparison
+    from reliability.estimate import SuccessEstimate
 
 __all__ = ["run"]
 
@@ -310,25 +316,25 @@ def _evaluate_controls(
 
 def _summary(
     *,
-    settings: Any,
-    plan: Any,
+    settings: CompareSettings,
+    plan: Plan,
     rules: Mapping[str, Rule],
-    fixed: Any,
-    sa_note: Any,
-    estimates: Any,
-    comparisons: Any,
-    holm: Any,
-    control_info: Any,
-    dependence: Any,
-    cells: Any,
-    summary_b: Any,
-    policy_info: Any,
-    second_info: Any,
-    progress_csv: Any,
-    sens: Any,
-    render_info: Any,
+    fixed: float,
+    sa_note: str,
+    estimates: Mapping[str, Mapping[str, SuccessEstimate]],
+    comparisons: Mapping[str, Mapping[str, Comparison]],
+    holm: Mapping[str, Mapping[str, float]],
+    control_info: dict[str, Any],
+    dependence: Mapping[str, DependenceRow],
+    cells: list[RegionCell],
+    summary_b: dict[str, Any],
+    policy_info: dict[str, Any],
+    second_info: dict[str, Any] | None,
+    progress_csv: Path | None,
+    sens: dict[str, Any],
+    render_info: dict[str, Any],
     simulator: Any,
-    wall: Any,
+    wall: dict[str, float],
 ) -> dict[str, Any]:
     """The content of ``summary.json`` (before :func:`json_ready`)."""
     return {
