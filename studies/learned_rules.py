@@ -2,7 +2,10 @@
 (issue 33, item 5).
 
 Reads a training table and a held-out table (dense close-time tables of DoE flights of two
-seeds, :func:`reliability.flights.build_table`; read only, nothing is flown), then
+seeds, :func:`reliability.flights.build_table`; read only, nothing is flown): under the
+decisive protocol (``docs/results/decisive/protocol.md`` §3) the training seed is 32000 and
+the held-out table of the learning curves is the *selection* seed 33000; the decisive
+held-out seed 34000 is not for this script.  Then
 
 1. trains every rule kind (:data:`surrogates.learned_rules.KINDS`) on the first k training
    flights for each k of ``--sizes`` and evaluates it on the held-out flights by lookups
@@ -11,13 +14,15 @@ seeds, :func:`reliability.flights.build_table`; read only, nothing is flown), th
    ``.npz``, loadable by :func:`surrogates.learned_rules.load_learned_rule`), every rule of
    the curve (``rules/KIND-kK.*``), ``learning_curve.json``, ``learning_curve.png`` and
    ``README.md`` (the table of P[success] with intervals, ΔP against the reference fixed
-   time with Newcombe's interval and the exact McNemar p, the gap fraction).
+   time with Newcombe's interval and the exact McNemar p, the gap fraction) and
+   ``best_rule.json`` (L* of the protocol §4, chosen on these flights).
 
 Usage (once the held-out table exists; see ``docs/learned_rules.md``)::
 
     python -m studies.learned_rules \\
         --train docs/results/flights/runs-000-015.sqlite ... --train-seed 32000 --n-train 200 \\
-        --held-out HELD.sqlite --held-out-seed S --n-held-out 200 --out docs/results/learned
+        --held-out SELECTION.sqlite --held-out-seed 33000 --n-held-out 200 \\
+        --out docs/results/learned
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from typing import Any
 from studies.cli.options import add_model_options, load_model
 from surrogates.flight_data import TrainingFlights
 from surrogates.learned_rules import KINDS, LearnedClosingRule
-from surrogates.learning_curve import FITTERS, LearningCurve, learning_curve
+from surrogates.learning_curve import FITTERS, LearningCurve, choose_best_rule, learning_curve
 
 __all__ = ["main", "write_results"]
 
@@ -143,10 +148,13 @@ def write_results(
         else 0
     )
 
+    final: list[LearnedClosingRule] = []
+
     def save(rule: LearnedClosingRule, k: int) -> None:
         rule.save(rules_dir / f"{rule.kind}-k{k}")
         if k == largest:
             rule.save(rules_dir / rule.kind)
+            final.append(rule)
 
     fitters = dict(FITTERS if fitters is None else fitters)
     plain = fitters["contextual"]
@@ -170,7 +178,20 @@ def write_results(
     (out / "learning_curve.json").write_text(
         json.dumps(curve.to_dict(), indent=2, allow_nan=True) + "\n", encoding="utf-8"
     )
-    (out / "README.md").write_text(_markdown(curve), encoding="utf-8")
+    best, scores = choose_best_rule(final, held_out)
+    choice = {
+        "rule": "L* of docs/results/decisive/protocol.md section 4 (most successes on these "
+        "flights, then lower mean CQI, then the protocol's order)",
+        "chosen": {"kind": best.kind, "rule_id": best.rule_id, "file": f"rules/{best.kind}.json"},
+        "candidates": scores,
+        "flights": dict(held_out.provenance),
+    }
+    (out / "best_rule.json").write_text(json.dumps(choice, indent=2) + "\n", encoding="utf-8")
+    (out / "README.md").write_text(
+        _markdown(curve) + f"\nL* (protocol section 4) on these flights: {best.kind} "
+        f"({best.rule_id}, rules/{best.kind}.json).\n",
+        encoding="utf-8",
+    )
     if figure:
         _figure(curve, out / "learning_curve.png")
     return curve

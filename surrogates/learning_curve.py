@@ -41,7 +41,7 @@ from surrogates.learned_rules import (
     fit_threshold_rule,
 )
 
-__all__ = ["CurvePoint", "LearningCurve", "learning_curve"]
+__all__ = ["PROTOCOL_ORDER", "CurvePoint", "LearningCurve", "choose_best_rule", "learning_curve"]
 
 #: Default fitters by kind (each called as ``fit(flights, seed=seed)``).
 FITTERS: dict[str, Callable[..., LearnedClosingRule]] = {
@@ -50,6 +50,51 @@ FITTERS: dict[str, Callable[..., LearnedClosingRule]] = {
     "contextual": fit_contextual_rule,
     "scenario-aware": fit_scenario_aware_rule,
 }
+
+
+#: The order in which ``docs/results/decisive/protocol.md`` §4 lists the learned rules (SA, C,
+#: L_thr, L_bi): the last tie-break of :func:`choose_best_rule`.
+PROTOCOL_ORDER: tuple[str, ...] = ("scenario-aware", "contextual", "threshold", "lsm")
+
+
+def choose_best_rule(
+    rules: Sequence[LearnedClosingRule], flights: TrainingFlights
+) -> tuple[LearnedClosingRule, list[dict[str, Any]]]:
+    """L* of the decisive protocol (§4): the rule with the highest P[success] on the
+    selection ``flights`` (lookups), ties broken by the lower mean CQI of its closes (a diverged
+    outcome counts as CQI 10), then by :data:`PROTOCOL_ORDER`.
+
+    :return: the chosen rule and every rule's ``{"kind", "rule_id", "successes", "n",
+        "mean_cqi"}`` in the order given.
+    :raises LearnedRuleError: for no rules.
+    """
+    if not rules:
+        raise LearnedRuleError("choose_best_rule needs at least one rule")
+    rows = np.arange(flights.n_flights)
+    scores = []
+    for rule in rules:
+        idx = rule.close_indices(flights)
+        cqi = flights.table.cqi[rows, idx]
+        scores.append(
+            {
+                "kind": rule.kind,
+                "rule_id": rule.rule_id,
+                "successes": int(flights.table.success[rows, idx].sum()),
+                "n": flights.n_flights,
+                "mean_cqi": float(np.mean(np.where(np.isfinite(cqi), cqi, 10.0))),
+            }
+        )
+    order = {k: i for i, k in enumerate(PROTOCOL_ORDER)}
+    best = min(
+        range(len(rules)),
+        key=lambda i: (
+            -scores[i]["successes"],
+            scores[i]["mean_cqi"],
+            order.get(rules[i].kind, 99),
+            i,
+        ),
+    )
+    return rules[best], scores
 
 
 @dataclass(frozen=True)

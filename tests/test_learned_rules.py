@@ -395,9 +395,53 @@ def test_the_study_script_writes_the_results_from_stores(
     rule = load_learned_rule(out / "rules" / "lsm.json")
     assert rule.training["sample_indices"] == list(range(N)) and rule.training["study_ids"]
     assert "Plainly:" in (out / "README.md").read_text()
+    chosen = json.loads((out / "best_rule.json").read_text())["chosen"]
+    assert load_learned_rule(out / chosen["file"]).rule_id == chosen["rule_id"]
     same = [a if a != str(SEED + 1) else str(SEED) for a in argv]
     with pytest.raises(SystemExit):
         main(same)
+
+
+def test_the_best_rule_is_chosen_as_the_protocol_says(
+    train: TrainingFlights, held_out: TrainingFlights
+) -> None:
+    from surrogates.learning_curve import choose_best_rule
+
+    lsm = fit_lsm_rule(train)
+    fixed_like = LearnedClosingRule(  # a contextual rule with zero slopes: a fixed time
+        "contextual",
+        GRID,
+        {
+            "launch_mean": np.zeros(4),
+            "launch_scale": np.ones(4),
+            "theta": np.array([20.0, 0, 0, 0, 0]),
+        },
+        {},
+    )
+    best, scores = choose_best_rule([fixed_like, lsm], held_out)
+    assert best is lsm and scores[1]["successes"] > scores[0]["successes"]
+    assert scores[0]["successes"] == int(held_out.table.success[:, 10].sum())  # 20 s
+    # a tie in captures and CQI goes to the protocol's order (contextual before threshold):
+    # both close every flight at the last grid time
+    last = LearnedClosingRule(
+        "contextual",
+        GRID,
+        {
+            "launch_mean": np.zeros(4),
+            "launch_scale": np.ones(4),
+            "theta": np.array([30.0, 0, 0, 0, 0]),
+        },
+        {},
+    )
+    never = LearnedClosingRule(  # predicts P ~ 0 everywhere: waits for the forced close
+        "threshold",
+        GRID,
+        {"mean": np.zeros(8), "scale": np.ones(8), "centres_s": np.array([20.0]),
+         "coef": np.zeros(17), "intercept": np.array([-10.0])},
+        {"n_basis": 1, "width_s": 5.0, "C": 1.0, "threshold": 0.5},
+    )  # fmt: skip
+    np.testing.assert_array_equal(never.close_indices(held_out), last.close_indices(held_out))
+    assert choose_best_rule([never, last], held_out)[0] is last
 
 
 def test_a_learning_curve_refuses_tables_on_other_grids(train: TrainingFlights) -> None:
