@@ -71,7 +71,7 @@ def choose_best_rule(
     if not rules:
         raise LearnedRuleError("choose_best_rule needs at least one rule")
     rows = np.arange(flights.n_flights)
-    scores = []
+    scores: list[dict[str, Any]] = []
     for rule in rules:
         idx = rule.close_indices(flights)
         cqi = flights.table.cqi[rows, idx]
