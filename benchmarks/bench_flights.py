@@ -16,6 +16,9 @@ Prints thread-CPU seconds of both ways and their ratio; writes JSON
 (`benchmarks/results/flights.json` by default)::
 
     python benchmarks/bench_flights.py [--n 20]
+
+Each run's numbers are appended to a JSON-lines log as it finishes (``--runs-log``), and a
+rerun skips the runs the log holds.
 """
 
 from __future__ import annotations
@@ -100,14 +103,28 @@ def main(argv: list[str] | None = None) -> int:
         "--n", type=int, default=20, help="DoE runs (sample indices 0 .. n-1; default 20)"
     )
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/flights.json"))
+    p.add_argument(
+        "--runs-log",
+        type=Path,
+        default=None,
+        help="JSON-lines file of the runs measured so far (default OUT with .runs.jsonl): a "
+        "rerun skips the runs it holds, so a long benchmark survives an interruption",
+    )
     args = p.parse_args(argv)
+    log = args.runs_log or args.out.with_suffix(".runs.jsonl")
+    done: dict[int, dict[str, Any]] = {}
+    if log.is_file():
+        for line in log.read_text().splitlines():
+            if line.strip():
+                row = json.loads(line)
+                done[int(row["run"])] = row
+    log.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         conn = _report_store(Path(tmp))
         sid, seed, rules, ids = rules_of_the_reference(conn)
-        direct_cpu = flights_cpu = 0.0
-        identical = matches_store = 0
-        distinct = []
         for i in range(args.n):
+            if i in done:
+                continue
             scenario = DoESampler().scenario_for_run(seed, i)
 
             timed: dict[str, tuple[float, list[Any]]] = {}
@@ -118,8 +135,7 @@ def main(argv: list[str] | None = None) -> int:
                 else:
                     outs = evaluate_rules(FlightRecord(scenario, seed, i), rules)
                 timed[way] = (time.thread_time() - c0, outs)
-            direct_cpu += timed["direct"][0]
-            flights_cpu += timed["flights"][0]
+            identical = matches_store = 0
             for rid, a, b in zip(ids, timed["direct"][1], timed["flights"][1], strict=True):
                 identical += a.physics_fields() == b.physics_fields()
                 stored = json.loads(
@@ -131,14 +147,30 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 fresh = json.loads(json.dumps(b.to_dict(), allow_nan=True))
                 matches_store += physics_record(fresh) == physics_record(stored)
-            distinct.append(len({o.close_time_s for o in timed["flights"][1]}))
+            row = {
+                "run": i,
+                "direct_cpu_s": timed["direct"][0],
+                "flights_cpu_s": timed["flights"][0],
+                "distinct_close_instants": len({o.close_time_s for o in timed["flights"][1]}),
+                "identical": identical,
+                "matches_store": matches_store,
+            }
+            with log.open("a") as f:
+                f.write(json.dumps(row) + "\n")
+            done[i] = row
             print(
-                f"run {i}: direct {timed['direct'][0]:.1f} s, flights {timed['flights'][0]:.1f} s "
-                f"CPU ({distinct[-1]} distinct close instants)",
+                f"run {i}: direct {row['direct_cpu_s']:.1f} s, flights {row['flights_cpu_s']:.1f} "
+                f"s CPU ({row['distinct_close_instants']} distinct close instants)",
                 file=sys.stderr,
                 flush=True,
             )
         conn.close()
+    rows = [done[i] for i in range(args.n)]
+    direct_cpu = sum(r["direct_cpu_s"] for r in rows)
+    flights_cpu = sum(r["flights_cpu_s"] for r in rows)
+    identical = sum(r["identical"] for r in rows)
+    matches_store = sum(r["matches_store"] for r in rows)
+    distinct = [r["distinct_close_instants"] for r in rows]
     result = {
         "machine": describe_machine(),
         "rules": ids,
