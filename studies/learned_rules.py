@@ -30,11 +30,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from studies.cli.options import add_model_options, load_model
+from studies.cli.options import UserError, add_model_options, load_model
 from surrogates.flight_data import TrainingFlights
 from surrogates.learned_rules import KINDS, LearnedClosingRule
 from surrogates.learning_curve import FITTERS, LearningCurve, choose_best_rule, learning_curve
@@ -217,27 +218,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.train_seed == args.held_out_seed:
         ap.error("--held-out-seed must differ from --train-seed (held-out flights are fresh)")
-    config, uncertainty = load_model(args)
-    train = TrainingFlights.from_stores(
-        args.train, args.train_seed, args.grid, args.n_train, config=config, uncertainty=uncertainty
-    )
-    held = TrainingFlights.from_stores(
-        args.held_out,
-        args.held_out_seed,
-        args.grid,
-        args.n_held_out,
-        config=config,
-        uncertainty=uncertainty,
-    )
-    curve = write_results(
-        train,
-        held,
-        args.out,
-        sizes=args.sizes,
-        kinds=args.kinds,
-        seed=args.seed,
-        figure=not args.no_figure,
-    )
+    from capture.validation import InputError
+    from surrogates.learned_rules import LearnedRuleError
+
+    try:
+        config, uncertainty = load_model(args)
+        train = TrainingFlights.from_stores(
+            args.train,
+            args.train_seed,
+            args.grid,
+            args.n_train,
+            config=config,
+            uncertainty=uncertainty,
+        )
+        held = TrainingFlights.from_stores(
+            args.held_out,
+            args.held_out_seed,
+            args.grid,
+            args.n_held_out,
+            config=config,
+            uncertainty=uncertainty,
+        )
+        curve = write_results(
+            train,
+            held,
+            args.out,
+            sizes=args.sizes,
+            kinds=args.kinds,
+            seed=args.seed,
+            figure=not args.no_figure,
+        )
+    except (InputError, LearnedRuleError, UserError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     print(_markdown(curve))
     return 0
 

@@ -400,6 +400,8 @@ def test_the_study_script_writes_the_results_from_stores(
     same = [a if a != str(SEED + 1) else str(SEED) for a in argv]
     with pytest.raises(SystemExit):
         main(same)
+    # flights the stores do not hold: one line, no traceback
+    assert main([*argv[:5], "9", *argv[6:]]) == 2
 
 
 def test_the_best_rule_is_chosen_as_the_protocol_says(
