@@ -35,12 +35,14 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from studies.cli.options import UserError, add_model_options, load_model
 from surrogates.flight_data import TrainingFlights
 from surrogates.learned_rules import KINDS, LearnedClosingRule
 from surrogates.learning_curve import FITTERS, LearningCurve, choose_best_rule, learning_curve
 
-__all__ = ["main", "write_results"]
+__all__ = ["checkpoint_points", "evaluate_on_flights", "main", "ppo_checkpoints", "write_results"]
 
 DEFAULT_GRID = [float(t) for t in range(12, 37)]
 
@@ -196,6 +198,102 @@ def write_results(
     if figure:
         _figure(curve, out / "learning_curve.png")
     return curve
+
+
+def evaluate_on_flights(
+    rules: Sequence[Any],
+    flights: TrainingFlights,
+    seed: int,
+    *,
+    config: Any = None,
+    uncertainty: Any = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Successes (R, N) and close times (R, N; NaN: never) of any closing rules (a PPO
+    policy deciding every 0.1 s, a control) on a table's flights, through counterfactual
+    flights: each flight ``(seed, sample index)`` is flown again once
+    (:class:`capture.flights.FlightRecord`) and every rule's outcome taken from it
+    (:func:`capture.flights.evaluate_rules`, bit-identical to ``capture.simulate``).  Not a
+    lookup: rules that close off the grid need their own captures.  Cost: a flight to the
+    latest close plus a capture window per distinct close instant."""
+    from capture.config import CaptureConfig
+    from capture.flights import FlightRecord, evaluate_rules
+    from capture.scenario import DoESampler
+
+    config = config if config is not None else CaptureConfig()
+    sampler = DoESampler()
+    succ = np.zeros((len(rules), flights.n_flights), dtype=bool)
+    times = np.full((len(rules), flights.n_flights), np.nan)
+    for col, i in enumerate(flights.table.sample_indices.tolist()):
+        flight = FlightRecord(
+            sampler.scenario_for_run(seed, i), seed, i, config=config, uncertainty=uncertainty
+        )
+        for row, out in enumerate(evaluate_rules(flight, list(rules))):
+            succ[row, col] = bool(out.success)
+            t = out.close_time_s
+            times[row, col] = np.nan if t is None else float(t)
+    return succ, times
+
+
+def ppo_checkpoints(run_dir: str | Path, actions: str = "deterministic") -> list[tuple[Any, int]]:
+    """Every saved checkpoint of a PPO training run (``run_dir/checkpoints/step_*``) as
+    ``(closing rule, global step)``, in step order (:func:`policy.rule.load_rule`: safetensors
+    + JSON, nothing unpickled)."""
+    from policy.rule import load_rule
+    from policy.serialization import model_files
+
+    out = []
+    for path in model_files(Path(run_dir) / "checkpoints"):
+        rule = load_rule(path, actions)
+        out.append((rule, int(rule.meta.get("global_step", 0))))
+    return out
+
+
+def checkpoint_points(
+    checkpoints: Sequence[tuple[Any, int]],
+    flights: TrainingFlights,
+    seed: int,
+    *,
+    reference_time_s: float,
+    decision_interval_s: float = 0.1,
+    confidence_level: float = 0.95,
+    config: Any = None,
+    uncertainty: Any = None,
+) -> list[dict[str, Any]]:
+    """The PPO side of the learning-curve figure: each checkpoint's P[success] on the held-out
+    flights (:func:`evaluate_on_flights`) with its Clopper–Pearson interval, paired against the
+    fixed ``reference_time_s`` (a grid time: its outcomes are the table's), and its training
+    cost as ``global_step`` decisions.  ``training_flight_s = global_step ×
+    decision_interval_s`` is the simulated flight time PPO's decisions covered, a lower bound
+    of its simulated seconds (each episode's capture window comes on top)."""
+    from reliability.estimate import binomial_intervals
+    from surrogates.learning_curve import paired_vs_fixed
+
+    g = flights.close_times_s
+    j = int(np.argmin(np.abs(g - reference_time_s)))
+    if abs(g[j] - reference_time_s) > 1e-6:
+        raise ValueError(f"reference_time_s = {reference_time_s!r} is not on the grid {g.tolist()}")
+    ref = flights.table.success[:, j]
+    bound = flights.table.hindsight_bound(confidence_level).p
+    succ, times = evaluate_on_flights(
+        [r for r, _ in checkpoints], flights, seed, config=config, uncertainty=uncertainty
+    )
+    points = []
+    for (rule, step), s, t in zip(checkpoints, succ, times, strict=True):
+        ci, _ = binomial_intervals(int(s.sum()), s.size, confidence_level)
+        points.append(
+            {
+                "rule_id": str(getattr(rule, "rule_id", repr(rule))),
+                "global_step": int(step),
+                "training_flight_s": float(step * decision_interval_s),
+                "successes": int(s.sum()),
+                "n": int(s.size),
+                "p": float(s.mean()),
+                "ci": ci,
+                "median_close_time_s": float(np.nanmedian(t)) if np.isfinite(t).any() else None,
+                "vs_reference": paired_vs_fixed(s, ref, bound, confidence_level),
+            }
+        )
+    return points
 
 
 def main(argv: Sequence[str] | None = None) -> int:

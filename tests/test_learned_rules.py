@@ -446,6 +446,36 @@ def test_the_best_rule_is_chosen_as_the_protocol_says(
     assert choose_best_rule([never, last], held_out)[0] is last
 
 
+def test_rules_off_the_grid_are_judged_through_flights(
+    tiny_config: CaptureConfig, tiny_tables: Path
+) -> None:
+    from studies.learned_rules import checkpoint_points
+
+    flights = TrainingFlights.from_stores(
+        [tiny_tables / f"seed{SEED}.sqlite"], SEED, SIM_GRID, N, config=tiny_config
+    )
+
+    def late(obs):  # type: ignore[no-untyped-def]  # a deciding rule closing off the grid
+        return obs.time_s >= 0.6 - 1e-9
+
+    late.rule_id = "callable:late"  # type: ignore[attr-defined]
+    points = checkpoint_points(
+        [(0.7, 10), (late, 20)], flights, SEED, reference_time_s=0.7, config=tiny_config
+    )
+    # a grid time through flights is the table's column
+    assert points[0]["successes"] == int(flights.table.success[:, 2].sum())
+    assert (
+        points[0]["vs_reference"]["n_rule_only"] == points[0]["vs_reference"]["n_fixed_only"] == 0
+    )
+    assert points[1]["median_close_time_s"] == pytest.approx(0.6)
+    direct = [
+        simulate(DoESampler().scenario_for_run(SEED, i), late, SEED, i, config=tiny_config)
+        for i in range(N)
+    ]
+    assert points[1]["successes"] == sum(o.success for o in direct)
+    assert points[1]["training_flight_s"] == pytest.approx(2.0)
+
+
 def test_a_learning_curve_refuses_tables_on_other_grids(train: TrainingFlights) -> None:
     other = TrainingFlights(
         dataclasses.replace(train.table, close_times_s=train.close_times_s + 0.5),
@@ -454,3 +484,25 @@ def test_a_learning_curve_refuses_tables_on_other_grids(train: TrainingFlights) 
     )
     with pytest.raises(LearnedRuleError, match="grid"):
         learning_curve(train, other, sizes=(10,))
+
+
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")
+def test_a_training_runs_checkpoints_are_read_in_step_order(tmp_path: Path) -> None:
+    from policy.serialization import save_policy
+    from policy.train import _model_meta
+    from studies.learned_rules import ppo_checkpoints
+
+    from helpers import small_policy_config, zeroed_policy
+
+    cfg = small_policy_config(tmp_path, {"n_steps": 64}, {"total_steps": 64, "n_envs": 1})
+    model = zeroed_policy(cfg)
+    (tmp_path / "run" / "checkpoints").mkdir(parents=True)
+    for step in (2000, 500):
+        save_policy(
+            model.policy,
+            tmp_path / "run" / "checkpoints" / f"step_{step:08d}.safetensors",
+            _model_meta(cfg, step),
+        )
+    found = ppo_checkpoints(tmp_path / "run", "median")
+    assert [s for _, s in found] == [500, 2000]
+    assert all(r.rule_id.startswith("policy:") and r.rule_id.endswith(":median") for r, _ in found)
