@@ -3,7 +3,13 @@
 - :class:`SuccessGP` / :class:`CQIGP` (:mod:`surrogates.models`): 1-D BoTorch ``SingleTaskGP``
   surrogates of P[success] (binomial noise of Monte Carlo proportions, smoothed) and of the
   mean CQI versus close time.
-- :func:`optimise_close_time` -> :class:`OptimisationResult` (:mod:`surrogates.optimise`):
+- :func:`run_loop` -> :class:`LoopResult` (:mod:`surrogates.loop`): the one Bayesian-
+  optimisation loop of both optimisers below, wired from composable parts (candidates and
+  their snapping, the Monte Carlo objective, the model, the recommendation, the acquisition,
+  a :class:`Budget` in target-fidelity-equivalent runs with the cheap fidelity's share and the
+  target fidelity's reserve, an optional stopping rule).
+- :func:`optimise_close_time` -> :class:`OptimisationResult` (:mod:`surrogates.optimise`), the
+  loop over a one-dimensional :class:`CloseTimeSpace`:
   space-filling design, then batches of an acquisition (default qLogNoisyExpectedImprovement;
   settings in :class:`BOSettings`), each candidate a
   :func:`reliability.estimate` on common random numbers; stops on budget or when no close time
@@ -21,9 +27,11 @@
 
 - :class:`DesignSpace` / :class:`Design` (:mod:`surrogates.design`) and
   :func:`optimise_design` -> :class:`DesignResult` (:mod:`surrogates.multifidelity`; settings
-  :class:`DesignBOSettings`): reliability-based design optimisation of the launch and the
-  closing, multi-fidelity (:class:`MultiFidelitySuccessGP` in :mod:`surrogates.mf_model`,
-  cost-aware MF-MES / qMFKG in :mod:`surrogates.mf_acquisition`) or single-fidelity (qLogNEI);
+  :class:`DesignBOSettings`): the loop over the launch-and-closing design space, a
+  reliability-based design optimisation of the launch and the closing, multi-fidelity
+  (:class:`MultiFidelitySuccessGP` in :mod:`surrogates.mf_model`, cost-aware MF-MES / qMFKG
+  in :mod:`surrogates.mf_acquisition`, a full-net reserve after the initial design) or
+  single-fidelity (qLogNEI);
   :class:`DesignBumpSimulator` (:mod:`surrogates.synthetic_design`) is its synthetic
   two-fidelity test problem.
 
@@ -32,6 +40,7 @@ Imports :mod:`capture` and :mod:`reliability` only.
 
 from surrogates.design import Design, DesignSpace, seed_design
 from surrogates.grid import GridResult, grid_search
+from surrogates.loop import Budget, LoopIteration, LoopResult, LoopState, run_loop
 from surrogates.models import CQIGP, SuccessGP, smoothed_proportion
 from surrogates.multifidelity import (
     DesignBOSettings,
@@ -43,6 +52,7 @@ from surrogates.multifidelity import (
 )
 from surrogates.optimise import (
     BOSettings,
+    CloseTimeSpace,
     EvaluatedPoint,
     IterationRecord,
     OptimisationResult,
@@ -64,7 +74,9 @@ from surrogates.synthetic_design import DesignBumpSimulator
 __all__ = [
     "CQIGP",
     "BOSettings",
+    "Budget",
     "BumpSimulator",
+    "CloseTimeSpace",
     "Design",
     "DesignBOSettings",
     "DesignBumpSimulator",
@@ -75,6 +87,9 @@ __all__ = [
     "GridResult",
     "IterationRecord",
     "LeaveOneOutError",
+    "LoopIteration",
+    "LoopResult",
+    "LoopState",
     "MultiFidelitySuccessGP",
     "OptimisationResult",
     "ScenarioAwareCloseTime",
@@ -89,6 +104,7 @@ __all__ = [
     "observation_features",
     "optimise_close_time",
     "optimise_design",
+    "run_loop",
     "scenario_features",
     "seed_design",
     "smoothed_proportion",

@@ -11,6 +11,7 @@ optimiser's options, in one validated frozen record instead of twenty keywords::
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -63,6 +64,12 @@ class DesignBOSettings:
     :param mc_samples: QMC samples of qLogNEI.
     :param max_low_fraction: multi-fidelity: at most this fraction of the budget on the cheap
         fidelity; past it the acquisition is asked at the target fidelity only.
+    :param high_reserve: multi-fidelity: this fraction of the budget, in [0, 1), rounded up
+        to whole target-fidelity points, is kept for target-fidelity evaluations *after* the
+        initial design: the cheap fidelity is refused whenever it would eat into what is
+        still owed, so a search that ends on its budget has spent at least that much on the
+        target fidelity after its initial design (:class:`surrogates.loop.Budget`).  0: no
+        reserve (every search before issue 31 item 4; the committed design study).
     :param acquisition: the multi-fidelity max-reliability acquisition: ``"mes"`` (cost-weighted
         multi-fidelity max-value entropy search) or ``"kg"`` (qMFKG); RBDO always uses qMFKG.
     :param torch_num_threads: torch threads during the search (default 1; None: unchanged).
@@ -87,6 +94,7 @@ class DesignBOSettings:
     num_fantasies: int = 8
     mc_samples: int = 128
     max_low_fraction: float = 0.9
+    high_reserve: float = 0.2
     acquisition: Literal["mes", "kg"] = "mes"
     torch_num_threads: int | None = 1
 
@@ -120,7 +128,11 @@ class DesignBOSettings:
             check_int(name, getattr(self, name), minimum=1, maximum=100_000)
         if self.torch_num_threads is not None:
             check_int("torch_num_threads", self.torch_num_threads, minimum=1, maximum=1024)
-        return self.replace(
+        reserve = check_float("high_reserve", self.high_reserve, minimum=0.0, maximum=1.0)
+        if reserve >= 1.0:
+            raise InputError(f"high_reserve = {reserve!r}: expected a finite number in [0, 1)")
+        out = self.replace(
+            high_reserve=reserve,
             target=_open_unit("target", self.target),
             budget_runs=check_float(
                 "budget_runs",
@@ -145,3 +157,16 @@ class DesignBOSettings:
             resolution=_open_unit("resolution", self.resolution),
             max_low_fraction=_open_unit("max_low_fraction", self.max_low_fraction),
         )
+        if mf and reserve > 0.0:
+            # the initial design's target-fidelity runs and the reserve must fit the budget
+            # (the cheap fidelity's share of the initial design is priced from its runs)
+            rpp, budget = out.runs_per_point, out.budget_runs
+            kept = math.ceil(reserve * budget / rpp - 1e-9) * rpp
+            first = n_high * rpp
+            if first + kept > budget + 1e-9:
+                raise InputError(
+                    f"high_reserve = {reserve!r} keeps {kept} target-fidelity runs, which with "
+                    f"the initial design's {n_high} x {rpp} = {first} exceed budget_runs = "
+                    f"{budget:g}: lower high_reserve or raise budget_runs"
+                )
+        return out

@@ -33,12 +33,14 @@ the same proposals from it and simulates nothing.
 **The reserve** (:attr:`Budget.target_reserve`).  With two fidelities the cheap one is
 refused whenever evaluating it would leave less budget than the target fidelity's reserve
 still owed: ``target_reserve x total_runs`` target-equivalent runs, rounded up to whole
-target-fidelity points, spent at the target fidelity *after* the initial design.  So a search
-that stops on its budget has spent at least that reserve at the target fidelity after its
-initial design (a search that stops earlier, on convergence or for want of new candidates,
-may not have).  Without it a cost-aware acquisition can spend the whole budget on the cheap
-model: the committed design study's search (run without it) spent 176 of its 196 equivalent
-runs on the 9x9 net and never returned to the full net after its two initial points.
+target-fidelity points, spent at the target fidelity *after* the initial design (cut, with a
+logged warning, to the whole target points the budget affords after the initial design, so a
+reserve never leaves budget unusable).  So a search that stops on its budget has spent at
+least that reserve at the target fidelity after its initial design (a search that stops
+earlier, on convergence or for want of new candidates, may not have).  Without it a
+cost-aware acquisition can spend the whole budget on the cheap model: the committed design
+study's search (run without it) spent 176 of its 196 equivalent runs on the 9x9 net and never
+returned to the full net after its two initial points.
 
 Example (a 1-D toy: the parts are plain functions)::
 
@@ -217,11 +219,24 @@ class Budget:
         """Runs of ``points`` per fidelity name."""
         return {f: sum(p.n for p in points if p.fidelity == f) for f in self.fidelities}
 
+    def reserve_kept(self, points: Sequence[Evaluation]) -> float:
+        """The reserve this search can keep: :attr:`reserve_runs`, cut to the whole target
+        points the budget affords after the initial design (iteration-0 ``points``), so that
+        a reserve never leaves budget unusable."""
+        if self.reserve_runs <= 0.0:
+            return 0.0
+        left = self.total_runs - self.spent([p for p in points if p.iteration == 0])
+        affordable = math.floor(left / self.runs_per_point + _EPS) * self.runs_per_point
+        return float(min(self.reserve_runs, max(0, affordable)))
+
     def reserve_owed(self, points: Sequence[Evaluation]) -> float:
-        """The part of :attr:`reserve_runs` not yet spent at the target fidelity after the
+        """The part of :meth:`reserve_kept` not yet spent at the target fidelity after the
         initial design (target-equivalent runs)."""
+        kept = self.reserve_kept(points)
+        if kept <= 0.0:
+            return 0.0
         after = sum(p.n for p in points if p.iteration > 0 and p.fidelity == self.target)
-        return max(0.0, self.reserve_runs - after)
+        return max(0.0, kept - after)
 
     def check_initial(self, points: Sequence[Evaluation]) -> None:
         """Check that the initial design ``points`` fit the budget.
@@ -234,13 +249,13 @@ class Budget:
                 f"budget_runs = {self.total_runs:g} is smaller than the initial design's "
                 f"{spent:.1f} target-equivalent runs"
             )
-        left = self.total_runs - spent
-        if self.reserve_runs > left + _EPS:
+        kept = self.reserve_kept(points)
+        if kept < self.reserve_runs:
             log.warning(
-                "bo/budget: %.1f target-equivalent runs left after the initial design, less "
-                "than the target-fidelity reserve of %.1f: every later evaluation is at the "
-                "target fidelity",
-                left,
+                "bo/budget: %.1f target-equivalent runs left after the initial design afford "
+                "%.0f of the target-fidelity reserve of %.0f runs; the reserve is cut to that",
+                self.total_runs - spent,
+                kept,
                 self.reserve_runs,
             )
 

@@ -53,6 +53,16 @@ the target fidelity and ``s = 0`` the cheap one; binomial observation noise
 
 Batches: ``q = batch_size`` (one per worker) proposals per iteration.
 
+**The loop and the budget.**  The search is :func:`surrogates.loop.run_loop` (the loop the
+close-time optimiser runs too) with this module's parts: candidates ``(fidelity name, unit
+design)``, :func:`estimate_design` as the objective, the GP above, the recommendation below,
+the acquisition, and :func:`design_budget`: ``budget_runs`` target-equivalent runs, at most
+``max_low_fraction`` of them on the cheap fidelity, and ``high_reserve`` of them (rounded up
+to whole target points) kept for the target fidelity after the initial design: the cheap
+fidelity is refused whenever it would eat into the reserve still owed, so a search that ends
+on its budget has spent at least that share on the target fidelity after its initial design.
+``high_reserve = 0`` is the search before the reserve existed (issue 31 item 4).
+
 **Recommendation** (both methods, after every iteration): over a fixed Sobol set of 1024
 designs plus the evaluated ones, with the GP at the target fidelity —
 max-reliability: the largest posterior mean; RBDO: the cheapest design whose posterior
@@ -92,7 +102,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -112,6 +122,7 @@ from surrogates.design_results import (
     fit_design_gp,
 )
 from surrogates.design_settings import DesignBOSettings, Method, Problem
+from surrogates.loop import Budget, Candidate, LoopIteration, LoopResult, LoopState, run_loop
 from surrogates.mf_acquisition import (
     Acquisition,
     ProposalContext,
@@ -131,6 +142,7 @@ __all__ = [
     "Method",
     "MultiFidelitySuccessGP",
     "Problem",
+    "design_budget",
     "estimate_design",
     "optimise_design",
 ]
@@ -179,8 +191,9 @@ def estimate_design(
 
 
 class _Search:
-    """The state of one search: evaluated points, the cost per run of each fidelity, the
-    budget arithmetic and the recommendation."""
+    """The parts of one design search for :func:`surrogates.loop.run_loop`: its candidates
+    (``(fidelity name, unit design)``), the evaluation, the pricing of its budget (each
+    fidelity's cost per run, given or measured) and the recommendation."""
 
     def __init__(
         self,
@@ -197,10 +210,6 @@ class _Search:
         self.high = names[0]
         self.low = names[1] if len(names) > 1 else None
         self.s_of = {self.high: TARGET_S, **({self.low: LOW_S} if self.low else {})}
-        self.points: list[DesignPoint] = []
-        #: evaluated (fidelity, unit design) in evaluation order (a dict, not a set: the
-        #: recommendation's candidate order, hence its last bits, must not depend on hashing).
-        self.seen: dict[tuple[str, tuple[float, ...]], None] = {}
         self.cost_s: dict[str, float] = {}
         self.cost_basis: dict[str, str] = {}
         self.cost_of = cost_norm(space)
@@ -221,7 +230,11 @@ class _Search:
         arr = np.asarray(u, dtype=float).reshape(-1)
         return tuple(float(min(1.0, max(0.0, round(round(v / r) * r, 9)))) for v in arr)
 
-    def evaluate(self, fname: str, u: tuple[float, ...], iteration: int) -> None:
+    def snap_candidate(self, candidate: Candidate) -> Candidate:
+        return candidate[0], self.snap(candidate[1])
+
+    def evaluate(self, candidate: Candidate, iteration: int) -> DesignPoint:
+        fname, u = candidate
         design = self.space.from_unit([u])[0]
         est = estimate_design(
             design,
@@ -232,38 +245,38 @@ class _Search:
             mc=self.mc.replace(study=f"{self.study}:{fname}:{design.key}"),
             n_bootstrap=0,
         )
-        self.points.append(
-            DesignPoint(
-                iteration,
-                fname,
-                self.s_of[fname],
-                design,
-                est.k,
-                est.n,
-                est.wall_time_s,
-                est.cpu_time_s,
-            )
-        )
-        self.seen[(fname, u)] = None
         log.info("design/eval it=%d fidelity=%s %s k=%d n=%d", iteration, fname, design.key,
                  est.k, est.n)  # fmt: skip
+        return DesignPoint(
+            iteration,
+            fname,
+            self.s_of[fname],
+            design,
+            est.k,
+            est.n,
+            est.wall_time_s,
+            est.cpu_time_s,
+        )
 
-    def initial_design(self) -> None:
+    def initial_design(self) -> list[Candidate]:
         """Scrambled Sobol points, the first ``n_initial_high`` of them also (or only) at the
         target fidelity so that the fidelities share designs (the bias is then identified
-        directly); then each fidelity's cost per run, given or measured."""
+        directly); the cheap ones first."""
         n_low, n_high = self.s.n_initial_low or 0, self.s.n_initial_high or 0
         init = self._sobol(self.s.rng_seed, max(n_low, n_high))
+        out: list[Candidate] = []
         if self.low is not None:
-            for u in init[:n_low]:
-                self.evaluate(self.low, self.snap(u), 0)
-        for u in init[:n_high]:
-            self.evaluate(self.high, self.snap(u), 0)
+            out += [(self.low, self.snap(u)) for u in init[:n_low]]
+        return out + [(self.high, self.snap(u)) for u in init[:n_high]]
+
+    def price(self, points: Sequence[DesignPoint]) -> Budget:
+        """The budget, with each fidelity's cost per run given or measured from the initial
+        design's runs (CPU time, else wall time)."""
         for name, f in self.fids.items():
             if f.cost_per_run_s is not None:
                 self.cost_s[name], self.cost_basis[name] = float(f.cost_per_run_s), "given"
                 continue
-            rs = [p for p in self.points if p.fidelity == name]
+            rs = [p for p in points if p.fidelity == name]
             n = max(1, sum(p.n for p in rs))
             cpu = sum(p.cpu_time_s for p in rs) / n  # NaN if a run lacks it
             if math.isfinite(cpu) and cpu > 0:
@@ -276,54 +289,17 @@ class _Search:
                     "cost cannot be measured; give Fidelity.cost_per_run_s"
                 )
             self.cost_s[name], self.cost_basis[name] = wall, "wall time"
-        if self.spent() > self.s.budget_runs + 1e-9:
-            raise InputError(
-                f"budget_runs = {self.s.budget_runs:g} is smaller than the initial design's "
-                f"{self.spent():.1f} target-equivalent runs"
-            )
+        return design_budget(self.s, self.high, self.low, self.cost_s)
 
-    # ---- the budget ---------------------------------------------------------------------
-    def runs_by_fidelity(self) -> dict[str, int]:
-        return {name: sum(p.n for p in self.points if p.fidelity == name) for name in self.fids}
-
-    def spent(self) -> float:
-        """Target-fidelity-equivalent runs so far."""
-        c = self.cost_s
-        return sum(p.n * c[p.fidelity] / c[self.high] for p in self.points)
-
-    def point_cost(self, fname: str) -> float:
-        """One evaluation at ``fname`` in target-equivalent runs."""
-        return self.s.runs_per_point * self.cost_s[fname] / self.cost_s[self.high]
-
-    def allowed(self, remaining: float) -> list[str]:
-        """The fidelities the budget (and the cheap fidelity's share of it) still allows."""
-        allowed = [n for n in self.fids if self.point_cost(n) <= remaining + 1e-9]
-        if self.low is not None and self.low in allowed:
-            low_spent = self.runs_by_fidelity()[self.low] * (
-                self.cost_s[self.low] / self.cost_s[self.high]
-            )
-            if low_spent + self.point_cost(self.low) > self.s.max_low_fraction * self.s.budget_runs:
-                allowed.remove(self.low)
-        return allowed
-
-    def select(
-        self, raw: list[tuple[NDArray[np.float64], float]], remaining: float
-    ) -> list[tuple[str, tuple[float, ...]]]:
-        """The new, affordable proposals among the acquisition's (rounded, in order)."""
-        name_of = {s: n for n, s in self.s_of.items()}
-        proposed: list[tuple[str, tuple[float, ...]]] = []
-        for u, s in raw:
-            key = (name_of[s], self.snap(u))
-            c = self.point_cost(key[0])
-            if key not in self.seen and key not in proposed and c <= remaining + 1e-9:
-                proposed.append(key)
-                remaining -= c
-        return proposed
-
-    def recommend(self, gp: MultiFidelitySuccessGP) -> _Recommendation:
+    def recommend(
+        self,
+        gp: MultiFidelitySuccessGP,
+        points: Sequence[DesignPoint],
+        evaluated: Sequence[Candidate],
+    ) -> _Recommendation:
         """(unit design, its (mean, lower, upper) at the target fidelity, RBDO feasibility)."""
-        evaluated = np.array([p for (_, p) in self.seen], dtype=float).reshape(-1, self.space.dim)
-        cand = np.vstack([self.sobol_rec, evaluated])
+        seen = np.array([u for (_, u) in evaluated], dtype=float).reshape(-1, self.space.dim)
+        cand = np.vstack([self.sobol_rec, seen])
         mean, lower, upper = gp.predict(cand)
         if self.s.problem == "max_reliability":
             i = int(np.argmax(mean))
@@ -336,65 +312,98 @@ class _Search:
             feas = float(pof[i])
         return cand[i], (float(mean[i]), float(lower[i]), float(upper[i])), feas
 
+    def proposals(
+        self, acquisition: Acquisition
+    ) -> Callable[[LoopState[MultiFidelitySuccessGP, _Recommendation]], list[Candidate]]:
+        """The loop's acquisition: ``acquisition`` asked through a :class:`ProposalContext`,
+        its ``(unit design, s)`` rows mapped back to candidates."""
+        name_of = {s: n for n, s in self.s_of.items()}
+
+        def propose(state: LoopState[MultiFidelitySuccessGP, _Recommendation]) -> list[Candidate]:
+            ctx = ProposalContext(
+                gp=state.model,
+                space=self.space,
+                settings=self.s,
+                fidelities_s=tuple(self.s_of[n] for n in state.fidelities),
+                q=state.q,
+                seed=state.seed,
+                point_cost_s={
+                    self.s_of[n]: self.s.runs_per_point * self.cost_s[n] for n in self.fids
+                },
+                incumbent_u=state.recommendation[0],
+                cost_of=self.cost_of,
+            )
+            return [(name_of[s], tuple(float(v) for v in u)) for u, s in acquisition(ctx)]
+
+        return propose
+
+
+def design_budget(
+    settings: DesignBOSettings,
+    high: str,
+    low: str | None,
+    cost_per_run_s: dict[str, float],
+) -> Budget:
+    """The :class:`~surrogates.loop.Budget` of a design search (``settings`` checked):
+    ``budget_runs`` target-equivalent runs, ``batch_size`` proposals asked every iteration,
+    the cheap fidelity within ``max_low_fraction`` and ``high_reserve`` of the budget kept for
+    the target fidelity after the initial design.
+
+    :param cost_per_run_s: seconds per run of each fidelity (given or measured).
+    """
+    return Budget(
+        total_runs=settings.budget_runs,
+        runs_per_point=settings.runs_per_point,
+        batch_size=settings.batch_size,
+        target=high,
+        cheap=low,
+        cost_per_run_s=cost_per_run_s,
+        max_cheap_fraction=settings.max_low_fraction,
+        target_reserve=settings.high_reserve,
+        fit_batch=False,
+    )
+
 
 def _run_search(
     search: _Search,
     acquisition: Acquisition,
     on_iteration: Callable[[DesignIteration], None] | None,
-) -> tuple[MultiFidelitySuccessGP, _Recommendation, list[DesignIteration], str]:
-    """Initial design, then fit / recommend / propose / evaluate until the budget is spent or
-    nothing new is proposed; returns the last GP, its recommendation, the iterations and the
-    stop reason."""
-    s, space = search.s, search.space
-    search.initial_design()
+) -> tuple[LoopResult[DesignPoint, MultiFidelitySuccessGP, _Recommendation], list[DesignIteration]]:
+    """Initial design, then fit / recommend / propose / evaluate
+    (:func:`surrogates.loop.run_loop`) until the budget is spent or nothing new is proposed;
+    returns the loop's result and the iterations as :class:`DesignIteration` records."""
+    space = search.space
     iterations: list[DesignIteration] = []
-    iteration = 0
-    while True:
-        torch.manual_seed(s.rng_seed * 100_003 + iteration)
-        gp = fit_design_gp(search.points, space)
-        rec_u, rec_post, feas = search.recommend(gp)
-        remaining = s.budget_runs - search.spent()
-        allowed = search.allowed(remaining)
-        proposed: list[tuple[str, tuple[float, ...]]] = []
-        stop_reason = ""
-        if not allowed:
-            stop_reason = "budget"
-        else:
-            ctx = ProposalContext(
-                gp=gp,
-                space=space,
-                settings=s,
-                fidelities_s=tuple(search.s_of[n] for n in allowed),
-                q=s.batch_size,
-                seed=s.rng_seed * 100_003 + iteration,
-                point_cost_s={
-                    search.s_of[n]: s.runs_per_point * search.cost_s[n] for n in search.fids
-                },
-                incumbent_u=rec_u,
-                cost_of=search.cost_of,
-            )
-            proposed = search.select(acquisition(ctx), remaining)
-            if not proposed:
-                stop_reason = "no new candidates"
+
+    def report(it: LoopIteration[_Recommendation]) -> None:
+        rec_u, rec_post, feas = it.recommendation
         record = DesignIteration(
-            iteration=iteration,
-            spent_equivalent_runs=search.spent(),
-            runs=search.runs_by_fidelity(),
+            iteration=it.iteration,
+            spent_equivalent_runs=it.spent,
+            runs=it.runs,
             design=space.from_unit([rec_u])[0],
             mean=rec_post[0],
             lower=rec_post[1],
             upper=rec_post[2],
             feasibility=feas,
-            proposed=tuple((f, space.from_unit([u])[0]) for f, u in proposed),
+            proposed=tuple((f, space.from_unit([u])[0]) for f, u in it.proposed),
         )
         iterations.append(record)
         if on_iteration is not None:
             on_iteration(record)
-        if stop_reason:
-            return gp, (rec_u, rec_post, feas), iterations, stop_reason
-        iteration += 1
-        for fname, u in proposed:
-            search.evaluate(fname, u, iteration)
+
+    loop = run_loop(
+        search.initial_design(),
+        search.evaluate,
+        lambda points: fit_design_gp(points, space),
+        search.recommend,
+        search.proposals(acquisition),
+        search.price,
+        snap=search.snap_candidate,
+        rng_seed=search.s.rng_seed,
+        on_iteration=report,
+    )
+    return loop, iterations
 
 
 def _settings_record(
@@ -432,6 +441,8 @@ def _settings_record(
         "num_fantasies": s.num_fantasies,
         "mc_samples": s.mc_samples,
         "max_low_fraction": s.max_low_fraction,
+        # a search without a reserve (every search before it existed) records none
+        **({"high_reserve": s.high_reserve} if s.high_reserve > 0 else {}),
         "study": study,
     }
 
@@ -494,9 +505,8 @@ def optimise_design(
     with mc.opened() as ctx:
         search = _Search(space, scenarios, s, fids, ctx)
         with torch.random.fork_rng(), torch_threads(s.torch_num_threads):
-            gp, (rec_u, rec_post, _), iterations, stop_reason = _run_search(
-                search, acquisition, on_iteration
-            )
+            loop, iterations = _run_search(search, acquisition, on_iteration)
+        rec_u, rec_post, _ = loop.recommendation
         design = space.from_unit([rec_u])[0]
         confirmation = None
         meets: bool | None = None
@@ -517,14 +527,14 @@ def optimise_design(
             posterior=rec_post,
             confirmation=confirmation,
             meets_target=meets,
-            points=tuple(search.points),
+            points=loop.points,
             iterations=tuple(iterations),
-            runs=search.runs_by_fidelity(),
-            spent_equivalent_runs=search.spent(),
+            runs=loop.runs,
+            spent_equivalent_runs=loop.spent,
             cost_per_run_s=dict(search.cost_s),
             cost_basis=dict(search.cost_basis),
-            stop_reason=stop_reason,
+            stop_reason=loop.stop_reason,
             settings=_settings_record(space, s, fids, acquisition, search.study),
-            model=gp,
+            model=loop.model,
             space=space,
         )
