@@ -34,6 +34,7 @@ JSON file is strict JSON.  The console wiring is :mod:`studies.cli.design`.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -85,6 +86,7 @@ class DesignStudySettings(HasRunner):
     single_fidelity: bool = True
     seed_close_time_s: float = 16.0
     cost_per_run_s: dict[str, float] | None = None
+    high_reserve: float = 0.2
     backend: str = "batch"
     workers: int = 2
     scheduler: str | None = None
@@ -108,7 +110,12 @@ class DesignStudySettings(HasRunner):
         )
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The settings, JSON-able; ``high_reserve`` only where it is not 0 (a study without a
+        reserve, as every study before it existed, records none: its summary regenerates)."""
+        out = asdict(self)
+        if self.high_reserve == 0.0:
+            del out["high_reserve"]
+        return out
 
 
 #: The ``[optimiser]`` fields that are :class:`surrogates.DesignBOSettings` fields of the same
@@ -124,6 +131,7 @@ _BO_FIELDS: tuple[str, ...] = (
     "num_fantasies",
     "num_restarts",
     "raw_samples",
+    "high_reserve",
 )
 
 #: TOML (section, key) -> DesignStudySettings field (``[design]`` is read whole).
@@ -194,6 +202,20 @@ def _validate(s: DesignStudySettings) -> None:
         raise InputError(
             f"{_name('budget_runs')} = {budget:g} is smaller than the initial design's "
             f"{n_high} x {s.runs_per_point} {s.high}-net runs = {n_high * s.runs_per_point}"
+        )
+    reserve = check_float(_name("high_reserve"), s.high_reserve, minimum=0.0, maximum=1.0)
+    if reserve >= 1.0:
+        raise InputError(
+            f"{_name('high_reserve')} = {reserve!r}: expected a finite number in [0, 1)"
+        )
+    # the multi-fidelity search's two initial target-fidelity points and its reserve (rounded
+    # up to whole points) must fit the budget
+    kept = math.ceil(reserve * budget / s.runs_per_point - 1e-9) * s.runs_per_point
+    if 2 * s.runs_per_point + kept > budget + 1e-9:
+        raise InputError(
+            f"{_name('high_reserve')} = {reserve!r} keeps {kept} {s.high}-net runs, which with "
+            f"the initial design's 2 x {s.runs_per_point} exceed {_name('budget_runs')} = "
+            f"{budget:g}"
         )
     s.runner  # noqa: B018  (validates the [runner] fields)
 
