@@ -129,6 +129,12 @@ def test_cli_registers_design_and_rejects_bad_config(
 def test_default_config_loads() -> None:
     s = load_settings()
     assert s.form == "rbdo" and s.target == 0.9 and s.confirm_n == 100 and not s.reduced
+    # new studies keep a full-net reserve; the committed study ran without one and says so,
+    # and a study without one records none (its summary.json regenerates unchanged)
+    assert s.high_reserve == 0.2 and s.bo_settings("multi_fidelity").high_reserve == 0.2
+    assert s.to_dict()["high_reserve"] == 0.2
+    committed = load_settings(Path(__file__).parent.parent / "docs/results/design/design.toml")
+    assert committed.high_reserve == 0.0 and "high_reserve" not in committed.to_dict()
     q = load_settings(quick=True)
     assert q.reduced and q.budget_runs < s.budget_runs
     # --quick cannot afford the full net: the 9x9 net is its target, the 7x7 its cheap model,
@@ -178,6 +184,15 @@ def test_given_costs_are_read_and_passed_to_the_fidelities(tmp_path: Path) -> No
             "[optimiser] cost_per_run_s.full = -1.0: expected a finite number in (0, 1000000]",
         ),
         ("[optimiser]\ncost_per_run_s = 36.0\n", "cost_per_run_s = 36.0: expected a table"),
+        (
+            "[optimiser]\nhigh_reserve = 1.0\n",
+            "[optimiser] high_reserve = 1.0: expected a finite number in [0, 1)",
+        ),
+        (
+            "[optimiser]\nbudget_runs = 130\nhigh_reserve = 0.8\n",
+            "[optimiser] high_reserve = 0.8 keeps 120 full-net runs, which with the initial "
+            "design's 2 x 20 exceed [optimiser] budget_runs = 130",
+        ),
     ],
 )
 def test_bad_settings_are_refused_at_load_time(
