@@ -163,6 +163,13 @@ class RuleKind:
         raise NotImplementedError(f"rule kind {cls.kind!r} cannot build its rule from parameters")
 
     @classmethod
+    def check_model(cls, closing: ClosingRule, config: Any) -> None:
+        """Refuse a rule that cannot run on the capture model ``config``
+        (:class:`capture.config.CaptureConfig`) with a one-line ``ValueError``; called by a
+        study before any run.  Default: every rule can."""
+        return None
+
+    @classmethod
     def stored_id(cls, closing: ClosingRule, parameters: Mapping[str, Any]) -> str:
         """The id its runs are stored under: the closing rule's own ``rule_id``, or
         ``"fixed:<t>"`` for a close time (as :func:`reliability.estimate.rule_id_for`).

@@ -7,28 +7,17 @@ the one registry of :mod:`reliability.rules` (importing this module registers th
 - ``"scenario_aware"``: the scenario-aware close-time map of a baseline report,
   ``{"path": <scenario_aware.json>}``; rule id ``scenario-aware:<sha12>``,
   :class:`surrogates.scenario_aware.ScenarioAwareCloseTime`.
+- ``"learned"``: a stopping rule learned from counterfactual flights, ``{"path": <rule>.json}``
+  (its JSON + npz file); rule id ``learned:<sha12>``,
+  :func:`surrogates.learned_rules.load_learned_rule`, checked against the study's capture model
+  (:meth:`~reliability.rules.RuleKind.check_model`).
 
-A new kind is one more class here.  A rule learned from counterfactual flights (loaded from
-its JSON + npz file, exposing ``rule_id``), for instance::
-
-    @register_rule_kind
-    class LearnedRuleKind(RuleKind):
-        kind = "learned"
-        label = "stopping rule learned from counterfactual flights"
-
-        @classmethod
-        def check(cls, parameters):
-            return {"path": existing_path(cls, parameters, "path")}
-
-        @classmethod
-        def build(cls, parameters):
-            from surrogates.learned_rules import load_learned_rule
-
-            return load_learned_rule(parameters["path"])     # its rule_id keys the runs
-
-A compare TOML then evaluates it with ``[[rules]] key = "learned" kind = "learned"
-parameters = { path = "rule.json" }`` (a relative ``path`` is resolved against the TOML's
-folder).
+A new kind is one more class here (or in :mod:`reliability.rules` when it needs only
+:mod:`capture`): a :class:`~reliability.rules.RuleKind` subclass with its ``kind``, ``label``,
+``check`` and ``build`` (and ``check_model`` if it cannot run on every capture model),
+decorated with :func:`~reliability.rules.register_rule_kind`.  A compare TOML then evaluates it
+with ``[[rules]] key = "learned" kind = "learned" parameters = { path = "rule.json" }`` (a
+relative ``path`` is resolved against the TOML's folder).
 """
 
 from __future__ import annotations
@@ -40,7 +29,7 @@ from typing import Any
 from capture.records import ClosingRule
 from reliability.rules import RuleKind, register_rule_kind
 
-__all__ = ["POLICY_ACTIONS", "PolicyKind", "ScenarioAwareKind", "existing_path"]
+__all__ = ["POLICY_ACTIONS", "LearnedKind", "PolicyKind", "ScenarioAwareKind", "existing_path"]
 
 #: The policy action modes: :data:`policy.rule.ACTION_MODES`, repeated here so that checking a
 #: settings file does not import the policy package (torch); a test keeps the two equal.
@@ -114,3 +103,32 @@ class ScenarioAwareKind(RuleKind):
 
         rule: ClosingRule = ScenarioAwareCloseTime.load(parameters["path"])
         return rule
+
+
+@register_rule_kind
+class LearnedKind(RuleKind):
+    """A stopping rule learned from counterfactual flights (:mod:`surrogates.learned_rules`),
+    loaded from its JSON + npz file: ``{"path": <rule>.json}``; rule id ``learned:<sha12>``
+    (its own).  Checked against the study's capture model (its grid times must be decision
+    instants before the close deadline) before any run."""
+
+    kind = "learned"
+    label = "stopping rule learned from counterfactual flights"
+
+    @classmethod
+    def check(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
+        _only_keys(cls, parameters, ("path",))
+        return {"path": existing_path(cls, parameters, "path")}
+
+    @classmethod
+    def build(cls, parameters: Mapping[str, Any]) -> ClosingRule:
+        from surrogates.learned_rules import load_learned_rule
+
+        rule: ClosingRule = load_learned_rule(parameters["path"])
+        return rule
+
+    @classmethod
+    def check_model(cls, closing: ClosingRule, config: Any) -> None:
+        check = getattr(closing, "check", None)
+        if callable(check):
+            check(config)

@@ -11,7 +11,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from reliability.rules import Rule, RulePair, make_rule
+from reliability.rules import Rule, RulePair, make_rule, rule_kind
 from studies.compare import controls, inputs, phases
 from studies.compare.analysis import (
     conventions,
@@ -119,6 +119,10 @@ def run(
     for rule in extra.values():
         if rule.kind == "policy":  # trained on the capture model every rule is judged on
             inputs._check_policy_rule(rule.closing, plan.config, Path(rule.parameters["path"]))
+        try:
+            rule_kind(rule.kind).check_model(rule.closing, plan.config)
+        except ValueError as err:
+            raise ReportInputError(f"[[rules]] {rule.key}: {err}") from None
     wall: dict[str, float] = {}
     with settings.runner.make_runner() as runner:
         # every input and the runner are good: only now may --force remove anything
