@@ -22,8 +22,9 @@ from dataclasses import dataclass
 
 from capture.scenario import DoESampler, Scenario
 from reliability.context import MonteCarlo
-from reliability.estimate import SuccessEstimate, estimate
+from reliability.estimate import SuccessEstimate
 from reliability.outcomes import OutcomeTable
+from reliability.rule_flights import estimate_rules
 from reliability.rules import Rule
 
 __all__ = ["Evaluation", "RunSet", "evaluate"]
@@ -99,9 +100,10 @@ def evaluate(
     progress: bool = False,
     say: Callable[[str], None] | None = None,
 ) -> Evaluation:
-    """Every rule on the same runs of every run set, run set by run set, rule by rule (each
-    through :func:`reliability.estimate`, its runs stored under the set's study and the rule's
-    id, so a rerun loads them).
+    """Every rule on the same runs of every run set, run set by run set: each run is flown once
+    for all the rules that lack it (:func:`reliability.rule_flights.estimate_rules`, each
+    rule's estimate bit-identical to :func:`reliability.estimate` of it alone), its runs stored
+    under the set's study and the rule's id, so a rerun loads them.
 
     :param rules: the rules, keys unique.
     :param run_sets: the run sets, names unique.
@@ -120,19 +122,24 @@ def evaluate(
             "must each be unique"
         )
     estimates: dict[str, dict[str, SuccessEstimate]] = {}
+    # Rules that share a stored id (two keys for one close time) are one rule to run.
+    distinct: dict[str, Rule] = {}
+    for rule in rules:
+        distinct.setdefault(rule.rule_id, rule)
     for run_set in run_sets:
         set_mc = dataclasses.replace(mc, study=run_set.study)
-        estimates[run_set.name] = {}
-        for rule in rules:
-            if say is not None:
+        if say is not None:
+            for rule in distinct.values():
                 say(f"{run_set.name}: {rule.label} ({rule.rule_id}), {run_set.n} runs")
-            estimates[run_set.name][rule.key] = estimate(
-                rule,
-                run_set.scenarios,
-                n=run_set.n,
-                seed=run_set.seed,
-                mc=set_mc,
-                n_bootstrap=n_bootstrap,
-                progress=progress,
-            )
+        shared = estimate_rules(
+            list(distinct.values()),
+            run_set.scenarios,
+            n=run_set.n,
+            seed=run_set.seed,
+            mc=set_mc,
+            n_bootstrap=n_bootstrap,
+            progress=progress,
+        )
+        by_id = dict(zip(distinct, shared, strict=True))
+        estimates[run_set.name] = {rule.key: by_id[rule.rule_id] for rule in rules}
     return Evaluation(keyed, named, estimates)

@@ -63,3 +63,21 @@ def test_bad_run_sets_are_one_line() -> None:
         RunSet("a", "", DoESampler(), 3, 1)
     with pytest.raises(ValueError, match="must be a Scenario or a DoESampler, got float"):
         RunSet("a", "s", 30.0, 3, 1)  # type: ignore[arg-type]
+
+
+def test_capture_rules_share_flights_and_equal_their_own_estimates(
+    tiny_config: CaptureConfig,
+) -> None:
+    rules = [
+        make_rule("fixed", {"close_time_s": 0.3}, key="early"),
+        make_rule("fixed", {"close_time_s": 0.3}, key="early_again"),  # one stored id, run once
+        make_rule("fixed", {"close_time_s": 0.45}, key="late"),
+    ]
+    sets = (RunSet("doe", "ev:doe", DoESampler(), n=2, seed=5),)
+    ev = evaluate(rules, sets, mc=MonteCarlo(config=tiny_config), n_bootstrap=0)
+    got = ev.estimates["doe"]
+    assert got["early"] is got["early_again"]
+    for key, t in (("early", 0.3), ("late", 0.45)):
+        alone = estimate(t, DoESampler(), 2, 5, mc=MonteCarlo(config=tiny_config), n_bootstrap=0)
+        assert [r["cqi"] for r in got[key].records] == [r["cqi"] for r in alone.records]
+    assert len(ev.table().to_pandas()) == 6  # one row a run and rule key
