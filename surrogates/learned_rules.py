@@ -842,7 +842,9 @@ def _optimise_contextual(
     """BoTorch over θ in a box (unit cube inside).  The GP models a *smoothed* objective:
     each flight's success averaged over the grid times with Gaussian weights (σ one grid step)
     around its unrounded close time, since the captures themselves are piecewise constant in
-    θ; the winner is the evaluated θ with the most captures (ties: the smoothed score)."""
+    θ; the winner is the evaluated θ with the most captures (ties: the smoothed score),
+    polished by a pattern search (each coordinate ±step while it improves, step 1/16 of the
+    box halved down to 1/256)."""
     import torch
     from botorch.acquisition.logei import qLogExpectedImprovement
     from botorch.fit import fit_gpytorch_mll
@@ -902,10 +904,31 @@ def _optimise_contextual(
                 acq = qLogExpectedImprovement(gp, best_f=ty.max())
                 cand, _ = optimize_acqf(acq, bounds, q=1, num_restarts=2, raw_samples=64)
             u = cand.detach().numpy()[0].astype(np.float64)
+            if not np.all(np.isfinite(u)):  # a failed GP fit: a space-filling point instead
+                u = np.asarray(extra[len(xs) % extra.shape[0]], dtype=np.float64)
+        u = np.clip(u, 0.0, 1.0)
         xs.append(u)
         ys.append(score(u))
     best = min(range(len(xs)), key=lambda i: (-ys[i][0], -ys[i][1], i))
-    return ContextualFit(params_of(xs[best]), ys[best][0], ys[best][2], len(xs))
+    # polish: a deterministic pattern search from the BO's best (lookups cost nothing), each
+    # coordinate moved by ±step while (captures, smoothed score) improves, step halved to 1/256
+    u, y = xs[best].copy(), ys[best]
+    n_polish, delta = 0, 1.0 / 16
+    while delta >= 1.0 / 256:
+        moved = False
+        for c in range(dim):
+            for sign in (1.0, -1.0):
+                v = u.copy()
+                v[c] = min(1.0, max(0.0, v[c] + sign * delta))
+                if v[c] == u[c]:
+                    continue
+                yv = score(v)
+                n_polish += 1
+                if (yv[0], yv[1]) > (y[0], y[1]):
+                    u, y, moved = v, yv, True
+        if not moved:
+            delta /= 2
+    return ContextualFit(params_of(u), y[0], y[2], len(xs) + n_polish)
 
 
 def fit_contextual_rule(
@@ -924,7 +947,8 @@ def fit_contextual_rule(
     BoTorch (SingleTaskGP, qLogExpectedImprovement) over ``budget`` evaluations: first every
     fixed grid time (slopes 0), then ``n_init`` points of a scrambled Sobol design, then the
     acquisition's choices.  Each evaluation is a lookup of the training flights' captures; the
-    GP models a smoothed version of it (see :func:`_optimise_contextual`).  With
+    GP models a smoothed version of it (see :func:`_optimise_contextual`); a deterministic
+    pattern search then polishes the best point (free lookups).  With
     ``n_bootstrap`` > 0 the optimisation is repeated on flights resampled with replacement
     (``bootstrap_budget`` evaluations each): ``fit["bootstrap"]`` holds each parameter's
     2.5–97.5 % percentile interval (θ0 is the close time at the training flights' mean

@@ -102,7 +102,7 @@ def test_the_synthetic_problem_needs_the_state(held_out: TrainingFlights) -> Non
         (fit_lsm_rule, 0.9),
         (fit_threshold_rule, 0.75),
         (fit_scenario_aware_rule, 0.9),
-        (functools.partial(fit_contextual_rule, budget=60, n_init=16), 0.9),
+        (functools.partial(fit_contextual_rule, budget=30, n_init=4), 0.95),
     ],
 )
 def test_each_rule_recovers_the_known_stopping_time_on_held_out_flights(
@@ -119,7 +119,7 @@ def test_each_rule_recovers_the_known_stopping_time_on_held_out_flights(
         # close later for a farther target: +1 s per 2 m, ~1.4 s per SD of distance
         slope = rule.arrays["theta"][1]
         assert 0.7 < slope < 2.2, rule.arrays["theta"]
-        assert abs(rule.arrays["theta"][2:]).max() < 0.6 * slope
+        assert abs(rule.arrays["theta"][2:]).max() < 0.2 * slope  # tilt, spin: irrelevant
 
 
 def test_the_threshold_is_the_one_cross_validation_prefers(train: TrainingFlights) -> None:
