@@ -56,10 +56,14 @@ def module_names() -> list[str]:
 
 
 def write_module_pages(app: Any) -> None:
-    """``_api/<module>.rst`` for each module (rewritten only when it changes)."""
+    """``_api/<module>.rst`` for each module (rewritten only when it changes; the page of a
+    module that is gone is removed, so a deleted module fails no build)."""
     out = Path(app.srcdir) / "_api"
     out.mkdir(exist_ok=True)
-    for name in module_names():
+    names = module_names()
+    for stale in set(out.glob("*.rst")) - {out / f"{name}.rst" for name in names}:
+        stale.unlink()
+    for name in names:
         page = out / f"{name}.rst"
         text = f"{name}\n{'=' * len(name)}\n\n.. automodule:: {name}\n"
         if not page.is_file() or page.read_text(encoding="utf-8") != text:

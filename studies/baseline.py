@@ -37,13 +37,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from capture.config import PRESETS, is_reduced_preset
-from capture.settings import apply_quick, load_toml
-from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
+from capture.settings import check_settings, load_settings_file, setting, setting_label
+from capture.validation import MAX_RUNS, InputError
 from studies.baseline_plots import plot_gp, plot_scenario_aware
 from studies.outputs import (
     check_output_dir,
@@ -52,7 +52,7 @@ from studies.outputs import (
     progress_printer,
     write_text,
 )
-from studies.runner import RUNNER_KEYS, HasRunner, field_label, runner_section
+from studies.runner import HasRunner, runner_setting
 from studies.seed_reference import SEED_FIXED_MEAN_CQI, SEED_FIXED_P_SUCCESS
 
 __all__ = ["BaselineSettings", "load_settings", "run_baseline"]
@@ -64,37 +64,74 @@ SEED_MEAN_CQI = SEED_FIXED_MEAN_CQI
 _DEFAULT_CONFIG = Path(__file__).with_name("baseline.toml")
 
 
+_SEED = 2**63 - 1
+
+
 @dataclass(frozen=True)
 class BaselineSettings(HasRunner):
-    """Settings of the baseline study (see ``studies/baseline.toml`` for each key's meaning)."""
+    """Settings of the baseline study (see ``studies/baseline.toml`` for each key's meaning);
+    each field declares its ``[section] key``, unit and range (:func:`capture.settings.setting`)."""
 
-    preset: str = "full"
-    model_config: str | None = None
-    distance_m: float = 30.0
-    orientation_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    angular_velocity_rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    bounds_s: tuple[float, float] = (10.0, 25.0)
-    budget_runs: int = 400
-    runs_per_point: int = 40
-    batch_size: int = 2
-    seed: int = 0
-    tolerance: float = 0.01
-    confirm_n: int = 100
-    rng_seed: int = 0
-    grid_step_s: float = 1.0
-    grid_n: int = 100
-    doe_n: int = 100
-    backend: str = "batch"
-    workers: int = 2
-    scheduler: str | None = None
-    scheduler_timeout_s: float = 10.0
-    sa_enabled: bool = True
-    sa_n_scenarios: int = 12
-    sa_budget_runs: int = 160
-    sa_runs_per_point: int = 20
-    sa_n_initial: int = 4
-    sa_seed: int = 2
-    sa_design_seed: int = 0
+    preset: str = setting("full", toml="model.preset", choices=PRESETS, doc="capture preset")
+    model_config: str | None = setting(
+        None, toml="model.config", kind="path", doc="capture TOML over the preset"
+    )
+    distance_m: float = setting(
+        30.0, toml="scenario.distance_m", unit="m", minimum=0.0, exclusive_minimum=True
+    )
+    orientation_rad: tuple[float, float, float] = setting(
+        (0.0, 0.0, 0.0), toml="scenario.orientation_rad", kind="numbers", size=3, unit="rad"
+    )
+    angular_velocity_rad_s: tuple[float, float, float] = setting(
+        (0.0, 0.0, 0.0),
+        toml="scenario.angular_velocity_rad_s",
+        kind="numbers",
+        size=3,
+        unit="rad/s",
+    )
+    bounds_s: tuple[float, float] = setting(
+        (10.0, 25.0),
+        toml="optimiser.bounds_s",
+        kind="numbers",
+        size=2,
+        unit="s",
+        doc="close-time search bounds, 0 <= lo < hi <= 60",
+    )
+    budget_runs: int = setting(
+        400, toml="optimiser.budget_runs", unit="runs", minimum=1, maximum=MAX_RUNS
+    )
+    runs_per_point: int = setting(
+        40, toml="optimiser.runs_per_point", unit="runs", minimum=1, maximum=MAX_RUNS
+    )
+    batch_size: int = setting(2, toml="optimiser.batch_size", minimum=1, maximum=64)
+    seed: int = setting(0, toml="optimiser.seed", minimum=0, maximum=_SEED)
+    tolerance: float = setting(
+        0.01, toml="optimiser.tolerance", minimum=0.0, maximum=1.0, exclusive_minimum=True
+    )
+    confirm_n: int = setting(
+        100, toml="optimiser.confirm_n", unit="runs", minimum=0, maximum=MAX_RUNS
+    )
+    rng_seed: int = setting(0, toml="optimiser.rng_seed", minimum=0, maximum=_SEED)
+    grid_step_s: float = setting(
+        1.0, toml="grid.step_s", unit="s", minimum=0.0, exclusive_minimum=True
+    )
+    grid_n: int = setting(100, toml="grid.n", unit="runs", minimum=1, maximum=MAX_RUNS)
+    doe_n: int = setting(100, toml="doe.n", unit="runs", minimum=1, maximum=MAX_RUNS)
+    backend: str = runner_setting("backend")
+    workers: int = runner_setting("workers")
+    scheduler: str | None = runner_setting("scheduler")
+    scheduler_timeout_s: float = runner_setting("scheduler_timeout_s")
+    sa_enabled: bool = setting(True, toml="scenario_aware.enabled")
+    sa_n_scenarios: int = setting(12, toml="scenario_aware.n_scenarios", minimum=3, maximum=10_000)
+    sa_budget_runs: int = setting(
+        160, toml="scenario_aware.budget_runs", unit="runs", minimum=1, maximum=MAX_RUNS
+    )
+    sa_runs_per_point: int = setting(
+        20, toml="scenario_aware.runs_per_point", unit="runs", minimum=1, maximum=MAX_RUNS
+    )
+    sa_n_initial: int = setting(4, toml="scenario_aware.n_initial", minimum=1, maximum=10_000)
+    sa_seed: int = setting(2, toml="scenario_aware.seed", minimum=0, maximum=_SEED)
+    sa_design_seed: int = setting(0, toml="scenario_aware.design_seed", minimum=0, maximum=_SEED)
     reduced: bool = False
     quick: dict[str, Any] = field(default_factory=dict, repr=False)
 
@@ -110,76 +147,17 @@ class BaselineSettings(HasRunner):
         return out
 
 
-#: TOML (section, key) -> BaselineSettings field.
-_KEYS: dict[tuple[str, str], str] = {
-    ("model", "preset"): "preset",
-    ("model", "config"): "model_config",
-    ("scenario", "distance_m"): "distance_m",
-    ("scenario", "orientation_rad"): "orientation_rad",
-    ("scenario", "angular_velocity_rad_s"): "angular_velocity_rad_s",
-    ("optimiser", "bounds_s"): "bounds_s",
-    ("optimiser", "budget_runs"): "budget_runs",
-    ("optimiser", "runs_per_point"): "runs_per_point",
-    ("optimiser", "batch_size"): "batch_size",
-    ("optimiser", "seed"): "seed",
-    ("optimiser", "tolerance"): "tolerance",
-    ("optimiser", "confirm_n"): "confirm_n",
-    ("optimiser", "rng_seed"): "rng_seed",
-    ("grid", "step_s"): "grid_step_s",
-    ("grid", "n"): "grid_n",
-    ("doe", "n"): "doe_n",
-    ("scenario_aware", "enabled"): "sa_enabled",
-    ("scenario_aware", "n_scenarios"): "sa_n_scenarios",
-    ("scenario_aware", "budget_runs"): "sa_budget_runs",
-    ("scenario_aware", "runs_per_point"): "sa_runs_per_point",
-    ("scenario_aware", "n_initial"): "sa_n_initial",
-    ("scenario_aware", "seed"): "sa_seed",
-    ("scenario_aware", "design_seed"): "sa_design_seed",
-    **{("runner", key): key for key in RUNNER_KEYS},
-}
-
-
 def _name(field_name: str) -> str:
-    return field_label(_KEYS, field_name)
-
-
-#: Counts of the study and their bounds (run budgets: at most MAX_RUNS).
-_COUNTS: tuple[tuple[str, int, int], ...] = (
-    ("budget_runs", 1, MAX_RUNS),
-    ("runs_per_point", 1, MAX_RUNS),
-    ("batch_size", 1, 64),
-    ("seed", 0, 2**63 - 1),
-    ("confirm_n", 0, MAX_RUNS),
-    ("rng_seed", 0, 2**63 - 1),
-    ("grid_n", 1, MAX_RUNS),
-    ("doe_n", 1, MAX_RUNS),
-    ("sa_n_scenarios", 3, 10_000),
-    ("sa_budget_runs", 1, MAX_RUNS),
-    ("sa_runs_per_point", 1, MAX_RUNS),
-    ("sa_n_initial", 1, 10_000),
-    ("sa_seed", 0, 2**63 - 1),
-    ("sa_design_seed", 0, 2**63 - 1),
-)
+    return setting_label(BaselineSettings, field_name)
 
 
 def _validate(s: BaselineSettings) -> None:
     """Every field checked, each message naming its ``[section] key`` (before any work)."""
-    check_choice(_name("preset"), s.preset, PRESETS)
-    for name, lo, hi in _COUNTS:
-        check_int(_name(name), getattr(s, name), minimum=lo, maximum=hi)
-    check_float(_name("distance_m"), s.distance_m, minimum=0.0, exclusive_minimum=True)
-    for name in ("orientation_rad", "angular_velocity_rad_s", "bounds_s"):
-        value = getattr(s, name)
-        size = 2 if name == "bounds_s" else 3
-        if not isinstance(value, tuple | list) or len(value) != size:
-            raise InputError(f"{_name(name)} = {value!r}: expected {size} numbers")
-        for v in value:
-            check_float(_name(name), v)
+    check_settings(s)
     t_lo, t_hi = (float(t) for t in s.bounds_s)
     if not 0.0 <= t_lo < t_hi <= 60.0:
         raise InputError(f"{_name('bounds_s')} = {list(s.bounds_s)}: expected 0 <= lo < hi <= 60 s")
-    check_float(_name("tolerance"), s.tolerance, minimum=0.0, maximum=1.0, exclusive_minimum=True)
-    step = check_float(_name("grid_step_s"), s.grid_step_s, minimum=0.0, exclusive_minimum=True)
+    step = float(s.grid_step_s)
     grid_runs = (int((t_hi - t_lo) / step + 1e-9) + 1) * s.grid_n
     if grid_runs > MAX_RUNS:
         raise InputError(
@@ -197,59 +175,20 @@ def _validate(s: BaselineSettings) -> None:
                 f"{_name(name)} = {budget} is smaller than the initial design "
                 f"{n_init} x {per} runs = {n_init * per}"
             )
-    if s.model_config is not None and not isinstance(s.model_config, str):
-        raise InputError(f"{_name('model_config')} = {s.model_config!r}: expected a path")
-    if not isinstance(s.sa_enabled, bool):
-        raise InputError(f"{_name('sa_enabled')} = {s.sa_enabled!r}: expected true or false")
     s.runner  # noqa: B018  (validates the [runner] fields)
 
 
 def load_settings(path: Path | None = None, *, quick: bool = False) -> BaselineSettings:
-    """Read a baseline TOML file (default ``studies/baseline.toml``); ``quick`` applies its
-    ``[quick]`` section and marks the settings reduced.
+    """Read a baseline TOML file (default ``studies/baseline.toml``) with the one settings
+    loader (:func:`capture.settings.load_settings_file`); ``quick`` applies its ``[quick]``
+    section and marks the settings reduced.
 
     :raises InputError: on an unreadable file, malformed TOML, an unknown section/key, a bad
         value (naming its section and key), or ``quick`` on a file without ``[quick]``.
     """
-    path = _DEFAULT_CONFIG if path is None else Path(path)
-    data = load_toml(path)
-    if quick and "quick" not in data:
-        apply_quick(data, quick=True, path=path)  # refuses: no [quick] section
-    if isinstance(data.get("runner"), dict):
-        runner_section(data["runner"], where=f"{path} [runner]")
-    names = {f.name for f in fields(BaselineSettings)}
-    values: dict[str, Any] = {}
-    sections = {s for s, _ in _KEYS} | {"quick"}
-    for section, table in data.items():
-        if section not in sections or not isinstance(table, dict):
-            raise InputError(
-                f"{path}: unknown section [{section}]; allowed: {', '.join(sorted(sections))}"
-            )
-        if section == "quick":
-            for key in table:
-                if key not in names:
-                    raise InputError(f"{path}: unknown key {key!r} in [quick]")
-            values["quick"] = dict(table)
-            continue
-        for key, value in table.items():
-            if (section, key) not in _KEYS:
-                allowed = ", ".join(k for s, k in _KEYS if s == section)
-                raise InputError(f"{path}: unknown key {key!r} in [{section}]; allowed: {allowed}")
-            values[_KEYS[(section, key)]] = tuple(value) if isinstance(value, list) else value
-    try:
-        settings = BaselineSettings(**values)
-    except InputError as err:
-        raise InputError(f"{path} {err}") from err
-    if quick:
-        over: dict[str, Any] = {
-            k: tuple(v) if isinstance(v, list) else v for k, v in settings.quick.items()
-        }
-        over["reduced"] = True
-        try:
-            settings = replace(settings, **over)
-        except InputError as err:
-            raise InputError(f"{path} (with [quick]) {err}") from err
-    return settings
+    return load_settings_file(
+        BaselineSettings, _DEFAULT_CONFIG if path is None else path, quick=quick
+    )
 
 
 def _bound_tolerance_s(bounds_s: tuple[float, float], resolution_s: float = 0.01) -> float:

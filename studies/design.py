@@ -24,10 +24,10 @@ deterministic given their data and replay from the store).  ``--quick`` applies 
 default file's ``[quick]`` makes the 9x9 net the target fidelity and the 7x7 net
 (``preset("tiny")``) the cheap one, so "full net" above reads "9x9 net" there.
 
-Settings are read by :func:`load_settings` (:mod:`studies.study_settings`: one TOML loader and
-``[quick]`` overlay) and validated whole at load time (every field, with its file, section,
-value and range in the message); the runner is the shared ``[runner]`` section
-(:class:`studies.runner.RunnerSettings`); ``OUT`` is claimed by
+Settings are read by :func:`load_settings` (:func:`capture.settings.load_settings_file`: the
+one settings loader and ``[quick]`` overlay) and validated whole at load time (every field,
+with its file, section, value and range in the message); the runner is the shared
+``[runner]`` section (:class:`studies.runner.RunnerSettings`); ``OUT`` is claimed by
 :func:`studies.outputs.claim_output_dir` (``--force`` to write into a foreign folder) and every
 JSON file is strict JSON.  The console wiring is :mod:`studies.cli.design`.
 """
@@ -36,12 +36,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 from capture.config import PRESETS, is_reduced_preset
-from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
+from capture.settings import check_settings, load_settings_file, setting, setting_label
+from capture.validation import MAX_RUNS, InputError, check_float
 from studies.design_plots import plot_convergence, plot_slice
 from studies.outputs import (
     check_output_dir,
@@ -50,12 +51,12 @@ from studies.outputs import (
     progress_printer,
     write_text,
 )
-from studies.runner import RUNNER_KEYS, HasRunner, field_label
-from studies.study_settings import build_settings, read_study_file
+from studies.runner import HasRunner, runner_setting
 
 __all__ = ["DesignStudySettings", "load_settings", "run_design_study"]
 
 _DEFAULT_CONFIG = Path(__file__).with_name("design.toml")
+_MAX_SEED = 2**63 - 1
 
 #: The methods of the study: (method, store study-name prefix).
 _METHODS = (("multi_fidelity", "design:mf"), ("single_fidelity", "design:sf"))
@@ -67,30 +68,40 @@ class DesignStudySettings(HasRunner):
     every field is validated on construction (:class:`~capture.validation.InputError` naming
     its ``[section] key``, the value and the allowed range)."""
 
-    high: str = "full"
-    low: str = "small"
-    model_config: str | None = None
-    design: dict[str, Any] = field(default_factory=dict)
-    form: str = "rbdo"
-    target: float = 0.9
-    budget_runs: float = 600.0
-    runs_per_point: int = 20
-    batch_size: int = 2
-    seed: int = 0
-    confirm_n: int = 100
-    rng_seed: int = 0
-    acquisition: str = "mes"
-    num_fantasies: int = 8
-    num_restarts: int = 4
-    raw_samples: int = 64
-    single_fidelity: bool = True
-    seed_close_time_s: float = 16.0
-    cost_per_run_s: dict[str, float] | None = None
-    high_reserve: float = 0.2
-    backend: str = "batch"
-    workers: int = 2
-    scheduler: str | None = None
-    scheduler_timeout_s: float = 10.0
+    high: str = setting("full", toml="model.high", choices=PRESETS, doc="target fidelity")
+    low: str = setting("small", toml="model.low", choices=PRESETS, doc="cheap fidelity")
+    model_config: str | None = setting(None, toml="model.config", kind="path")
+    design: dict[str, Any] = setting(  # noqa: RUF009  (a dataclass field)
+        toml="design", kind="", default_factory=dict, doc="[lower, upper] or a value per variable"
+    )
+    form: str = setting("rbdo", toml="problem.form", choices=("rbdo", "max_reliability"))
+    target: float = setting(0.9, toml="problem.target", kind="")
+    budget_runs: float = setting(600.0, toml="optimiser.budget_runs", kind="", unit="runs")
+    runs_per_point: int = setting(
+        20, toml="optimiser.runs_per_point", unit="runs", minimum=1, maximum=MAX_RUNS
+    )
+    batch_size: int = setting(2, toml="optimiser.batch_size", minimum=1, maximum=64)
+    seed: int = setting(0, toml="optimiser.seed", minimum=0, maximum=_MAX_SEED)
+    confirm_n: int = setting(
+        100, toml="optimiser.confirm_n", unit="runs", minimum=0, maximum=MAX_RUNS
+    )
+    rng_seed: int = setting(0, toml="optimiser.rng_seed", minimum=0, maximum=_MAX_SEED)
+    acquisition: str = setting("mes", toml="optimiser.acquisition", choices=("mes", "kg"))
+    num_fantasies: int = setting(8, toml="optimiser.num_fantasies", minimum=1, maximum=1024)
+    num_restarts: int = setting(4, toml="optimiser.num_restarts", minimum=1, maximum=1000)
+    raw_samples: int = setting(64, toml="optimiser.raw_samples", minimum=1, maximum=100_000)
+    single_fidelity: bool = setting(True, toml="optimiser.single_fidelity")
+    seed_close_time_s: float = setting(
+        16.0, toml="optimiser.seed_close_time_s", unit="s", minimum=0.0, maximum=60.0
+    )
+    cost_per_run_s: dict[str, float] | None = setting(  # noqa: RUF009  (a dataclass field)
+        None, toml="optimiser.cost_per_run_s", kind="", unit="s"
+    )
+    high_reserve: float = setting(0.2, toml="optimiser.high_reserve", kind="")
+    backend: str = runner_setting("backend")
+    workers: int = runner_setting("workers")
+    scheduler: str | None = runner_setting("scheduler")
+    scheduler_timeout_s: float = runner_setting("scheduler_timeout_s")
     reduced: bool = False
 
     def __post_init__(self) -> None:
@@ -134,50 +145,19 @@ _BO_FIELDS: tuple[str, ...] = (
     "high_reserve",
 )
 
-#: TOML (section, key) -> DesignStudySettings field (``[design]`` is read whole).
-_KEYS: dict[tuple[str, str], str] = {
-    ("model", "high"): "high",
-    ("model", "low"): "low",
-    ("model", "config"): "model_config",
-    ("problem", "form"): "form",
-    ("problem", "target"): "target",
-    **{
-        ("optimiser", k): k
-        for k in (*_BO_FIELDS, "single_fidelity", "seed_close_time_s", "cost_per_run_s")
-    },
-    **{("runner", key): key for key in RUNNER_KEYS},
-}
-
-_MAX_SEED = 2**63 - 1
-#: Counts of the study and their bounds (run budgets: at most MAX_RUNS).
-_COUNTS: tuple[tuple[str, int, int], ...] = (
-    ("runs_per_point", 1, MAX_RUNS),
-    ("batch_size", 1, 64),
-    ("seed", 0, _MAX_SEED),
-    ("confirm_n", 0, MAX_RUNS),
-    ("rng_seed", 0, _MAX_SEED),
-    ("num_fantasies", 1, 1024),
-    ("num_restarts", 1, 1000),
-    ("raw_samples", 1, 100_000),
-)
-
 
 def _name(field_name: str) -> str:
-    return field_label(_KEYS, field_name)
+    return setting_label(DesignStudySettings, field_name)
 
 
 def _validate(s: DesignStudySettings) -> None:
     """Every field checked, each message naming its ``[section] key`` (before any work)."""
     from surrogates.design import DesignSpace
 
-    for name in ("high", "low"):
-        check_choice(_name(name), getattr(s, name), PRESETS)
+    check_settings(s)
     if s.low == s.high:
         raise InputError(f"{_name('low')} = {s.low!r}: expected a model other than high")
-    if s.model_config is not None and not isinstance(s.model_config, str):
-        raise InputError(f"{_name('model_config')} = {s.model_config!r}: expected a path")
     space = DesignSpace.from_dict(s.design)
-    check_choice(_name("form"), s.form, ("rbdo", "max_reliability"))
     target = check_float(
         _name("target"), s.target, minimum=0.0, maximum=1.0, exclusive_minimum=True
     )
@@ -186,14 +166,6 @@ def _validate(s: DesignStudySettings) -> None:
     budget = check_float(
         _name("budget_runs"), s.budget_runs, minimum=0.0, maximum=MAX_RUNS, exclusive_minimum=True
     )
-    for name, lo, hi in _COUNTS:
-        check_int(_name(name), getattr(s, name), minimum=lo, maximum=hi)
-    check_choice(_name("acquisition"), s.acquisition, ("mes", "kg"))
-    if not isinstance(s.single_fidelity, bool):
-        raise InputError(
-            f"{_name('single_fidelity')} = {s.single_fidelity!r}: expected true or false"
-        )
-    check_float(_name("seed_close_time_s"), s.seed_close_time_s, minimum=0.0, maximum=60.0)
     _check_costs(s)
     # The target-fidelity part of each search's initial design must fit the budget (the
     # cheap part's cost is measured from its runs).
@@ -249,10 +221,9 @@ def load_settings(path: Path | None = None, *, quick: bool = False) -> DesignStu
         value (naming the file, its section and key, the value and the allowed range), or
         ``quick`` on a file without ``[quick]``.
     """
-    path = _DEFAULT_CONFIG if path is None else Path(path)
-    values = read_study_file(path, _KEYS, quick=quick, tables={"design": "design"})
-    where = f"{path} (with [quick])" if quick else path
-    return build_settings(DesignStudySettings, {**values, "reduced": quick}, where)
+    return load_settings_file(
+        DesignStudySettings, _DEFAULT_CONFIG if path is None else path, quick=quick
+    )
 
 
 def _method_summary(res: Any, target: float, form: str) -> dict[str, Any]:

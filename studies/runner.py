@@ -15,17 +15,21 @@ Example::
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
-from capture.settings import check_keys
+from capture.settings import setting
 from capture.validation import InputError, check_choice, check_float, check_int
 
 if TYPE_CHECKING:
     from reliability.runners import Runner
 
-__all__ = ["RUNNER_KEYS", "HasRunner", "RunnerSettings", "field_label", "runner_section"]
+__all__ = [
+    "RUNNER_KEYS",
+    "HasRunner",
+    "RunnerSettings",
+    "runner_setting",
+]
 
 #: The backends of :func:`reliability.runners.make_runner` (kept here so that validating a
 #: settings file does not import the runners).
@@ -112,26 +116,8 @@ class HasRunner:
 RUNNER_KEYS: tuple[str, ...] = tuple(f.name for f in fields(RunnerSettings) if f.name != "where")
 
 
-def runner_section(table: object, *, where: str) -> dict[str, Any]:
-    """The checked keys of a TOML ``[runner]`` table (unknown keys refused).
-
-    :param where: the table in messages, e.g. ``"studies/baseline.toml [runner]"``.
-    :return: the table as a dict (validated together with the defaults by
-        :class:`RunnerSettings`).
-    :raises InputError: when it is not a table or has a key that is not in :data:`RUNNER_KEYS`.
-    """
-    if not isinstance(table, Mapping):
-        raise InputError(f"{where} must be a table, got {table!r}")
-    check_keys(table, RUNNER_KEYS, where=where)
-    return dict(table)
-
-
-def field_label(keys: Mapping[tuple[str, str], str], field_name: str) -> str:
-    """``[section] key`` of a settings field as a TOML file writes it.
-
-    :param keys: the settings file's ``(section, key) -> field name`` map.
-    """
-    for (section, key), name in keys.items():
-        if name == field_name:
-            return f"[{section}] {key}"
-    return field_name
+def runner_setting(name: str) -> Any:
+    """The settings-dataclass field of ``[runner] name`` (one of :data:`RUNNER_KEYS`) with
+    :class:`RunnerSettings`'s default; :class:`RunnerSettings` checks its value."""
+    default = {f.name: f.default for f in fields(RunnerSettings)}[name]
+    return setting(default, toml=f"runner.{name}", kind="", unit="s" if name.endswith("_s") else "")

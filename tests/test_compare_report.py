@@ -392,7 +392,9 @@ def test_settings_files_full_and_quick() -> None:
 def test_settings_errors(tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text("[study]\nruns = 3\n")
-    with pytest.raises(InputError, match="unknown key 'runs' in \\[study\\]"):
+    with pytest.raises(
+        InputError, match=r"unknown key 'runs' in .*bad\.toml \[study\]; allowed keys: "
+    ):
         load_settings(bad)
     bad.write_text("[baseline.overrides]\nbudget = 3\n")
     with pytest.raises(ReportInputError, match="unknown baseline setting 'budget'"):

@@ -107,5 +107,5 @@ def test_cli_parser_and_settings_errors(tmp_path: Path) -> None:
     assert not full.reduced and full.preset == "full" and full.confirm_n == 100
     bad = tmp_path / "bad.toml"
     bad.write_text("[optimiser]\nbudget = 3\n")
-    with pytest.raises(ValueError, match="unknown key 'budget' in \\[optimiser\\]"):
+    with pytest.raises(ValueError, match=r"unknown key 'budget' in .* \[optimiser\]"):
         load_settings(bad)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from capture.config import CaptureConfig, ConfigError
-from capture.settings import apply_quick, check_keys, load_toml
+from capture.settings import check_keys, load_toml
 from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
 from policy.config import PolicyConfig, PolicyConfigError
 from reliability.store import StudyMismatchError
@@ -81,26 +81,6 @@ def test_load_toml(tmp_path: Path) -> None:
     broken.write_text("[grid]\nn = = 3\n", encoding="utf-8")
     with pytest.raises(InputError, match=r"malformed TOML in .*broken\.toml.*line 2"):
         load_toml(broken)
-
-
-def test_apply_quick_merges_nested_tables() -> None:
-    data = {
-        "grid": {"n": 100, "step_s": 1.0},
-        "seed": 1,
-        "quick": {"grid": {"n": 10}, "seed": 2, "extra": {"a": 1}},
-    }
-    quick = apply_quick(data, quick=True, path="s.toml")
-    assert quick == {"grid": {"n": 10, "step_s": 1.0}, "seed": 2, "extra": {"a": 1}}
-    assert apply_quick(data, quick=False, path="s.toml") == {
-        "grid": {"n": 100, "step_s": 1.0},
-        "seed": 1,
-    }
-    assert data["grid"] == {"n": 100, "step_s": 1.0}  # not modified
-    with pytest.raises(InputError, match=r"^s\.toml has no \[quick\] section"):
-        apply_quick({"grid": {}}, quick=True, path="s.toml")
-    assert apply_quick({"grid": {}}, quick=False, path="s.toml") == {"grid": {}}
-    with pytest.raises(InputError, match=r"\[quick\] must be a table"):
-        apply_quick({"quick": 3}, quick=False, path="s.toml")
 
 
 def test_check_keys() -> None:

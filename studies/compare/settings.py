@@ -6,14 +6,14 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from capture.config import PRESETS, is_reduced_preset
-from capture.settings import apply_quick as apply_quick_table
-from capture.settings import load_toml
-from capture.validation import MAX_RUNS, check_int
+from capture.settings import apply_quick as apply_quick_overlay
+from capture.settings import check_settings, load_settings_file, setting
+from capture.validation import MAX_RUNS
 from studies.compare.records import (
     CONTROL_KEYS,
     POLICY_ACTIONS,
@@ -21,11 +21,12 @@ from studies.compare.records import (
     SECOND_POLICY,
     ReportInputError,
 )
-from studies.runner import RUNNER_KEYS, HasRunner, field_label, runner_section
+from studies.runner import HasRunner, runner_setting
 
 __all__ = ["CompareSettings", "apply_quick", "load_settings"]
 
 _DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "compare.toml"
+_SEED = 2**63 - 1
 
 
 @dataclass(frozen=True)
@@ -80,68 +81,77 @@ class CompareSettings(HasRunner):
     :param source: the TOML file these settings came from (None: built in Python).
     """
 
-    preset: str = "full"
-    model_config: str | None = None
-    seed: int = 100
-    scenario_n: int = 100
-    doe_n: int = 100
-    distance_bins: int = 3
-    omega_bins: int = 2
-    n_bootstrap: int = 2000
-    baseline_config: str | None = None
-    baseline_overrides: dict[str, Any] = field(default_factory=dict)
-    policy_config: str | None = None
-    policy_total_steps: int | None = 1_500_000
-    policy_n_envs: int | None = None
-    policy_checkpoint_interval: int | None = None
-    policy_seeds: int = 1
-    select_n_eval: int = 50
-    select_n_confirm: int = 100
-    select_seed: int = 10
-    policy_actions: str = "deterministic"
-    sensitivity: bool = True
-    sensitivity_method: str = "morris"
-    sensitivity_n_base: int = 4
-    sensitivity_num_levels: int = 4
-    sensitivity_seed: int = 200
-    render: bool = True
-    render_frames: int = 6
-    render_width: int = 480
-    render_height: int = 360
-    render_backend: str = "auto"
-    backend: str = "batch"
-    workers: int = 2
-    scheduler: str | None = None
-    scheduler_timeout_s: float = 10.0
-    rules: tuple[dict[str, Any], ...] = ()
+    preset: str = setting("full", toml="model.preset", kind="", choices=PRESETS)
+    model_config: str | None = setting(None, toml="model.config", kind="", relative=True)
+    seed: int = setting(100, toml="study.seed", minimum=0, maximum=_SEED)
+    scenario_n: int = setting(
+        100, toml="study.scenario_n", unit="runs", minimum=1, maximum=MAX_RUNS
+    )
+    doe_n: int = setting(100, toml="study.doe_n", unit="runs", minimum=2, maximum=MAX_RUNS)
+    distance_bins: int = setting(3, toml="study.distance_bins", minimum=1, maximum=100)
+    omega_bins: int = setting(2, toml="study.omega_bins", minimum=1, maximum=100)
+    n_bootstrap: int = setting(2000, toml="study.n_bootstrap", minimum=0, maximum=MAX_RUNS)
+    baseline_config: str | None = setting(None, toml="baseline.config", kind="", relative=True)
+    baseline_overrides: dict[str, Any] = setting(  # noqa: RUF009  (a dataclass field)
+        toml="baseline.overrides", kind="", default_factory=dict
+    )
+    policy_config: str | None = setting(None, toml="policy.config", kind="", relative=True)
+    policy_total_steps: int | None = setting(
+        1_500_000,
+        toml="policy.total_steps",
+        unit="steps",
+        minimum=1,
+        maximum=10**10,
+        optional=True,
+    )
+    policy_n_envs: int | None = setting(
+        None, toml="policy.n_envs", kind="int", minimum=1, maximum=10**10
+    )
+    policy_checkpoint_interval: int | None = setting(
+        None,
+        toml="policy.checkpoint_interval",
+        kind="int",
+        unit="steps",
+        minimum=1,
+        maximum=10**10,
+    )
+    policy_seeds: int = setting(1, toml="policy.seeds", minimum=1, maximum=100)
+    select_n_eval: int = setting(
+        50, toml="policy.select_n_eval", unit="runs", minimum=1, maximum=MAX_RUNS
+    )
+    select_n_confirm: int = setting(
+        100, toml="policy.select_n_confirm", unit="runs", minimum=1, maximum=MAX_RUNS
+    )
+    select_seed: int = setting(10, toml="policy.select_seed", minimum=0, maximum=_SEED)
+    policy_actions: str = setting(
+        "deterministic", toml="policy.actions", kind="", choices=POLICY_ACTIONS
+    )
+    sensitivity: bool = setting(True, toml="sensitivity.enabled", kind="")
+    sensitivity_method: str = setting(
+        "morris", toml="sensitivity.method", kind="", choices=("morris", "sobol")
+    )
+    sensitivity_n_base: int = setting(4, toml="sensitivity.n_base", minimum=2, maximum=MAX_RUNS)
+    sensitivity_num_levels: int = setting(4, toml="sensitivity.num_levels", minimum=2, maximum=1000)
+    sensitivity_seed: int = setting(200, toml="sensitivity.seed", minimum=0, maximum=_SEED)
+    render: bool = setting(True, toml="render.enabled", kind="")
+    render_frames: int = setting(6, toml="render.n_frames", minimum=1, maximum=10_000)
+    render_width: int = setting(480, toml="render.width", unit="px", minimum=16, maximum=8192)
+    render_height: int = setting(360, toml="render.height", unit="px", minimum=16, maximum=8192)
+    render_backend: str = setting(
+        "auto", toml="render.backend", kind="", choices=("auto", "mujoco", "matplotlib")
+    )
+    backend: str = runner_setting("backend")
+    workers: int = runner_setting("workers")
+    scheduler: str | None = runner_setting("scheduler")
+    scheduler_timeout_s: float = runner_setting("scheduler_timeout_s")
+    rules: tuple[dict[str, Any], ...] = setting((), toml="rules", kind="")
     reduced: bool = False
     quick_applied: bool = False
     quick: dict[str, Any] = field(default_factory=dict, repr=False)
     source: str | None = None
 
     def __post_init__(self) -> None:
-        for name, lo in (
-            ("seed", 0),
-            ("scenario_n", 1),
-            ("doe_n", 2),
-            ("distance_bins", 1),
-            ("omega_bins", 1),
-            ("n_bootstrap", 0),
-            ("policy_seeds", 1),
-            ("select_n_eval", 1),
-            ("select_n_confirm", 1),
-            ("select_seed", 0),
-            ("sensitivity_n_base", 2),
-            ("sensitivity_num_levels", 2),
-            ("sensitivity_seed", 0),
-            ("render_frames", 1),
-            ("render_width", 16),
-            ("render_height", 16),
-        ):
-            check_int(_name(name), getattr(self, name), minimum=lo, maximum=_MAXIMA.get(name))
-        for name in ("policy_total_steps", "policy_n_envs", "policy_checkpoint_interval"):
-            if getattr(self, name) is not None:
-                check_int(_name(name), getattr(self, name), minimum=1, maximum=10**10)
+        check_settings(self)
         self.runner  # noqa: B018  (validates the [runner] fields)
         if self.preset not in PRESETS:
             raise ReportInputError(
@@ -160,10 +170,9 @@ class CompareSettings(HasRunner):
             raise ReportInputError(
                 f"sensitivity method = {self.sensitivity_method!r} must be 'morris' or 'sobol'"
             )
-        if not isinstance(self.baseline_overrides, Mapping):
-            raise ReportInputError(
-                f"baseline overrides must be a table, got {self.baseline_overrides!r}"
-            )
+        object.__setattr__(
+            self, "baseline_overrides", _check_baseline_overrides(self.baseline_overrides)
+        )
         if is_reduced_preset(self.preset) and not self.reduced:
             object.__setattr__(self, "reduced", True)
         object.__setattr__(self, "rules", _checked_rules(self.rules))
@@ -228,74 +237,17 @@ def _checked_rules(entries: Any) -> tuple[dict[str, Any], ...]:
     return tuple(out)
 
 
-#: Upper bounds of the counts (run budgets: MAX_RUNS).
-_MAXIMA: dict[str, int] = {
-    "seed": 2**63 - 1,
-    "scenario_n": MAX_RUNS,
-    "doe_n": MAX_RUNS,
-    "distance_bins": 100,
-    "omega_bins": 100,
-    "n_bootstrap": MAX_RUNS,
-    "policy_seeds": 100,
-    "select_n_eval": MAX_RUNS,
-    "select_n_confirm": MAX_RUNS,
-    "select_seed": 2**63 - 1,
-    "sensitivity_n_base": MAX_RUNS,
-    "sensitivity_num_levels": 1000,
-    "sensitivity_seed": 2**63 - 1,
-    "render_frames": 10_000,
-    "render_width": 8192,
-    "render_height": 8192,
-}
-
-
-def _name(field_name: str) -> str:
-    return field_label(_KEYS, field_name)
-
-
-#: TOML (section, key) -> CompareSettings field.
-_KEYS: dict[tuple[str, str], str] = {
-    ("model", "preset"): "preset",
-    ("model", "config"): "model_config",
-    ("study", "seed"): "seed",
-    ("study", "scenario_n"): "scenario_n",
-    ("study", "doe_n"): "doe_n",
-    ("study", "distance_bins"): "distance_bins",
-    ("study", "omega_bins"): "omega_bins",
-    ("study", "n_bootstrap"): "n_bootstrap",
-    ("baseline", "config"): "baseline_config",
-    ("baseline", "overrides"): "baseline_overrides",
-    ("policy", "config"): "policy_config",
-    ("policy", "total_steps"): "policy_total_steps",
-    ("policy", "n_envs"): "policy_n_envs",
-    ("policy", "checkpoint_interval"): "policy_checkpoint_interval",
-    ("policy", "seeds"): "policy_seeds",
-    ("policy", "select_n_eval"): "select_n_eval",
-    ("policy", "select_n_confirm"): "select_n_confirm",
-    ("policy", "select_seed"): "select_seed",
-    ("policy", "actions"): "policy_actions",
-    ("sensitivity", "enabled"): "sensitivity",
-    ("sensitivity", "method"): "sensitivity_method",
-    ("sensitivity", "n_base"): "sensitivity_n_base",
-    ("sensitivity", "num_levels"): "sensitivity_num_levels",
-    ("sensitivity", "seed"): "sensitivity_seed",
-    ("render", "enabled"): "render",
-    ("render", "n_frames"): "render_frames",
-    ("render", "width"): "render_width",
-    ("render", "height"): "render_height",
-    ("render", "backend"): "render_backend",
-    **{("runner", key): key for key in RUNNER_KEYS},
-}
-_PATH_FIELDS = ("model_config", "baseline_config", "policy_config")
-
-
 def _baseline_fields() -> set[str]:
     from studies.baseline import BaselineSettings
 
     return {f.name for f in fields(BaselineSettings)} - {"quick", "reduced"}
 
 
-def _check_baseline_overrides(where: str, table: Mapping[str, Any]) -> dict[str, Any]:
+def _check_baseline_overrides(table: Any) -> dict[str, Any]:
+    """``[baseline] overrides``: BaselineSettings fields (TOML arrays as tuples)."""
+    where = "[baseline] overrides"
+    if not isinstance(table, Mapping):
+        raise ReportInputError(f"{where} = {table!r}: expected a table of baseline settings")
     allowed = _baseline_fields()
     for key in table:
         if key not in allowed:
@@ -306,62 +258,35 @@ def _check_baseline_overrides(where: str, table: Mapping[str, Any]) -> dict[str,
 
 
 def load_settings(path: str | Path | None = None, *, quick: bool = False) -> CompareSettings:
-    """Read a compare TOML file (default ``studies/compare.toml``).
+    """Read a compare TOML file (default ``studies/compare.toml``) with the one settings
+    loader (:func:`capture.settings.load_settings_file`).
 
     Relative paths in it are resolved against the file's folder.  ``quick`` applies its
-    ``[quick]`` section (flat CompareSettings field names, plus ``[quick.baseline]`` overrides
-    of the baseline settings over the baseline file's own ``[quick]`` section) and marks the
-    settings REDUCED.
+    ``[quick]`` section (same schema; ``[quick.baseline.overrides]`` merges over
+    ``[baseline.overrides]``, which apply over the baseline file's own ``[quick]``) and marks
+    the settings REDUCED.  The older ``[quick.baseline]`` table of baseline settings is read
+    as ``[quick.baseline.overrides]``.
 
-    :raises ReportInputError: on an unreadable file, malformed TOML, an unknown section or key.
+    :raises InputError: on an unreadable file, malformed TOML, an unknown section or key, a
+        bad value (naming the file, its ``[section] key``, the value and the allowed range).
     """
     path = _DEFAULT_CONFIG if path is None else Path(path)
-    data = load_toml(path)
-    if quick and "quick" not in data:
-        apply_quick_table(data, quick=True, path=path)  # refuses: no [quick] section
-    if isinstance(data.get("runner"), Mapping):
-        runner_section(data["runner"], where=f"{path} [runner]")
-    names = {f.name for f in fields(CompareSettings)} - {
-        "quick",
-        "source",
-        "reduced",
-        "quick_applied",
-        "rules",
-    }
-    sections = {s for s, _ in _KEYS} | {"quick"}
-    values: dict[str, Any] = {"source": str(path.resolve())}
+    return load_settings_file(
+        CompareSettings, path, quick=quick, prepare=_prepare, source=str(path.resolve())
+    )
+
+
+def _prepare(data: dict[str, Any], path: Path) -> dict[str, Any]:
+    """The parsed file with ``[[rules]]`` paths resolved and an older ``[quick.baseline]``
+    (baseline settings) moved to ``[quick.baseline.overrides]``."""
     if "rules" in data:
-        values["rules"] = _rules_table(data.pop("rules"), path)
-    for section, table in data.items():
-        if section not in sections or not isinstance(table, dict):
-            raise ReportInputError(
-                f"{path}: unknown section [{section}]; allowed: {', '.join(sorted(sections))}"
-            )
-        if section == "quick":
-            quick_table = dict(table)
-            for key, value in quick_table.items():
-                if key == "baseline":
-                    quick_table[key] = _check_baseline_overrides(f"{path} [quick.baseline]", value)
-                elif key not in names:
-                    raise ReportInputError(f"{path}: unknown key {key!r} in [quick]")
-            values["quick"] = quick_table
-            continue
-        for key, value in table.items():
-            if (section, key) not in _KEYS:
-                allowed = ", ".join(k for s, k in _KEYS if s == section)
-                raise ReportInputError(
-                    f"{path}: unknown key {key!r} in [{section}]; allowed: {allowed}"
-                )
-            name = _KEYS[(section, key)]
-            if name == "baseline_overrides":
-                value = _check_baseline_overrides(f"{path} [baseline.overrides]", value)
-            values[name] = value
-    for name in _PATH_FIELDS:
-        if values.get(name):
-            p = Path(values[name])
-            values[name] = str(p if p.is_absolute() else (path.parent / p).resolve())
-    settings = CompareSettings(**values)
-    return apply_quick(settings) if quick else settings
+        data["rules"] = _rules_table(data["rules"], path)
+    quick = data.get("quick")
+    if isinstance(quick, Mapping) and isinstance(quick.get("baseline"), Mapping):
+        table = quick["baseline"]
+        if set(table) - {"config", "overrides"}:
+            data["quick"] = {**quick, "baseline": {"overrides": dict(table)}}
+    return data
 
 
 def _rules_table(entries: Any, path: Path) -> list[Any]:
@@ -381,8 +306,6 @@ def _rules_table(entries: Any, path: Path) -> list[Any]:
 
 
 def apply_quick(settings: CompareSettings) -> CompareSettings:
-    """``settings`` with its ``[quick]`` section applied and marked REDUCED."""
-    over = dict(settings.quick)
-    quick_baseline = over.pop("baseline", {})
-    out = replace(settings, **over, reduced=True, quick_applied=True)
-    return replace(out, baseline_overrides={**out.baseline_overrides, **quick_baseline})
+    """``settings`` with its ``[quick]`` section applied and marked REDUCED (the one overlay,
+    :func:`capture.settings.apply_quick`)."""
+    return apply_quick_overlay(settings, where=settings.source)
