@@ -47,6 +47,7 @@ __all__ = [
     "load_toml",
     "plain_table",
     "read_config_file",
+    "section_values",
     "setting",
     "setting_label",
     "settings_keys",
@@ -319,6 +320,14 @@ def setting_label(cls: Any, name: str) -> str:
     """``[section] key`` of field ``name`` of a settings class (the name if undeclared)."""
     meta = next((s for n, s in _settings_of(cls) if n == name), None)
     return name if meta is None else meta.label
+
+
+def section_values(settings: Any, section: str) -> dict[str, Any]:
+    """``{key: value}`` of one ``[section]`` of a settings object, keyed as its file writes
+    them (so a section whose keys are another settings class's fields passes on whole)."""
+    return {
+        s.key: getattr(settings, name) for name, s in _settings_of(settings) if s.section == section
+    }
 
 
 def check_settings(obj: Any) -> None:

@@ -42,7 +42,13 @@ from pathlib import Path
 from typing import Any
 
 from capture.config import PRESETS, is_reduced_preset
-from capture.settings import check_settings, load_settings_file, setting, setting_label
+from capture.settings import (
+    check_settings,
+    load_settings_file,
+    section_values,
+    setting,
+    setting_label,
+)
 from capture.validation import MAX_RUNS, InputError
 from studies.baseline_plots import plot_gp, plot_scenario_aware
 from studies.outputs import (
@@ -234,21 +240,22 @@ class _Context:
 
 
 def _bo_settings(settings: BaselineSettings, *, scenario_aware: bool = False) -> Any:
-    """The :class:`surrogates.BOSettings` of the baseline's search, or (``scenario_aware``) of
-    each scenario-aware training scenario's: the settings fields of the same names (``sa_``
-    prefixed for the training), on ``BOSettings()`` or on ``SCENARIO_AWARE_BO`` (no
-    confirmation)."""
+    """The :class:`surrogates.BOSettings` of the baseline's search: the ``[optimiser]`` keys,
+    which are BOSettings fields, on ``BOSettings()``; or (``scenario_aware``) of each
+    scenario-aware training scenario's: the ``[scenario_aware]`` keys that are BOSettings
+    fields with the ``[optimiser]`` search bounds, batch size, tolerance and generator seed, on
+    ``SCENARIO_AWARE_BO`` (no confirmation)."""
     from surrogates.optimise import BOSettings
     from surrogates.scenario_aware import SCENARIO_AWARE_BO
 
-    own: tuple[str, ...] = ("budget_runs", "runs_per_point", "seed")
-    if scenario_aware:
-        base, prefix, own = SCENARIO_AWARE_BO, "sa_", (*own, "n_initial")
-    else:
-        base, prefix, own = BOSettings(), "", (*own, "confirm_n")
-    values = {name: getattr(settings, prefix + name) for name in own}
-    shared = {name: getattr(settings, name) for name in ("batch_size", "tolerance", "rng_seed")}
-    return base.replace(bounds_s=tuple(settings.bounds_s), **values, **shared)
+    search = section_values(settings, "optimiser")
+    search["bounds_s"] = tuple(search["bounds_s"])
+    if not scenario_aware:
+        return BOSettings().replace(**search)
+    training = section_values(settings, "scenario_aware")
+    own = {k: training[k] for k in ("budget_runs", "runs_per_point", "seed", "n_initial")}
+    shared = {k: search[k] for k in ("bounds_s", "batch_size", "tolerance", "rng_seed")}
+    return SCENARIO_AWARE_BO.replace(**shared, **own)
 
 
 def run_baseline(

@@ -271,3 +271,23 @@ def test_compare_quick_baseline_overrides_old_and_new_form(tmp_path: Path) -> No
         full = load_settings(path)
         assert full.baseline_overrides == {"budget_runs": 80, "grid_n": 9} and full.doe_n == 100
         assert not full.reduced and not full.quick_applied
+
+
+@pytest.mark.parametrize("quick", [False, True])
+def test_baseline_bo_settings_are_its_sections(quick: bool) -> None:
+    """``[optimiser]`` and ``[scenario_aware]`` pass on as BOSettings by their keys: the same
+    settings as the old hand map of ``sa_``-prefixed fields."""
+    from studies.baseline import _bo_settings, load_settings
+    from surrogates.optimise import BOSettings
+    from surrogates.scenario_aware import SCENARIO_AWARE_BO
+
+    s = load_settings(quick=quick)
+    shared = {"batch_size": s.batch_size, "tolerance": s.tolerance, "rng_seed": s.rng_seed}
+    assert _bo_settings(s) == BOSettings().replace(
+        bounds_s=tuple(s.bounds_s), budget_runs=s.budget_runs, runs_per_point=s.runs_per_point,
+        seed=s.seed, confirm_n=s.confirm_n, **shared,
+    )  # fmt: skip
+    assert _bo_settings(s, scenario_aware=True) == SCENARIO_AWARE_BO.replace(
+        bounds_s=tuple(s.bounds_s), budget_runs=s.sa_budget_runs,
+        runs_per_point=s.sa_runs_per_point, seed=s.sa_seed, n_initial=s.sa_n_initial, **shared,
+    )  # fmt: skip
