@@ -1,4 +1,5 @@
-"""Policy-training configuration: ``[env]``, ``[ppo]``, ``[train]`` tables of a TOML file.
+"""Policy-training configuration: ``[env]``, ``[ppo]``, ``[train]`` tables of a TOML file, and a
+``[quick]`` table of the same schema for ``tethernet train --quick``.
 
 Defaults (``policy/default.toml``) are seed Table 6 with the SB2 → SB3 mapping of
 :mod:`policy.train`.  Every key is optional; an unknown section or key, a wrong type or a value
@@ -346,15 +347,38 @@ class PolicyConfig:
         return dataclasses.replace(base, **kwargs)
 
     @classmethod
-    def from_toml(cls, path: str | Path | None = None) -> PolicyConfig:
+    def from_toml(cls, path: str | Path | None = None, *, quick: bool = False) -> PolicyConfig:
         """Load a TOML file (default :data:`DEFAULT_TOML`) over the built-in defaults,
         validating the whole file (every section and key).
 
-        :raises PolicyConfigError: on an unreadable, non-UTF-8 or malformed file, or any bad
-            section, key or value; the message starts with the file's path.
+        A ``[quick]`` table has the file's schema (``[quick.train] total_steps = 8192``) and is
+        validated with it; ``quick`` lays it over the rest, its values replacing the full ones
+        (the one ``[quick]`` meaning of every settings file, :mod:`capture.settings`).
+
+        :raises PolicyConfigError: on an unreadable, non-UTF-8 or malformed file, any bad
+            section, key or value (the message starts with the file's path; ``(with
+            [quick])`` when the overlay made it), or ``quick`` on a file without ``[quick]``.
         """
         path = Path(path) if path is not None else DEFAULT_TOML
-        return read_config_file(path, cls.from_dict, PolicyConfigError)
+
+        def build(data: dict[str, Any]) -> PolicyConfig:
+            over = data.pop("quick", None)
+            if over is not None and not isinstance(over, Mapping):
+                raise PolicyConfigError(f"[quick] must be a table, got {over!r}")
+            if quick and over is None:
+                raise PolicyConfigError(
+                    "has no [quick] section; add one with the reduced settings or drop --quick"
+                )
+            config = cls.from_dict(data)
+            if over is None:
+                return config
+            try:
+                reduced = cls.from_dict(over, base=config)
+            except PolicyConfigError as err:
+                raise PolicyConfigError(f"(with [quick]) {err}") from err
+            return reduced if quick else config
+
+        return read_config_file(path, build, PolicyConfigError)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict that :meth:`from_dict` reads back."""

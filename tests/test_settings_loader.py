@@ -291,3 +291,38 @@ def test_baseline_bo_settings_are_its_sections(quick: bool) -> None:
         bounds_s=tuple(s.bounds_s), budget_runs=s.sa_budget_runs,
         runs_per_point=s.sa_runs_per_point, seed=s.sa_seed, n_initial=s.sa_n_initial, **shared,
     )  # fmt: skip
+
+
+# --- the policy config: the same [quick] meaning --------------------------------------------
+
+
+def test_policy_quick_is_the_files_quick_table(tmp_path: Path) -> None:
+    from policy.config import PolicyConfig, PolicyConfigError
+
+    full = PolicyConfig.from_toml()
+    assert full == PolicyConfig()  # [quick] not applied without quick
+    quick = PolicyConfig.from_toml(quick=True)
+    # what `tethernet train --quick` trained with before: these overrides over the defaults
+    before = {
+        "env": {"preset": "small"},
+        "train": {
+            "total_steps": 8_192,
+            "checkpoint_interval": 2_048,
+            "stage_boundaries": [1_024, 2_048, 4_096],
+        },
+    }
+    assert quick == PolicyConfig.from_dict(before, base=full)
+    path = tmp_path / "p.toml"
+    path.write_text("[train]\nn_envs = 4\n")
+    with pytest.raises(PolicyConfigError, match=r"p\.toml: has no \[quick\] section"):
+        PolicyConfig.from_toml(path, quick=True)
+    path.write_text("[train]\nn_envs = 4\n[quick.train]\ntotal_steps = 0\nseed = 3\n")
+    assert PolicyConfig.from_toml(path).train.seed == 0
+    reduced = PolicyConfig.from_toml(path, quick=True)
+    assert (reduced.train.seed, reduced.train.n_envs, reduced.train.total_steps) == (3, 4, 0)
+    path.write_text("[quick.train]\ntotal_step = 5\n")
+    with pytest.raises(PolicyConfigError, match=r"\(with \[quick\]\) unknown key 'total_step'"):
+        PolicyConfig.from_toml(path)
+    path.write_text("quick = 3\n")
+    with pytest.raises(PolicyConfigError, match=r"\[quick\] must be a table"):
+        PolicyConfig.from_toml(path)

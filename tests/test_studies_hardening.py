@@ -41,7 +41,7 @@ def test_quick_without_a_quick_section_is_refused(
 ) -> None:
     plain = tmp_path / "plain.toml"
     plain.write_text("[grid]\nn = 5\n")
-    for command in ("baseline", "report"):
+    for command in ("baseline", "report", "design", "train"):
         argv = [command, "--quick", "--config", str(plain), "--out", str(tmp_path)]
         msg = cli_error(capsys, argv)
         assert "has no [quick] section" in msg

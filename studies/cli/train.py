@@ -9,7 +9,7 @@ from typing import Any
 
 from studies.cli.options import UserError, check_count
 
-__all__ = ["DESCRIPTION", "HELP", "QUICK_OVERRIDES", "add_arguments", "run"]
+__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
 
 #: ``tethernet train --help``: the one-line summary and the description.
 HELP = "train the closing policy with PPO (seed Table 6), resumable"
@@ -20,17 +20,6 @@ DESCRIPTION = (
     "per episode), TensorBoard logs (RUN_DIR/tb) and a resume point rewritten every "
     "rollout, so an interrupted run continues with --resume."
 )
-
-
-#: ``tethernet train --quick``: a few minutes on 2 cores; labelled reduced.
-QUICK_OVERRIDES: dict[str, Any] = {
-    "env": {"preset": "small"},
-    "train": {
-        "total_steps": 8_192,
-        "checkpoint_interval": 2_048,
-        "stage_boundaries": [1_024, 2_048, 4_096],
-    },
-}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,11 +38,8 @@ def run(args: argparse.Namespace) -> int:
         if value is not None:
             check_count(opt, value, 1, most)
     config: Any = None
-    if args.config is not None:
-        config = PolicyConfig.from_toml(args.config)
-    if args.quick:
-        base = config if config is not None else PolicyConfig.from_toml()
-        config = PolicyConfig.from_dict(QUICK_OVERRIDES, base=base)
+    if args.config is not None or args.quick:  # --quick: the file's [quick] (policy/default.toml)
+        config = PolicyConfig.from_toml(args.config, quick=args.quick)
     run_dir = args.resume if args.resume is not None else (args.out or Path("runs/policy"))
     _claim_run_dir(args, run_dir)
     try:
@@ -173,8 +159,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--quick",
         action="store_true",
-        help="a reduced run for a first look: small 9x9 net, 8,192 steps, reward stages "
-        "compressed to 1,024 / 2,048 / 4,096 steps",
+        help="a reduced run: the config's [quick] section over the rest (policy/default.toml: "
+        "small 9x9 net, 8,192 steps, reward stages compressed to 1,024 / 2,048 / 4,096 steps)",
     )
     p.add_argument(
         "--seeds",
