@@ -443,8 +443,9 @@ def load_settings_file(
     """The settings of class ``cls`` (declared with :func:`setting`) in the TOML file
     ``path``, its ``[quick]`` table applied when ``quick`` (:func:`apply_quick`).
 
-    A class with a ``quick`` field keeps the ``[quick]`` values there (``{field: value}``),
-    so that :func:`apply_quick` can apply them later.
+    The ``[quick]`` overlay is validated whether or not it is applied (a file is checked
+    whole).  A class with a ``quick`` field keeps the ``[quick]`` values there (``{field:
+    value}``), so that :func:`apply_quick` can apply them later.
 
     :param prepare: rewrites the parsed file first (e.g. an older form of a table).
     :param extra: more field values (not from the file).
@@ -476,4 +477,8 @@ def load_settings_file(
         settings = cls(**values, **extra)
     except InputError as err:
         raise _prefixed(err, path) from err
-    return apply_quick(settings, over, where=f"{path} (with [quick])") if quick else settings
+    if quick_table is None:
+        return settings
+    # the overlay is validated whether or not it is applied: a file is checked whole
+    reduced = apply_quick(settings, over, where=f"{path} (with [quick])")
+    return reduced if quick else settings

@@ -169,7 +169,9 @@ def test_quick_errors(tmp_path: Path) -> None:
     assert msg == "FILE has no [quick] section; add one with the reduced settings or drop --quick"
     msg = _refused(tmp_path, FULL + "[quick.grid]\nn = 0\n", quick=True)
     assert msg == "FILE (with [quick]) [grid] n = 0: expected an integer in [1, 100]"
-    assert _load(tmp_path, FULL + "[quick.grid]\nn = 0\n").n == 50  # not applied: not checked
+    # the overlay is checked even when it is not applied: a file is validated whole
+    msg = _refused(tmp_path, FULL + "[quick.grid]\nn = 0\n")
+    assert msg == "FILE (with [quick]) [grid] n = 0: expected an integer in [1, 100]"
     assert _refused(tmp_path, "quick = 3\n") == "FILE: [quick] must be a table, got 3"
     assert _refused(tmp_path, "[quick.gird]\nn = 1\n").startswith(
         "unknown key 'gird' in FILE [quick]; allowed: [quick.<section>] tables (grid, model, "
