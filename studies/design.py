@@ -41,7 +41,13 @@ from pathlib import Path
 from typing import Any
 
 from capture.config import PRESETS, is_reduced_preset
-from capture.settings import check_settings, load_settings_file, setting, setting_label
+from capture.settings import (
+    check_settings,
+    load_settings_file,
+    section_values,
+    setting,
+    setting_label,
+)
 from capture.validation import MAX_RUNS, InputError, check_float
 from studies.design_plots import plot_convergence, plot_slice
 from studies.outputs import (
@@ -117,7 +123,11 @@ class DesignStudySettings(HasRunner):
             problem=self.form,  # type: ignore[arg-type]
             target=self.target,
             method=method,  # type: ignore[arg-type]
-            **{name: getattr(self, name) for name in _BO_FIELDS},
+            **{
+                key: value
+                for key, value in section_values(self, "optimiser").items()
+                if key not in _STUDY_OPTIMISER_KEYS
+            },
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -129,21 +139,10 @@ class DesignStudySettings(HasRunner):
         return out
 
 
-#: The ``[optimiser]`` fields that are :class:`surrogates.DesignBOSettings` fields of the same
-#: name (:meth:`DesignStudySettings.bo_settings` passes them on).
-_BO_FIELDS: tuple[str, ...] = (
-    "budget_runs",
-    "runs_per_point",
-    "batch_size",
-    "seed",
-    "confirm_n",
-    "rng_seed",
-    "acquisition",
-    "num_fantasies",
-    "num_restarts",
-    "raw_samples",
-    "high_reserve",
-)
+#: The ``[optimiser]`` keys that are the study's own; the others are
+#: :class:`surrogates.DesignBOSettings` fields (:meth:`DesignStudySettings.bo_settings` passes
+#: them on by key).
+_STUDY_OPTIMISER_KEYS: tuple[str, ...] = ("single_fidelity", "seed_close_time_s", "cost_per_run_s")
 
 
 def _name(field_name: str) -> str:

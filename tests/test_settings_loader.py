@@ -328,3 +328,22 @@ def test_policy_quick_is_the_files_quick_table(tmp_path: Path) -> None:
     path.write_text("quick = 3\n")
     with pytest.raises(PolicyConfigError, match=r"\[quick\] must be a table"):
         PolicyConfig.from_toml(path)
+
+
+@pytest.mark.parametrize("quick", [False, True])
+def test_design_bo_settings_are_its_optimiser_section(quick: bool) -> None:
+    """``[optimiser]`` passes on as DesignBOSettings by its keys, but for the study's own three:
+    the same settings as the old hand list of fields."""
+    from studies.design import load_settings
+    from surrogates.design_settings import DesignBOSettings
+
+    s = load_settings(quick=quick)
+    old = "budget_runs runs_per_point batch_size seed confirm_n rng_seed acquisition"
+    old += " num_fantasies num_restarts raw_samples high_reserve"
+    for method in ("multi_fidelity", "single_fidelity"):
+        assert s.bo_settings(method) == DesignBOSettings(
+            problem=s.form,  # type: ignore[arg-type]
+            target=s.target,
+            method=method,  # type: ignore[arg-type]
+            **{name: getattr(s, name) for name in old.split()},
+        )
