@@ -51,6 +51,7 @@ __all__ = [
     "setting",
     "setting_label",
     "settings_keys",
+    "settings_reference",
 ]
 
 _T = TypeVar("_T")
@@ -328,6 +329,51 @@ def section_values(settings: Any, section: str) -> dict[str, Any]:
     return {
         s.key: getattr(settings, name) for name, s in _settings_of(settings) if s.section == section
     }
+
+
+def _number_words(value: float) -> str:
+    return str(int(value)) if float(value).is_integer() else f"{value:g}"
+
+
+def _range_words(meta: Setting) -> str:
+    """``[1, 64]``, ``> 0``, ``>= 0``, ``3 numbers``, or the kind."""
+    lo, hi = meta.minimum, meta.maximum
+    if lo is not None and hi is not None:
+        words = f"{'(' if meta.exclusive_minimum else '['}{_number_words(lo)}, {_number_words(hi)}]"
+    elif lo is not None:
+        words = f"{'>' if meta.exclusive_minimum else '>='} {_number_words(lo)}"
+    elif hi is not None:
+        words = f"<= {_number_words(hi)}"
+    else:
+        words = "" if meta.kind == "numbers" else meta.kind
+    if meta.kind == "numbers":
+        words = f"{meta.size} numbers {words}".strip()
+    return words
+
+
+def settings_reference(cls: Any) -> str:
+    """A Markdown table of the settings a file of class ``cls`` may hold, from the fields'
+    declarations: ``[section] key``, default, unit, allowed values and meaning, in field
+    order."""
+    rows = ["| key | default | unit | allowed | meaning |", "|---|---|---|---|---|"]
+    for f in dataclasses.fields(cls):
+        meta = f.metadata.get(SETTING)
+        if meta is None:
+            continue
+        if f.default is not dataclasses.MISSING:
+            default = repr(f.default)
+        elif f.default_factory is not dataclasses.MISSING:
+            default = repr(f.default_factory())
+        else:
+            default = ""
+        if meta.choices is not None:
+            allowed = ", ".join(repr(c) for c in meta.choices)
+        else:
+            allowed = _range_words(meta)
+        if meta.optional:
+            allowed = f"{allowed} or unset" if allowed else "or unset"
+        rows.append(f"| `{meta.label}` | `{default}` | {meta.unit} | {allowed} | {meta.doc} |")
+    return "\n".join(rows) + "\n"
 
 
 def check_settings(obj: Any) -> None:

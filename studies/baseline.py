@@ -83,14 +83,25 @@ class BaselineSettings(HasRunner):
         None, toml="model.config", kind="path", doc="capture TOML over the preset"
     )
     distance_m: float = setting(
-        30.0, toml="scenario.distance_m", unit="m", minimum=0.0, exclusive_minimum=True
+        30.0,
+        toml="scenario.distance_m",
+        doc="target distance of the one scenario optimised for (seed Table 4)",
+        unit="m",
+        minimum=0.0,
+        exclusive_minimum=True,
     )
     orientation_rad: tuple[float, float, float] = setting(
-        (0.0, 0.0, 0.0), toml="scenario.orientation_rad", kind="numbers", size=3, unit="rad"
+        (0.0, 0.0, 0.0),
+        toml="scenario.orientation_rad",
+        doc="target orientation (roll, pitch, yaw)",
+        kind="numbers",
+        size=3,
+        unit="rad",
     )
     angular_velocity_rad_s: tuple[float, float, float] = setting(
         (0.0, 0.0, 0.0),
         toml="scenario.angular_velocity_rad_s",
+        doc="target angular velocity",
         kind="numbers",
         size=3,
         unit="rad/s",
@@ -104,40 +115,128 @@ class BaselineSettings(HasRunner):
         doc="close-time search bounds, 0 <= lo < hi <= 60",
     )
     budget_runs: int = setting(
-        400, toml="optimiser.budget_runs", unit="runs", minimum=1, maximum=MAX_RUNS
+        400,
+        toml="optimiser.budget_runs",
+        doc="Monte Carlo runs for the search (confirmation excluded)",
+        unit="runs",
+        minimum=1,
+        maximum=MAX_RUNS,
     )
     runs_per_point: int = setting(
-        40, toml="optimiser.runs_per_point", unit="runs", minimum=1, maximum=MAX_RUNS
+        40,
+        toml="optimiser.runs_per_point",
+        doc="runs per evaluated close time (common random numbers)",
+        unit="runs",
+        minimum=1,
+        maximum=MAX_RUNS,
     )
-    batch_size: int = setting(2, toml="optimiser.batch_size", minimum=1, maximum=64)
-    seed: int = setting(0, toml="optimiser.seed", minimum=0, maximum=_SEED)
+    batch_size: int = setting(
+        2,
+        toml="optimiser.batch_size",
+        doc="candidates per BO iteration (qLogNEI q)",
+        minimum=1,
+        maximum=64,
+    )
+    seed: int = setting(
+        0,
+        toml="optimiser.seed",
+        doc="study seed of the search and the grid",
+        minimum=0,
+        maximum=_SEED,
+    )
     tolerance: float = setting(
-        0.01, toml="optimiser.tolerance", minimum=0.0, maximum=1.0, exclusive_minimum=True
+        0.01,
+        toml="optimiser.tolerance",
+        doc="stop when no close time can beat the incumbent by more",
+        minimum=0.0,
+        maximum=1.0,
+        exclusive_minimum=True,
     )
     confirm_n: int = setting(
-        100, toml="optimiser.confirm_n", unit="runs", minimum=0, maximum=MAX_RUNS
+        100,
+        toml="optimiser.confirm_n",
+        doc="fresh confirmation runs at the best close time (seed + 1)",
+        unit="runs",
+        minimum=0,
+        maximum=MAX_RUNS,
     )
-    rng_seed: int = setting(0, toml="optimiser.rng_seed", minimum=0, maximum=_SEED)
+    rng_seed: int = setting(
+        0,
+        toml="optimiser.rng_seed",
+        doc="seeds the BO's designs and acquisition optimiser",
+        minimum=0,
+        maximum=_SEED,
+    )
     grid_step_s: float = setting(
-        1.0, toml="grid.step_s", unit="s", minimum=0.0, exclusive_minimum=True
+        1.0,
+        toml="grid.step_s",
+        doc="ground-truth grid spacing over the bounds (same runs)",
+        unit="s",
+        minimum=0.0,
+        exclusive_minimum=True,
     )
-    grid_n: int = setting(100, toml="grid.n", unit="runs", minimum=1, maximum=MAX_RUNS)
-    doe_n: int = setting(100, toml="doe.n", unit="runs", minimum=1, maximum=MAX_RUNS)
+    grid_n: int = setting(
+        100, toml="grid.n", doc="runs per grid close time", unit="runs", minimum=1, maximum=MAX_RUNS
+    )
+    doe_n: int = setting(
+        100,
+        toml="doe.n",
+        doc="runs of the optimised close time over the DoE (seed Table 4)",
+        unit="runs",
+        minimum=1,
+        maximum=MAX_RUNS,
+    )
     backend: str = runner_setting("backend")
     workers: int = runner_setting("workers")
     scheduler: str | None = runner_setting("scheduler")
     scheduler_timeout_s: float = runner_setting("scheduler_timeout_s")
-    sa_enabled: bool = setting(True, toml="scenario_aware.enabled")
-    sa_n_scenarios: int = setting(12, toml="scenario_aware.n_scenarios", minimum=3, maximum=10_000)
+    sa_enabled: bool = setting(
+        True, toml="scenario_aware.enabled", doc="fit and compare the scenario-aware close time"
+    )
+    sa_n_scenarios: int = setting(
+        12,
+        toml="scenario_aware.n_scenarios",
+        doc="training scenarios (a Latin hypercube of the DoE)",
+        minimum=3,
+        maximum=10_000,
+    )
     sa_budget_runs: int = setting(
-        160, toml="scenario_aware.budget_runs", unit="runs", minimum=1, maximum=MAX_RUNS
+        160,
+        toml="scenario_aware.budget_runs",
+        doc="BO runs per training scenario",
+        unit="runs",
+        minimum=1,
+        maximum=MAX_RUNS,
     )
     sa_runs_per_point: int = setting(
-        20, toml="scenario_aware.runs_per_point", unit="runs", minimum=1, maximum=MAX_RUNS
+        20,
+        toml="scenario_aware.runs_per_point",
+        doc="runs per close time in each training scenario's BO",
+        unit="runs",
+        minimum=1,
+        maximum=MAX_RUNS,
     )
-    sa_n_initial: int = setting(4, toml="scenario_aware.n_initial", minimum=1, maximum=10_000)
-    sa_seed: int = setting(2, toml="scenario_aware.seed", minimum=0, maximum=_SEED)
-    sa_design_seed: int = setting(0, toml="scenario_aware.design_seed", minimum=0, maximum=_SEED)
+    sa_n_initial: int = setting(
+        4,
+        toml="scenario_aware.n_initial",
+        doc="BO initial design per training scenario",
+        minimum=1,
+        maximum=10_000,
+    )
+    sa_seed: int = setting(
+        2,
+        toml="scenario_aware.seed",
+        doc="training runs' study seed (disjoint from the [doe] runs)",
+        minimum=0,
+        maximum=_SEED,
+    )
+    sa_design_seed: int = setting(
+        0,
+        toml="scenario_aware.design_seed",
+        doc="seed of the Latin hypercube of scenarios",
+        minimum=0,
+        maximum=_SEED,
+    )
     reduced: bool = False
     quick: dict[str, Any] = field(default_factory=dict, repr=False)
 

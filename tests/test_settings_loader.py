@@ -26,6 +26,7 @@ from capture.settings import (
     setting,
     setting_label,
     settings_keys,
+    settings_reference,
 )
 from capture.validation import InputError
 
@@ -36,7 +37,9 @@ ROOT = Path(__file__).resolve().parent.parent
 class Toy:
     """A settings class as every study declares one."""
 
-    step_s: float = setting(1.0, toml="grid.step_s", unit="s", minimum=0.0, exclusive_minimum=True)
+    step_s: float = setting(
+        1.0, toml="grid.step_s", unit="s", minimum=0.0, exclusive_minimum=True, doc="grid spacing"
+    )
     n: int = setting(10, toml="grid.n", unit="runs", minimum=1, maximum=100)
     method: str = setting("a", toml="search.method", choices=("a", "b"))
     enabled: bool = setting(True, toml="search.enabled")
@@ -82,6 +85,17 @@ def test_declared_fields_map_sections_and_keys() -> None:
     meta = next(f.metadata for f in dataclasses.fields(Toy) if f.name == "step_s")
     (decl,) = meta.values()
     assert (decl.unit, decl.minimum, decl.exclusive_minimum, decl.kind) == ("s", 0.0, True, "float")
+
+
+def test_the_reference_is_the_declarations() -> None:
+    rows = settings_reference(Toy).splitlines()
+    assert rows[0] == "| key | default | unit | allowed | meaning |"
+    assert "| `[grid] step_s` | `1.0` | s | > 0 | grid spacing |" in rows
+    assert "| `[grid] n` | `10` | runs | [1, 100] |  |" in rows
+    assert "| `[search] method` | `'a'` |  | 'a', 'b' |  |" in rows
+    assert "| `[search] bounds_s` | `(0.0, 5.0)` | s | 2 numbers |  |" in rows
+    assert "| `[model] config` | `None` |  | path or unset |  |" in rows
+    assert len(rows) == 2 + len(settings_keys(Toy))
 
 
 def test_a_file_loads_into_the_fields(tmp_path: Path) -> None:
