@@ -21,6 +21,11 @@
   (:mod:`surrogates.scenario_aware`): BO over a Latin hypercube of DoE scenarios, then a
   scikit-learn GP from the launch-time scenario estimate to the close time, as an episodic
   closing rule with leave-one-out error and JSON save/load.
+- :class:`LearnedClosingRule` / :func:`load_learned_rule` (:mod:`surrogates.learned_rules`,
+  trained from :mod:`surrogates.flight_data`, judged by :mod:`surrogates.learning_curve`):
+  closing rules learned from dense counterfactual-flight tables (a success model with a
+  cross-validated threshold, Longstaff–Schwartz stopping, a BoTorch-fitted contextual close
+  time, the scenario-aware map refitted), saved as JSON + npz and loaded without pickle.
 - :class:`BumpSimulator` / :class:`ScenarioBumpSimulator` (:mod:`surrogates.synthetic`):
   synthetic closing models with a known success curve (the latter's optimum moves with
   distance), for tests.
@@ -40,6 +45,7 @@ Imports :mod:`capture` and :mod:`reliability` only.
 
 from surrogates.design import Design, DesignSpace, seed_design
 from surrogates.grid import GridResult, grid_search
+from surrogates.learned_rules import LearnedClosingRule, LearnedRuleError, load_learned_rule
 from surrogates.loop import Budget, LoopIteration, LoopResult, LoopState, run_loop
 from surrogates.models import CQIGP, SuccessGP, smoothed_proportion
 from surrogates.multifidelity import (
@@ -86,6 +92,8 @@ __all__ = [
     "Fidelity",
     "GridResult",
     "IterationRecord",
+    "LearnedClosingRule",
+    "LearnedRuleError",
     "LeaveOneOutError",
     "LoopIteration",
     "LoopResult",
@@ -100,6 +108,7 @@ __all__ = [
     "evaluate_point",
     "fit_scenario_aware",
     "grid_search",
+    "load_learned_rule",
     "log_noisy_expected_improvement",
     "observation_features",
     "optimise_close_time",
