@@ -166,6 +166,7 @@ INT_OPTIONS: list[tuple[list[str], str, tuple[int, int]]] = [
     (["flights", "--preset", "small", "--store", "OUT"], "--n", (1, MAX_RUNS)),
     (["flights", "--preset", "small", "--store", "OUT"], "--seed", (0, 2**63 - 1)),
     (["flights", "--preset", "small", "--store", "OUT"], "--workers", WORKERS),
+    (["flights", "--preset", "small", "--store", "OUT"], "--start", (0, MAX_RUNS)),
 ]
 FLOAT_OPTIONS: list[tuple[list[str], str, tuple[float, float, bool, bool]]] = [
     (["reliability", "--preset", "small"], "--close-time-s", (0.0, 60.0, False, False)),
@@ -235,6 +236,7 @@ FILE_OPTIONS: list[tuple[list[str], str]] = [
     (["reliability", "--preset", "small", "--n", "1"], "--store"),
     (["flights", "--preset", "small", "--store", "OUT"], "--config"),
     (["flights", "--preset", "small", "--n", "1", "--grid-start-s", "0.2"], "--store"),
+    (["flights", "--preset", "small", "--store", "OUT"], "--read-store"),
 ]
 
 _MARGINS = [
@@ -270,7 +272,7 @@ def _bad_toml(draw: st.DrawFn) -> bytes:
 def _file_probe(draw: st.DrawFn) -> tuple[list[str], str, Any]:
     prefix, option = draw(st.sampled_from(FILE_OPTIONS))
     special = ["fifo", "folder", "dangling.toml", "/dev/zero", "/dev/null"]
-    if option == "--store":
+    if option in ("--store", "--read-store"):
         kind = draw(
             st.one_of(
                 st.sampled_from([*special[:2], "/dev/zero", "missing/x.sqlite"]),
