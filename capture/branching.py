@@ -12,7 +12,7 @@ capture window to the end, records the outcome, restores the saved state and fli
 
 Every outcome's :meth:`~capture.sim.CaptureOutcome.physics_fields` is bit-identical to
 :func:`capture.simulate` with the same close time, seed and sample index (tested in
-``tests/test_branching.py``): events fall on integer step counts and ``mj_step`` is
+``tests/capture/test_branching.py``): events fall on integer step counts and ``mj_step`` is
 deterministic however the steps are chunked.  Only the timings differ (``wall_time_s``,
 ``cpu_time_s``): a branch reports those of its own capture window plus the shared flight up to
 its close time.

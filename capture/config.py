@@ -299,7 +299,7 @@ class ContactConfig(_Section, section="contact"):
         the fibres (an assumption; no measured value for this pair is in the sources).
         MuJoCo's discrete soft contact rebounds somewhat more than the continuous
         spring-damper: a knot striking a wall at 2 m/s rebounds with about 0.15 at e = 0 and
-        0.6 at e = 0.5 (``tests/test_physics.py``).
+        0.6 at e = 0.5 (``tests/capture/test_model.py``).
     :param static_friction: static friction coefficient.  MuJoCo's friction cone has a single
         coefficient and cannot tell static from kinetic friction: the simulation uses
         ``kinetic_friction``; this field records the pair's static value and must be

@@ -18,7 +18,7 @@ asked at every instant in order, its episode made with the run's ``(seed, sample
 :func:`capture.simulate` makes it), captures each distinct close instant once, and gives every
 rule its outcome.  Every outcome's :meth:`~capture.records.CaptureOutcome.physics_fields` is
 bit-identical to :func:`capture.simulate` with the same rule, seed and sample index
-(``tests/test_flights.py``), for runs that diverge too; only the timings differ.  A rule
+(``tests/capture/test_flights.py``), for runs that diverge too; only the timings differ.  A rule
 that never closes gets the run's end at the closing deadline, as in :func:`capture.simulate`.
 
 Cost: one flight to the latest close instant asked for (the deadline if a rule never closes)

@@ -62,7 +62,7 @@ MODEL_SCHEMA = 1
 #: The physics taken for every store written before the physics version entered the study
 #: key (fbf2274 and earlier): MuJoCo 4.0.1, the exact pin in ``pyproject.toml`` under which the
 #: published stores were made (a published run recomputes bit for bit under it:
-#: ``tests/test_physics_identity.py``), and model schema 1.
+#: ``tests/capture/test_model_identity.py``), and model schema 1.
 LEGACY_PHYSICS: dict[str, str | int] = {"mujoco": "4.0.1", "model_schema": 1}
 
 

@@ -50,7 +50,7 @@ it waits, between grid times it waits, and the last grid time is a forced close 
 held-out flights, a rule's outcome is a lookup (:meth:`LearnedClosingRule.close_indices`),
 and the same rule run through :func:`capture.simulate` or :func:`capture.flights.
 evaluate_rules` closes at the same grid time with the outcome the table lists there
-(``tests/test_learned_rules.py``).
+(``tests/surrogates/test_learned_rules.py``).
 
 **Files** (:meth:`LearnedClosingRule.save`, :func:`load_learned_rule`): ``NAME.json`` (kind,
 grid, scalar parameters, every array's shape, the SHA-256 of the weights, the training

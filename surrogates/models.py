@@ -29,7 +29,7 @@ exactly.  So proportions are smoothed away from 0 and 1 first::
 which shrinks extreme points slightly towards 1/2 and gives them a non-zero noise.  The GP is
 on the probability scale (its mean is directly the objective), so its Gaussian intervals can
 spill outside [0, 1]; :meth:`SuccessGP.predict` clips them for reporting.  Coverage of the
-95% intervals on synthetic proportions is tested (``tests/test_surrogates_models.py``).
+95% intervals on synthetic proportions is tested (``tests/surrogates/test_models.py``).
 
 Two caveats, both documented where they matter: with common random numbers the noises at
 different close times are positively correlated (the same runs), which the GP treats as

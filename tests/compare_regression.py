@@ -7,10 +7,10 @@ compare_summary_12cd215.json`` is its output at commit 12cd215 (before studies/ 
 made with::
 
     git worktree add /tmp/base-studies 12cd215
-    cd /tmp && PYTHONPATH=/tmp/base-studies:$REPO/tests $REPO/.venv/bin/python \
-        -m compare_regression OUT.json      # (run outside the checkout: '' leads sys.path)
+    cd /tmp && PYTHONPATH=/tmp/base-studies:$REPO $REPO/.venv/bin/python \
+        -m tests.compare_regression OUT.json  # (outside the checkout: '' leads sys.path)
 
-``test_compare_regression.py`` checks that today's code gives the same numbers.
+``tests/studies/test_compare_regression.py`` checks that today's code gives the same numbers.
 """
 
 from __future__ import annotations
@@ -21,8 +21,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).parent))  # helpers, also when run as a script
-from helpers import (
+from tests.helpers import (
     FakePolicy,
     FakeScenarioAware,
     compare_settings,

@@ -6,15 +6,12 @@ Helpers that are not fixtures (fake rules, study inputs, TOML writers) are in ``
 from __future__ import annotations
 
 import dataclasses
-import sys
 from pathlib import Path
 
 import pytest
 
 from capture.config import CaptureConfig, ClosingConfig, preset
-
-sys.path.insert(0, str(Path(__file__).parent))
-from helpers import write_capture_toml
+from tests.helpers import write_capture_toml
 
 
 @pytest.fixture(scope="session")

@@ -491,8 +491,7 @@ def test_a_training_runs_checkpoints_are_read_in_step_order(tmp_path: Path) -> N
     from policy.serialization import save_policy
     from policy.train import _model_meta
     from studies.learned_rules import ppo_checkpoints
-
-    from helpers import small_policy_config, zeroed_policy
+    from tests.helpers import small_policy_config, zeroed_policy
 
     cfg = small_policy_config(tmp_path, {"n_steps": 64}, {"total_steps": 64, "n_envs": 1})
     model = zeroed_policy(cfg)

@@ -11,8 +11,7 @@ import pytest
 
 from studies.cli import main
 from studies.outputs import MARKER, claim_output_dir, dumps
-
-from helpers import cli_error
+from tests.helpers import cli_error
 
 
 @pytest.mark.parametrize(

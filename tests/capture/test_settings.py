@@ -30,7 +30,7 @@ from capture.settings import (
 )
 from capture.validation import InputError
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @dataclass(frozen=True)

@@ -19,8 +19,7 @@ from policy.config import PolicyConfig, PolicyConfigError
 from policy.rule import ACTION_MODES, PolicyClosingRule, load_rule
 from policy.serialization import save_policy
 from policy.train import capture_config_of
-
-from helpers import small_policy_config, zeroed_policy
+from tests.helpers import small_policy_config, zeroed_policy
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 

@@ -125,8 +125,7 @@ def test_the_cli_refuses_new_runs_on_another_physics_with_one_line(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     from studies.cli import main
-
-    from helpers import cli_error
+    from tests.helpers import cli_error
 
     store = tmp_path / "r.sqlite"
     argv = ["reliability", "--preset", "small", "--config", str(tiny_toml)]

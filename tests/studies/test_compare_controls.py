@@ -18,9 +18,8 @@ from reliability import holm
 from studies.compare import CompareSettings, ReportInputError, run
 from studies.report.sections import beats_sentence
 from surrogates.synthetic import ScenarioBumpSimulator
-
-from helpers import PolicyStandIn, compare_settings, patch_compare_loaders, write_capture_toml
-from helpers import write_baseline_dir as _baseline_dir
+from tests.helpers import PolicyStandIn, compare_settings, patch_compare_loaders, write_capture_toml
+from tests.helpers import write_baseline_dir as _baseline_dir
 
 SIM = ScenarioBumpSimulator(peak_at_30m_s=16.0, slope_s_per_m=0.6, width_s=1.0)
 

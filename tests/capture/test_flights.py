@@ -120,8 +120,7 @@ def test_a_policy_in_each_action_mode_on_a_flight(tmp_path, monkeypatch) -> None
     from policy.rule import ACTION_MODES, PolicyClosingRule
     from policy.serialization import save_policy
     from policy.train import _model_meta, capture_config_of
-
-    from helpers import small_policy_config, zeroed_policy
+    from tests.helpers import small_policy_config, zeroed_policy
 
     base = small_policy_config(tmp_path, {"n_steps": 64}, {"total_steps": 64, "n_envs": 1})
     window = {"decision_interval_s": 0.5, "close_window_s": [1.0, 4.0]}

@@ -20,7 +20,7 @@ from capture.config import CaptureConfig
 from capture.model import LEGACY_PHYSICS, physics_version
 from capture.records import physics_record
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 BASELINE_STORE = REPO / "docs" / "results" / "full" / "baseline" / "runs.sqlite.xz"
 
 

@@ -25,9 +25,8 @@ from reliability import ResultStore, SuccessEstimate, compare
 from reliability.synthetic import BernoulliSimulator
 from studies.cli import main as cli_main
 from studies.compare import CompareSettings, ReportInputError, inputs, load_settings, phases, run
-
-from helpers import FIXED_S, FakePolicy, compare_settings, patch_compare_loaders
-from helpers import write_baseline_dir as _baseline_dir
+from tests.helpers import FIXED_S, FakePolicy, compare_settings, patch_compare_loaders
+from tests.helpers import write_baseline_dir as _baseline_dir
 
 
 @dataclass

@@ -8,12 +8,12 @@ import dataclasses
 from pathlib import Path
 
 import pytest
-from test_learned_rules import synthetic_flights
 
 from capture.config import CaptureConfig, preset
 from reliability.rules import make_rule, rule_kind, rule_kinds
 from studies.compare import ReportInputError, load_settings
 from surrogates.learned_rules import LearnedClosingRule, fit_threshold_rule
+from tests.surrogates.test_learned_rules import synthetic_flights
 
 
 @pytest.fixture(scope="module")
@@ -55,13 +55,11 @@ def test_a_learned_rule_in_a_compare_toml(rule_file: tuple[Path, str], tmp_path:
 def test_the_report_checks_a_settings_rule_on_its_capture_model_before_any_run(
     rule_file: tuple[Path, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from test_compare_settings_rules import _toml
-
     from studies.compare import run
     from studies.rules import LearnedKind
     from surrogates.synthetic import ScenarioBumpSimulator
-
-    from helpers import FakePolicy, patch_compare_loaders, write_baseline_dir
+    from tests.helpers import FakePolicy, patch_compare_loaders, write_baseline_dir
+    from tests.studies.test_compare_settings import _toml
 
     path, _ = rule_file
     entry = f'key = "learned"\nkind = "learned"\nparameters = {{ path = "{path}" }}'

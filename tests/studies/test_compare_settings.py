@@ -15,8 +15,7 @@ from capture.config import CaptureConfig, preset
 from reliability.store import ResultStore
 from studies.compare import ReportInputError, load_settings, run
 from surrogates.synthetic import ScenarioBumpSimulator
-
-from helpers import FakePolicy, patch_compare_loaders, write_baseline_dir, write_capture_toml
+from tests.helpers import FakePolicy, patch_compare_loaders, write_baseline_dir, write_capture_toml
 
 TOY = """
 [[rules]]

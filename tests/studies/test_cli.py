@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 
 from studies.cli import main
-
-from helpers import cli_error, simulate_argv, write_capture_toml
+from tests.helpers import cli_error, simulate_argv, write_capture_toml
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:

@@ -22,7 +22,7 @@ from typing import Any
 
 import pytest
 
-DOCS = Path(__file__).resolve().parent.parent / "docs"
+DOCS = Path(__file__).resolve().parents[2] / "docs"
 NOT_TESTED = "<!-- not-tested -->"
 _FENCE = re.compile(r"^```(\w*)\s*$")
 

@@ -29,7 +29,7 @@ from reliability.rules import (
 from reliability.store import ResultStore
 from surrogates.synthetic import ScenarioBumpSimulator
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_stored_ids_are_those_of_the_committed_stores() -> None:

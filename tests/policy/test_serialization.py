@@ -24,8 +24,7 @@ from policy.rule import load_rule
 from policy.select import select_checkpoint
 from policy.serialization import UnsafeFileError, load_policy
 from policy.train import _model_meta, make_vec_env, train
-
-from helpers import small_policy_config, train_once
+from tests.helpers import small_policy_config, train_once
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -234,7 +233,7 @@ def test_legacy_model_converts_bit_for_bit(tmp_path: Path) -> None:
     old model; the packages then load the new files."""
     import importlib.util
 
-    script = Path(__file__).resolve().parents[1] / "docs" / "convert_legacy_model.py"
+    script = Path(__file__).resolve().parents[2] / "docs" / "convert_legacy_model.py"
     spec = importlib.util.spec_from_file_location("convert_legacy_model", script)
     assert spec is not None and spec.loader is not None
     convert = importlib.util.module_from_spec(spec)

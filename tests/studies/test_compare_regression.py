@@ -12,16 +12,14 @@ interval's name and values, a Holm-adjusted p column)."""
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-from compare_regression import RESULT_KEYS, make_summary
+from tests.compare_regression import RESULT_KEYS, make_summary
 
-REFERENCE = Path(__file__).parent / "data" / "compare_summary_12cd215.json"
+REFERENCE = Path(__file__).parents[1] / "data" / "compare_summary_12cd215.json"
 
 
 def assert_pinned(got: Any, ref: Any, path: str = "") -> None:

@@ -34,12 +34,11 @@ from typing import Any
 import pytest
 
 from studies.cli import main
-
-from helpers import cli_error, small_policy_config, write_capture_toml
+from tests.helpers import cli_error, small_policy_config, write_capture_toml
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 #: capture.outputs.MARKER (spelled out: the module is new, and these tests also run on fbf2274)
 MARKER = ".tethernet-output.json"
@@ -170,8 +169,7 @@ def _run_folder(tmp_path: Path) -> Path:
 
     from policy.serialization import save_policy
     from policy.train import _model_meta
-
-    from helpers import zeroed_policy
+    from tests.helpers import zeroed_policy
 
     cfg = small_policy_config(tmp_path, {"n_steps": 64}, {"n_envs": 1, "vec_env": "dummy"})
     model = zeroed_policy(cfg)
@@ -659,7 +657,7 @@ def test_9_a_big_config_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture
 def test_9_save_trajectory_prints_the_file_it_wrote(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from helpers import simulate_argv
+    from tests.helpers import simulate_argv
 
     toml = write_capture_toml(tmp_path / "cap.toml", 0.5)
     target = tmp_path / "traj"

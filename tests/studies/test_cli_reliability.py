@@ -12,8 +12,7 @@ from pathlib import Path
 import pytest
 
 from studies.cli import DEFAULT_CLOSE_TIME_S, build_parser, main
-
-from helpers import cli_error
+from tests.helpers import cli_error
 
 
 def _tiny(toml: Path, *extra: str) -> list[str]:

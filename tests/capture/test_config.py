@@ -97,7 +97,7 @@ def test_damping_coefficient_from_ratio() -> None:
 def test_example_config_in_docs_is_the_default() -> None:
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "docs" / "example_config.toml"
+    path = Path(__file__).resolve().parents[2] / "docs" / "example_config.toml"
     assert CaptureConfig.from_toml(path) == CaptureConfig()
 
 

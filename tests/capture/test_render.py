@@ -23,8 +23,7 @@ from capture.runspec import RunSpec
 from capture.scenario import Scenario
 from capture.sim import simulate
 from studies.cli import main
-
-from helpers import simulate_argv
+from tests.helpers import simulate_argv
 
 Image = pytest.importorskip("PIL.Image")
 pytest.importorskip("matplotlib")

@@ -111,8 +111,7 @@ def test_the_flights_command(tmp_path, tiny_toml, capsys) -> None:  # type: igno
     import json
 
     from studies.cli import main
-
-    from helpers import cli_error
+    from tests.helpers import cli_error
 
     store = tmp_path / "t.sqlite"
     argv = ["flights", "--preset", "small", "--config", str(tiny_toml), "--store", str(store)]

@@ -15,7 +15,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
 SUMMARY = ROOT / "docs" / "results" / "full" / "report" / "summary.json"
 

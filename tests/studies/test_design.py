@@ -133,7 +133,7 @@ def test_default_config_loads() -> None:
     # and a study without one records none (its summary.json regenerates unchanged)
     assert s.high_reserve == 0.2 and s.bo_settings("multi_fidelity").high_reserve == 0.2
     assert s.to_dict()["high_reserve"] == 0.2
-    committed = load_settings(Path(__file__).parent.parent / "docs/results/design/design.toml")
+    committed = load_settings(Path(__file__).parents[2] / "docs/results/design/design.toml")
     assert committed.high_reserve == 0.0 and "high_reserve" not in committed.to_dict()
     q = load_settings(quick=True)
     assert q.reduced and q.budget_runs < s.budget_runs

@@ -26,8 +26,7 @@ from policy.train import PROGRESS_COLUMNS, capture_config_of, read_progress, tra
 from reliability import SuccessEstimate
 from reliability.context import MonteCarlo
 from studies.cli import main
-
-from helpers import small_policy_config, train_once, zeroed_policy
+from tests.helpers import small_policy_config, train_once, zeroed_policy
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -160,7 +159,7 @@ def test_ctrl_c_is_one_line_exit_130_and_the_run_resumes(tmp_path: Path) -> None
     (tmp_path / "c.toml").write_text(tomli_w.dumps(cfg.to_dict()))
     run = tmp_path / "run"
     argv = ["train", "--config", str(tmp_path / "c.toml"), "--out", str(run), "--seeds", "1"]
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     env = {
         **os.environ,
         "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]),
