@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from capture.config import CaptureConfig
 from capture.outputs import resolve_inside, write_text
 from capture.scenario import DoESampler, Scenario
 from capture.validation import check_int
@@ -169,47 +170,40 @@ def select_checkpoint(
     doe = scenarios if scenarios is not None else DoESampler("uniform")
     where = "doe" if isinstance(doe, DoESampler) else "scenario:" + json.dumps(doe.to_dict())
 
-    def run(path: Path, n: int, seed: int, study: str) -> SuccessEstimate:
-        rule = rules[path]
-        return estimate(
-            rule,
-            doe,
-            n=n,
-            seed=seed,
-            mc=MonteCarlo(
-                config=rule.capture_config,
-                runner=runner,
-                store=store,
-                study=f"{study}:{seed}:{where}",
-            ),
-            progress=progress,
+    def mc_for(config: CaptureConfig, study: str, seed: int) -> MonteCarlo:
+        return MonteCarlo(
+            config=config, runner=runner, store=store, study=f"{study}:{seed}:{where}"
         )
 
-    # Every checkpoint on the same selection runs, each run flown once for all of them
-    # (reliability.rule_flights): the outcomes, and the runs stored, are each checkpoint's
-    # own estimate's.
-    first = rules[files[0]]
-    if all(rules[p].capture_config == first.capture_config for p in files):
+    # Every checkpoint on the same selection runs, each run flown once for all the checkpoints
+    # of one capture model (reliability.rule_flights): the outcomes, and the runs stored, are
+    # each checkpoint's own estimate's.
+    by_config: dict[CaptureConfig, list[Path]] = {}
+    for path in files:
+        by_config.setdefault(rules[path].capture_config, []).append(path)
+    selected: dict[Path, SuccessEstimate] = {}
+    for config, paths in by_config.items():
         estimates = estimate_rules(
-            [rules[p] for p in files],
+            [rules[p] for p in paths],
             doe,
             n=n_eval,
             seed=eval_seed,
-            mc=MonteCarlo(
-                config=first.capture_config,
-                runner=runner,
-                store=store,
-                study=f"select:{eval_seed}:{where}",
-            ),
+            mc=mc_for(config, "select", eval_seed),
             progress=progress,
         )
-        results = list(zip(files, estimates, strict=True))
-    else:  # checkpoints of different capture models share no flight
-        results = [(path, run(path, n_eval, eval_seed, "select")) for path in files]
+        selected.update(zip(paths, estimates, strict=True))
+    results = [(path, selected[path]) for path in files]
     steps = [_step_of(p) for p, _ in results]
     best_i = min(range(len(results)), key=lambda i: _key((steps[i], results[i][1])))
     best = results[best_i][0]
-    confirmation = run(best, n_confirm, confirm_seed, "confirm")
+    confirmation = estimate(
+        rules[best],
+        doe,
+        n=n_confirm,
+        seed=confirm_seed,
+        mc=mc_for(rules[best].capture_config, "confirm", confirm_seed),
+        progress=progress,
+    )
     kept = copy_model(best, root / "best_model")
     for stale in (root / "best_model.safetensors", root / "best_model.zip"):
         if stale != kept:
