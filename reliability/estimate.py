@@ -33,7 +33,7 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,6 +42,7 @@ from scipy.stats import binomtest
 from capture.config import CaptureConfig
 from capture.scenario import DoESampler, Scenario
 from capture.sim import CaptureOutcome, ClosingRule
+from capture.uncertainty import UncertaintyModel
 from capture.validation import MAX_RUNS, InputError, check_int
 from reliability._progress import progress_bar
 from reliability.context import MonteCarlo, monte_carlo_or_default
@@ -52,11 +53,13 @@ __all__ = [
     "CQI_STATISTICS",
     "DEFAULT_BATCH_SIZE",
     "Statistic",
+    "StudyArguments",
     "SuccessEstimate",
     "binomial_intervals",
     "estimate",
     "rule_id_for",
     "scenario_source",
+    "study_arguments",
     "wilson_halfwidth",
 ]
 
@@ -487,6 +490,49 @@ def scenario_source(scenarios: Scenario | DoESampler) -> dict[str, Any]:
     raise TypeError(f"scenarios must be a Scenario or a DoESampler, got {type(scenarios).__name__}")
 
 
+class StudyArguments(TypedDict):
+    """The keyword arguments that key a study in a result store
+    (:meth:`reliability.store.ResultStore.open_study` and ``find_study``)."""
+
+    config: CaptureConfig
+    uncertainty: UncertaintyModel
+    seed: int
+    scenario_source: dict[str, Any]
+    simulator: str
+    name: str
+
+
+def study_arguments(
+    scenarios: Scenario | DoESampler,
+    seed: int,
+    *,
+    config: CaptureConfig,
+    uncertainty: UncertaintyModel,
+    name: str,
+    simulator: str = "capture.sim.simulate",
+) -> StudyArguments:
+    """What a study of ``scenarios`` under ``seed`` is registered and found by in a store:
+    ``db.open_study(**study_arguments(...))`` or ``db.find_study(**study_arguments(...))``.
+
+    :param scenarios: the one scenario of every run, or the DoE (:func:`scenario_source`).
+    :param seed: study seed (>= 0).
+    :param config: capture configuration of the runs.
+    :param uncertainty: noise model of the runs.
+    :param name: study name in the store.
+    :param simulator: :func:`reliability.runners.simulator_id` of the simulator (default
+        ``capture.sim.simulate``'s).
+    :raises TypeError: if ``scenarios`` is neither a Scenario nor a DoESampler.
+    """
+    return {
+        "config": config,
+        "uncertainty": uncertainty,
+        "seed": seed,
+        "scenario_source": scenario_source(scenarios),
+        "simulator": simulator,
+        "name": name,
+    }
+
+
 def _check_rule(closing_rule: ClosingRule, config: CaptureConfig) -> None:
     if isinstance(closing_rule, bool):
         raise TypeError("closing_rule cannot be a bool; give a close time in s, a callable or None")
@@ -595,26 +641,26 @@ def estimate(
     )
     target, limit = _sequential_budget(n, target_halfwidth, max_n, confidence_level)
     config, uncertainty = mc.capture_config, mc.noise
-    source = scenario_source(scenarios)
+    sim, run_with = mc.sim, mc.run_with
+    key = study_arguments(
+        scenarios,
+        seed,
+        config=config,
+        uncertainty=uncertainty,
+        name=mc.study_name("default"),
+        simulator=simulator_id(sim),
+    )
     if isinstance(closing_rule, Rule):  # a rule as data: its stored id and its runnable rule
         rule_id = closing_rule.rule_id if rule_id is None else rule_id
         closing_rule = closing_rule.closing
     _check_rule(closing_rule, config)
     rid = rule_id_for(closing_rule, rule_id, required=mc.store is not None)
-    sim, run_with, study = mc.sim, mc.run_with, mc.study_name("default")
     with mc.opened() as ctx:
         db = ctx.result_store
         study_id = ""
         results: dict[int, dict[str, Any]] = {}
         if db is not None:
-            study_id = db.open_study(
-                config=config,
-                uncertainty=uncertainty,
-                seed=seed,
-                scenario_source=source,
-                simulator=simulator_id(sim),
-                name=study,
-            )
+            study_id = db.open_study(**key)
             results = {int(r["sample_index"]): r for r in db.load(study_id, rid)}
 
         def scenario_of(i: int) -> Scenario:

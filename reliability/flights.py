@@ -36,7 +36,7 @@ from capture.scenario import DoESampler
 from capture.uncertainty import UncertaintyModel
 from capture.validation import MAX_RUNS, InputError, check_int
 from reliability._progress import progress_bar
-from reliability.estimate import rule_id_for, scenario_source
+from reliability.estimate import rule_id_for, study_arguments
 from reliability.flight_tables import CloseTimeTable
 from reliability.store import ResultStore
 
@@ -204,11 +204,9 @@ def build_table(
         todo = [i for i in todo if i not in found]
     if store is not None:
         sid = store.open_study(
-            config=config,
-            uncertainty=uncertainty,
-            seed=seed,
-            scenario_source=scenario_source(DoESampler()),
-            name=study,
+            **study_arguments(
+                DoESampler(), seed, config=config, uncertainty=uncertainty, name=study
+            )
         )
         if todo:
             store.require_runnable(sid, f"{len(todo)} flights are not in it")
@@ -255,11 +253,7 @@ def _stored_flights(
     """The outcomes (grid order) of the wanted flights that ``db`` holds complete: every grid
     rule's outcome and the observations."""
     sid = db.find_study(
-        config=config,
-        uncertainty=uncertainty,
-        seed=seed,
-        scenario_source=scenario_source(DoESampler()),
-        name=study,
+        **study_arguments(DoESampler(), seed, config=config, uncertainty=uncertainty, name=study)
     )
     if sid is None:
         return {}

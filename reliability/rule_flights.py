@@ -46,7 +46,7 @@ from reliability.estimate import (
     _normalise,
     estimate,
     rule_id_for,
-    scenario_source,
+    study_arguments,
 )
 from reliability.rules import Rule
 from reliability.runners import simulator_id
@@ -177,12 +177,14 @@ def _run_flights(
         study_id = ""
         if db is not None:
             study_id = db.open_study(
-                config=config,
-                uncertainty=uncertainty,
-                seed=seed,
-                scenario_source=scenario_source(scenarios),
-                simulator=simulator_id(mc.sim),
-                name=mc.study_name("default"),
+                **study_arguments(
+                    scenarios,
+                    seed,
+                    config=config,
+                    uncertainty=uncertainty,
+                    name=mc.study_name("default"),
+                    simulator=simulator_id(mc.sim),
+                )
             )
             for rid in rids:
                 results[rid] = {int(r["sample_index"]): r for r in db.load(study_id, rid)}

@@ -48,7 +48,7 @@ from capture.config import CaptureConfig
 from capture.scenario import DoESampler
 from capture.uncertainty import UncertaintyModel
 from capture.validation import InputError
-from reliability.estimate import scenario_source
+from reliability.estimate import study_arguments
 from reliability.flight_tables import CloseTimeTable
 from reliability.flights import OBSERVATION_COLUMNS, build_table, unpack_observations
 from reliability.store import ResultStore
@@ -303,11 +303,9 @@ class TrainingFlights:
                 blob = None
                 for db in dbs:
                     sid = db.find_study(
-                        config=config,
-                        uncertainty=uncertainty,
-                        seed=seed,
-                        scenario_source=scenario_source(DoESampler()),
-                        name=study,
+                        **study_arguments(
+                            DoESampler(), seed, config=config, uncertainty=uncertainty, name=study
+                        )
                     )
                     if sid is not None and (blob := db.flight(sid, int(i))) is not None:
                         if sid not in study_ids:

@@ -29,7 +29,7 @@ from capture.sim import simulate as capture_simulate
 from capture.uncertainty import UncertaintyModel
 from capture.validation import MAX_RUNS, check_int
 from reliability.context import MonteCarlo, monte_carlo_or_default
-from reliability.estimate import SuccessEstimate, estimate, rule_id_for, scenario_source
+from reliability.estimate import SuccessEstimate, estimate, rule_id_for, study_arguments
 from reliability.runners import simulator_id
 from reliability.store import ResultStore
 
@@ -150,12 +150,14 @@ def _branch_runs(
     study_id = ""
     if db is not None:
         study_id = db.open_study(
-            config=config,
-            uncertainty=uncertainty,
-            seed=seed,
-            scenario_source=scenario_source(scenario),
-            simulator=simulator_id(capture_simulate),
-            name=study,
+            **study_arguments(
+                scenario,
+                seed,
+                config=config,
+                uncertainty=uncertainty,
+                name=study,
+                simulator=simulator_id(capture_simulate),
+            )
         )
         done = {rid: db.completed(study_id, rid) for rid in rids}
         missing = sum(n - len(done[rid] & set(range(n))) for rid in rids)

@@ -19,7 +19,7 @@ from capture.records import physics_record
 from capture.scenario import DoESampler, Scenario
 from reliability import ResultStore, StudyMismatchError, estimate
 from reliability.context import MonteCarlo
-from reliability.estimate import scenario_source
+from reliability.estimate import scenario_source, study_arguments
 from reliability.synthetic import BernoulliSimulator, synthetic_outcome
 
 
@@ -46,6 +46,29 @@ def _open(store: ResultStore, config: CaptureConfig, seed: int = 0) -> str:
         seed=seed,
         scenario_source=scenario_source(Scenario()),
     )
+
+
+def test_study_arguments_key_the_study_that_the_explicit_arguments_key(tmp_path: Path) -> None:
+    cfg = CaptureConfig()
+    with ResultStore(tmp_path / "k.sqlite") as store:
+        for scenarios in (Scenario(), DoESampler()):
+            sid = store.open_study(
+                config=cfg,
+                uncertainty=cfg.uncertainty,
+                seed=3,
+                scenario_source=scenario_source(scenarios),
+                simulator="capture.sim.simulate",
+                name=f"s-{type(scenarios).__name__}",
+            )
+            key = study_arguments(
+                scenarios,
+                3,
+                config=cfg,
+                uncertainty=cfg.uncertainty,
+                name=f"s-{type(scenarios).__name__}",
+            )
+            assert store.find_study(**key) == sid
+            assert store.open_study(**key) == sid
 
 
 def test_add_load_completed_and_no_overwrite(tmp_path: Path) -> None:
