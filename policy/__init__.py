@@ -28,7 +28,6 @@ import stable-baselines3 and torch when first called, :mod:`policy.train` when i
 from __future__ import annotations
 
 import importlib
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium
@@ -38,88 +37,23 @@ from policy.env import ENV_ID, CaptureEnv, ScaledObservation
 from policy.reward import SEED_STAGES, STAGE_BOUNDARIES, stage_for_step
 
 if TYPE_CHECKING:
-    from capture.scenario import DoESampler, Scenario
-    from policy.rule import PolicyClosingRule
-    from policy.select import CheckpointSelection
+    from policy.rule import PolicyClosingRule, load_rule
+    from policy.select import CheckpointSelection, select_checkpoint
     from policy.train import TrainResult
-    from reliability.runners import Runner
 
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(id=ENV_ID, entry_point="policy.env:CaptureEnv")
 
 
-def load_rule(path: str | Path, actions: str = "deterministic") -> PolicyClosingRule:
-    """A trained policy as a closing rule of :func:`reliability.estimate`
-    (:func:`policy.rule.load_rule`).
-
-    :param path: a model ``.safetensors`` (with its ``.json`` description), or a training run
-        directory (its ``best_model``, else its last ``checkpoints/step_*`` model).
-    :param actions: ``"deterministic"`` (the most probable action), ``"stochastic"``
-        (actions sampled as in training, with a generator seeded by each run) or
-        ``"median"`` (close at the median of the sampled policy's close time in the run).
-    :return: a :class:`policy.rule.PolicyClosingRule` (``rule_id`` ``"policy:<sha256[:12]>"``
-        of the model file, ``:stochastic`` / ``:median`` appended for those modes;
-        ``capture_config`` the model it was trained on).  The model is loaded and its
-        observation shape checked now.
-    :raises PolicyConfigError: if there is no model there, it belongs to another
-        environment, or it is a legacy ``.zip`` (never unpickled).
-    """
-    from policy.rule import load_rule as _load_rule
-
-    return _load_rule(path, actions)
-
-
-def select_checkpoint(
-    run_dir: str | Path,
-    *,
-    n_eval: int = 50,
-    n_confirm: int = 100,
-    eval_seed: int = 1000000,
-    confirm_seed: int = 2000000,
-    runner: Runner | None = None,
-    scenarios: Scenario | DoESampler | None = None,
-    actions: str = "deterministic",
-    progress: bool = False,
-    min_step: int = 0,
-) -> CheckpointSelection:
-    """Best checkpoint of a training run by P[success] over the DoE, confirmed on fresh runs
-    (:func:`policy.select.select_checkpoint`).
-
-    :param run_dir: a training run directory (:func:`train`).
-    :param n_eval: runs per checkpoint in the selection set.
-    :param n_confirm: runs of the confirmation set (seed: 100 validation episodes).
-    :param eval_seed: study seed of the selection set.
-    :param confirm_seed: study seed of the confirmation set (must differ from ``eval_seed``).
-    :param runner: how runs are executed (default serial).
-    :param scenarios: where to evaluate (default the seed Table 4 DoE, uniform).
-    :param actions: ``"deterministic"``, ``"stochastic"`` or ``"median"`` policy actions.
-    :param progress: draw progress bars.
-    :param min_step: only checkpoints at or after this many environment steps are candidates.
-    :return: a :class:`policy.select.CheckpointSelection`; the chosen model is copied to
-        ``run_dir/best_model.safetensors``.
-    :raises PolicyConfigError: if the run has no checkpoints at or after ``min_step`` or the
-        seeds coincide.
-    """
-    from policy.select import select_checkpoint as _select
-
-    return _select(
-        run_dir,
-        n_eval=n_eval,
-        n_confirm=n_confirm,
-        eval_seed=eval_seed,
-        confirm_seed=confirm_seed,
-        runner=runner,
-        scenarios=scenarios,
-        actions=actions,
-        progress=progress,
-        min_step=min_step,
-    )
-
-
-#: Result types exported lazily (their modules import stable-baselines3 / torch on use).
+#: Names exported lazily, from the module that defines them (:mod:`policy.select` imports
+#: reliability; stable-baselines3 and torch are imported on use): ``policy.load_rule`` is
+#: :func:`policy.rule.load_rule`, ``policy.select_checkpoint`` is
+#: :func:`policy.select.select_checkpoint`.
 _LAZY = {
     "PolicyClosingRule": "policy.rule",
+    "load_rule": "policy.rule",
     "CheckpointSelection": "policy.select",
+    "select_checkpoint": "policy.select",
     "TrainResult": "policy.train",
 }
 

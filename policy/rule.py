@@ -307,11 +307,22 @@ class PolicyClosingRule:
 
 
 def load_rule(path: str | Path, actions: str = "deterministic") -> PolicyClosingRule:
-    """The closing rule of a model file or a training run directory (see
-    :func:`model_path_of`); checks the model's observation shape now, not mid-study.
+    """A trained policy as a closing rule of :func:`reliability.estimate` (also exported as
+    ``policy.load_rule``); checks the model's observation shape now, not mid-study.
 
-    :param actions: one of :data:`ACTION_MODES` (see :class:`PolicyClosingRule`).
-    :raises UnsafeFileError: for a legacy stable-baselines3 ``.zip`` (never unpickled).
+    :param path: a model ``.safetensors`` (with its ``.json`` description), or a training run
+        directory (its ``best_model``, else its last ``checkpoints/step_*`` model;
+        :func:`model_path_of`).
+    :param actions: one of :data:`ACTION_MODES`: ``"deterministic"`` (the most probable
+        action), ``"stochastic"`` (actions sampled as in training, with a generator seeded by
+        each run) or ``"median"`` (close at the median of the sampled policy's close time in
+        the run; see :class:`PolicyClosingRule`).
+    :return: a :class:`PolicyClosingRule` (``rule_id`` ``"policy:<sha256[:12]>"`` of the model
+        file, ``:stochastic`` / ``:median`` appended for those modes; ``capture_config`` the
+        model it was trained on).  The model is loaded and its observation shape checked now.
+    :raises PolicyConfigError: if there is no model there or it belongs to another
+        environment; :class:`UnsafeFileError` (a PolicyConfigError) for a legacy
+        stable-baselines3 ``.zip`` (never unpickled).
     """
     rule = PolicyClosingRule(model_path_of(path), actions)
     rule._load()

@@ -130,7 +130,8 @@ def select_checkpoint(
     progress: bool = False,
     min_step: int = 0,
 ) -> CheckpointSelection:
-    """Pick the best checkpoint of a run by P[success] over the DoE and confirm it.
+    """Pick the best checkpoint of a run by P[success] over the DoE and confirm it (also
+    exported as ``policy.select_checkpoint``).
 
     :param run_dir: a training run directory (:func:`policy.train.train`).
     :param n_eval: runs per checkpoint in the selection set.
@@ -144,6 +145,8 @@ def select_checkpoint(
     :param progress: draw progress bars.
     :param min_step: only checkpoints at or after this many environment steps are candidates
         (earlier ones, e.g. an untrained policy's, are not simulated).
+    :return: a :class:`CheckpointSelection`; the chosen model is copied to
+        ``run_dir/best_model.safetensors``.
     :raises PolicyConfigError: if the run has no checkpoints at or after ``min_step`` or the
         seeds coincide.
     """

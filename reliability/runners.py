@@ -36,7 +36,7 @@ import functools
 import math
 import os
 import threading
-from abc import ABC, abstractmethod
+from abc import ABC
 from collections.abc import Callable, Sequence
 from typing import Any, ClassVar, Protocol, TypeVar
 
@@ -266,11 +266,12 @@ class Runner(ClosesOnExit, ABC):
         if not callable(simulator):
             raise TypeError(f"simulator must be callable, got {simulator!r}")
 
-    @abstractmethod
     def _run(
         self, tasks: list[RunSpec], simulator: Simulator, done: Callable[[int], None]
     ) -> list[CaptureOutcome]:
-        """Run the (validated, non-empty) tasks; call ``done(k)`` as runs finish."""
+        """Run the (validated, non-empty) tasks; call ``done(k)`` as runs finish.  Here: each
+        task's :func:`run_task` as one item of :meth:`_map` (where the backend maps)."""
+        return self._map(functools.partial(run_task, simulator=simulator), tasks, done)
 
     def close(self) -> None:
         """Release worker pools / connections (no-op here)."""
@@ -283,15 +284,6 @@ class SerialRunner(Runner):
     """Runs tasks one after another in the calling process (the reference)."""
 
     name = "serial"
-
-    def _run(
-        self, tasks: list[RunSpec], simulator: Simulator, done: Callable[[int], None]
-    ) -> list[CaptureOutcome]:
-        outcomes = []
-        for task in tasks:
-            outcomes.append(run_task(task, simulator))
-            done(1)
-        return outcomes
 
 
 class BatchRunner(Runner):
@@ -386,11 +378,6 @@ class LokyRunner(Runner):
     def n_workers(self) -> int:
         return self.n_jobs
 
-    def _run(
-        self, tasks: list[RunSpec], simulator: Simulator, done: Callable[[int], None]
-    ) -> list[CaptureOutcome]:
-        return self._map(functools.partial(run_task, simulator=simulator), tasks, done)
-
     def _map(
         self, work: Callable[[Item], Result], items: list[Item], done: Callable[[int], None]
     ) -> list[Result]:
@@ -480,11 +467,6 @@ class DaskRunner(Runner):
             return max(1, len(self.client.scheduler_info()["workers"]))
         except Exception:  # pragma: no cover - a closed client
             return 1
-
-    def _run(
-        self, tasks: list[RunSpec], simulator: Simulator, done: Callable[[int], None]
-    ) -> list[CaptureOutcome]:
-        return self._map(functools.partial(run_task, simulator=simulator), tasks, done)
 
     def _map(
         self, work: Callable[[Item], Result], items: list[Item], done: Callable[[int], None]

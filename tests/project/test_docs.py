@@ -224,21 +224,22 @@ def test_importing_studies_and_policy_does_not_import_torch() -> None:
 
 
 @pytest.mark.parametrize(
-    ("wrapper", "module"),
+    ("name", "module"),
     [
         ("load_rule", "policy.rule"),
         ("select_checkpoint", "policy.select"),
     ],
 )
-def test_policy_wrappers_match_their_implementations(wrapper: str, module: str) -> None:
+def test_policy_exports_its_functions_lazily_as_they_are(name: str, module: str) -> None:
+    """``policy.<name>`` is the implementation itself (no wrapper to keep in step), loaded on
+    first use, and documents every parameter."""
     import policy
 
-    lazy = getattr(policy, wrapper)
-    impl = getattr(importlib.import_module(module), wrapper)
-    assert lazy is not impl
-    assert inspect.signature(lazy) == inspect.signature(impl)
-    for name in inspect.signature(impl).parameters:
-        assert f":param {name}:" in (lazy.__doc__ or ""), f"policy.{wrapper}: {name} undocumented"
+    assert name in policy.__all__
+    impl = getattr(importlib.import_module(module), name)
+    assert getattr(policy, name) is impl
+    for param in inspect.signature(impl).parameters:
+        assert f":param {param}:" in (impl.__doc__ or ""), f"{module}.{name}: {param} undocumented"
 
 
 def test_policy_train_is_one_module_with_one_train_function() -> None:
