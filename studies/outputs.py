@@ -15,7 +15,7 @@ import json
 import math
 import sys
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, SupportsFloat, TypeAlias
 
 from capture.outputs import (
     MARKER,
@@ -27,6 +27,8 @@ from capture.outputs import (
 
 __all__ = [
     "MARKER",
+    "JSONObject",
+    "JSONValue",
     "check_output_dir",
     "claim_output_dir",
     "dumps",
@@ -37,8 +39,16 @@ __all__ = [
 ]
 
 
-def json_ready(x: Any) -> Any:
-    """NaN/inf -> None, tuples -> lists, numpy scalars -> Python (strict JSON)."""
+#: A value of strict JSON: what :func:`json_ready` gives and a ``summary.json`` holds.
+JSONValue: TypeAlias = "str | int | float | bool | list[JSONValue] | dict[str, JSONValue] | None"
+
+#: A JSON object (a ``summary.json``, an entry of one).
+JSONObject: TypeAlias = "dict[str, JSONValue]"
+
+
+def json_ready(x: object) -> Any:  # a JSONValue; Any while callers index into it unchecked
+    """NaN/inf -> None, tuples -> lists, numpy scalars -> Python (strict JSON): a
+    :data:`JSONValue`."""
     if isinstance(x, Mapping):
         return {str(k): json_ready(v) for k, v in x.items()}
     if isinstance(x, list | tuple):
@@ -49,6 +59,8 @@ def json_ready(x: Any) -> Any:
         return int(x)
     if isinstance(x, float):
         return x if math.isfinite(x) else None
+    if not isinstance(x, SupportsFloat):  # a numpy scalar is one
+        return str(x)
     try:
         v = float(x)
     except (TypeError, ValueError):
@@ -56,7 +68,7 @@ def json_ready(x: Any) -> Any:
     return v if math.isfinite(v) else None
 
 
-def dumps(obj: Any, **kwargs: Any) -> str:
+def dumps(obj: object, **kwargs: Any) -> str:
     """``json.dumps`` of :func:`json_ready` ``(obj)``: strict JSON (raises on a bare NaN)."""
     return json.dumps(json_ready(obj), allow_nan=False, **kwargs)
 

@@ -1,11 +1,12 @@
-"""The ``tethernet`` command line: one module per command (its ``HELP``, ``DESCRIPTION``,
-``add_arguments`` and ``run``: :class:`studies.cli.options.Command`), registered from the table
-:data:`COMMANDS`; shared options in :mod:`studies.cli.options`.
+"""The ``tethernet`` command line: one module per command, each declaring its
+:class:`studies.cli.options.Command` (``COMMAND``: name, ``--help`` texts, options, ``run``,
+whether it stores its runs), all registered from the table :data:`COMMANDS` by
+:meth:`~studies.cli.options.Command.register`; shared options in :mod:`studies.cli.options`.
 
 User errors (:class:`capture.validation.InputError` and its subclasses: bad values, unreadable
 or malformed settings files) end with a one-line ``tethernet: error: ...`` on stderr and exit
 status 2; Ctrl-C ends with one line and status 130, naming the command that continues where a
-command stores its runs (its optional ``keeps_runs``); any other exception keeps its
+command stores its runs (its ``keeps_runs``); any other exception keeps its
 traceback.  SIGTERM is handled as Ctrl-C (SIGINT): the same line and status 130.  When a
 command ends (also on an error or an interrupt), the files it created in its output folders
 are added to their marker's manifest (:func:`capture.outputs.record_outputs`).  Every option
@@ -18,9 +19,8 @@ import argparse
 import shlex
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from types import FrameType
-from typing import Any
 
 from capture.outputs import record_outputs
 from capture.validation import InputError
@@ -36,23 +36,26 @@ from studies.cli import (
     simulate,
     train,
 )
-from studies.cli.options import Command, UserError, add_command
+from studies.cli.options import Command, UserError
 from studies.defaults import DEFAULT_CLOSE_TIME_S
 
 __all__ = ["COMMANDS", "DEFAULT_CLOSE_TIME_S", "UserError", "build_parser", "main"]
 
 #: The commands by name, in ``--help`` order.
 COMMANDS: dict[str, Command] = {
-    "simulate": simulate,
-    "reliability": reliability,
-    "sensitivity": sensitivity,
-    "baseline": baseline,
-    "flights": flights,
-    "train": train,
-    "evaluate": evaluate,
-    "report": report,
-    "export": export,
-    "design": design,
+    module.COMMAND.name: module.COMMAND
+    for module in (
+        simulate,
+        reliability,
+        sensitivity,
+        baseline,
+        flights,
+        train,
+        evaluate,
+        report,
+        export,
+        design,
+    )
 }
 
 
@@ -66,8 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, command in COMMANDS.items():
-        add_command(sub, name, command)
+    for command in COMMANDS.values():
+        command.register(sub)
     return parser
 
 
@@ -104,7 +107,7 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
-def _sigterm_as_interrupt() -> Any:
+def _sigterm_as_interrupt() -> Callable[[int, FrameType | None], object] | int | None:
     """Make SIGTERM raise KeyboardInterrupt in the main thread (as SIGINT does); returns the
     previous handler (None when not installed: not the main thread)."""
     try:

@@ -7,38 +7,22 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, TypedDict
 
-from studies.cli.options import (
-    UserError,
-    add_runner_options,
-    add_scenario_options,
-    check_count,
-    check_runner_options,
-    fixed_scenario,
-    given_scenario_options,
-    make_runner,
-    print_json,
-)
+from studies.cli import options
+from studies.cli.options import UserError
+from studies.rules import POLICY_ACTIONS
 from studies.seed_reference import SEED_POLICY_MEAN_CQI, SEED_POLICY_P_SUCCESS
 
 if TYPE_CHECKING:
+    from capture.scenario import DoESampler, Scenario
     from policy.rule import PolicyClosingRule
+    from reliability.compare import Comparison
+    from reliability.context import MonteCarlo
+    from reliability.estimate import SuccessEstimate
     from reliability.rules import Rule
 
-__all__ = ["DESCRIPTION", "HELP", "add_arguments", "keeps_runs", "run"]
-
-#: ``tethernet evaluate --help``: the one-line summary and the description.
-HELP = "P[success] of a trained policy (every action mode) over the DoE or a scenario"
-DESCRIPTION = (
-    "Estimate the capture success probability of a trained policy as a closing rule, "
-    "on the capture model it was trained on and with the seed Table 5 noise. Runs "
-    "are common random numbers by (seed, index): --compare-fixed evaluates a fixed "
-    "close time on exactly the same runs and prints the paired test; the policy's "
-    "other action modes (deterministic / stochastic / median) always run on them too, and "
-    "--controls adds its state-blind controls, with Holm-adjusted p-values. Stored in "
-    "RUN_DIR/evaluation.sqlite (or --store), so a rerun resumes."
-)
+__all__ = ["COMMAND"]
 
 
 def _store(args: argparse.Namespace) -> Path | None:
@@ -65,18 +49,16 @@ def run(args: argparse.Namespace) -> int:
     from reliability.rules import RulePair, make_rule
     from studies.compare.records import other_mode
 
-    check_count("--n", args.n)
-    check_count("--n-eval", args.n_eval)
-    check_count("--from-step", args.from_step, minimum=0, maximum=2**63 - 1)
+    options.check_count("--n", args.n)
+    options.check_count("--n-eval", args.n_eval)
+    options.check_count("--from-step", args.from_step, minimum=0, maximum=options.MAX_SEED)
     if args.from_step and not args.select:
         raise UserError(f"--from-step = {args.from_step} selects checkpoints: give --select too")
-    check_count("--seed", args.seed, minimum=0, maximum=2**63 - 1)
-    given = given_scenario_options(args)
-    if args.doe and given:
-        raise UserError(f"--doe draws the scenarios; do not also give {', '.join(given)}")
+    options.check_seed(args)
+    given = options.check_doe_options(args)
     if args.select and not Path(args.model).is_dir():
         raise UserError(f"--select needs a training run directory, got {args.model}")
-    check_runner_options(args)
+    options.check_runner_options(args)
     _check_writes(args)
     # checks the model before any simulation
     rule = load_rule(args.model, args.actions)
@@ -94,8 +76,9 @@ def run(args: argparse.Namespace) -> int:
 
         check_store_path(store)
     seed = args.seed
-    confirmation = None
-    with make_runner(args) as runner:
+    confirmation: SuccessEstimate | None = None
+    progress = not args.json and sys.stderr.isatty()
+    with options.make_runner(args) as runner:
         if args.select:
             sel = select_checkpoint(
                 args.model,
@@ -103,21 +86,19 @@ def run(args: argparse.Namespace) -> int:
                 n_confirm=args.n,
                 runner=runner,
                 actions=args.actions,
-                progress=not args.json and sys.stderr.isatty(),
+                progress=progress,
                 min_step=args.from_step,
             )
             rule = load_rule(sel.best, args.actions)
             if not given:
                 # Over the DoE the selection's fresh confirmation is the estimate: no rerun.
                 confirmation, seed = sel.confirmation, DEFAULT_CONFIRM_SEED
-        scenarios: Any = fixed_scenario(args) if given else DoESampler("uniform")
-        study = f"evaluate:{seed}:{'doe' if not given else 'scenario'}"
+        scenarios: Scenario | DoESampler = DoESampler("uniform")
+        study = f"evaluate:{seed}:doe"
         if given:
-            study += ":" + json.dumps(scenarios.to_dict(), sort_keys=True)
-        kwargs: dict[str, Any] = dict(
-            mc=MonteCarlo(config=rule.capture_config, runner=runner, store=store, study=study),
-            progress=not args.json and sys.stderr.isatty(),
-        )
+            scenarios = options.fixed_scenario(args)
+            study = f"evaluate:{seed}:scenario:" + json.dumps(scenarios.to_dict(), sort_keys=True)
+        mc = MonteCarlo(config=rule.capture_config, runner=runner, store=store, study=study)
         # the other action modes, on the same runs (deterministic and sampled side by side);
         # other_mode's first, as reports show it
         modes = sorted(
@@ -136,18 +117,20 @@ def run(args: argparse.Namespace) -> int:
         )
         # Every rule on the same runs, each run flown once for all of them (the policy itself
         # only when the selection's confirmation is not already its estimate).
-        batch: list[Any] = [*([policy] if confirmation is None else []), *other_rules]
+        batch: list[Rule] = [*([policy] if confirmation is None else []), *other_rules]
         if fixed_rule is not None:
             batch.append(fixed_rule)
-        ests = estimate_rules(batch, scenarios, args.n, seed, **kwargs)
+        ests = estimate_rules(batch, scenarios, args.n, seed, mc=mc, progress=progress)
         est = confirmation if confirmation is not None else ests.pop(0)
         other_ests = ests[: len(others)]
         fixed = ests[len(others)] if args.compare_fixed is not None else None
         control_rules: dict[str, Rule] = {}
-        controls: dict[str, Any] = {}
+        controls: dict[str, SuccessEstimate] = {}
         if args.controls or args.select:
-            control_rules, controls = _controls(policy, est, scenarios, args.n, seed, kwargs)
-    compared: list[tuple[RulePair, Any]] = []
+            control_rules, controls = _controls(
+                policy, est, scenarios, args.n, seed, mc=mc, progress=progress
+            )
+    compared: list[tuple[RulePair, Comparison]] = []
     if fixed is not None and fixed_rule is not None:
         compared.append((RulePair(policy, fixed_rule), compare(est, fixed)))
     for key, ctl in controls.items():
@@ -161,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
         m.actions: _decisions(m, e) for m, e in ((rule, est), *zip(others, other_ests, strict=True))
     }
     if args.json:
-        out: dict[str, Any] = {
+        out: dict[str, object] = {  # printed as JSON
             "policy": est.to_dict(),
             "model": str(rule.model_path),
             "actions": args.actions,
@@ -182,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
             out["paired"] = pairs["policy_vs_fixed"].to_dict()
         if controls:
             out["controls"] = {k: c.to_dict() for k, c in controls.items()}
-        print_json(out)
+        options.print_json(out)
         return 0
     print(f"model: {rule.model_path}  ({rule.rule_id}, {args.actions} actions)")
     print(est)
@@ -230,7 +213,15 @@ def _check_writes(args: argparse.Namespace) -> None:
         claim_output_dir(check_output_dir(run_dir, "tethernet train"))
 
 
-def _decisions(rule: Any, est: Any) -> dict[str, Any]:
+class Decisions(TypedDict):
+    """Who closed a policy's runs (``--json``'s ``decisions``), by :func:`_decisions`."""
+
+    tally: dict[str, float | int | None]  #: :meth:`policy.decisions.DecisionTally.to_dict`
+    text: str  #: the tally in words
+    close_time_r2: float | None  #: R² of the close time on the scenario (None: too few closes)
+
+
+def _decisions(rule: PolicyClosingRule, est: SuccessEstimate) -> Decisions:
     """Who closed the policy's runs (own decision / forced) and the R² of its close time on
     the scenario (:func:`reliability.dependence.close_time_dependence`; None with < 5 closes
     or no spread)."""
@@ -238,7 +229,7 @@ def _decisions(rule: Any, est: Any) -> dict[str, Any]:
 
     times = [r["close_time_s"] for r in est.records]
     tally = rule.decisions.tally(times, rule.capture_config.closing.close_deadline_s)
-    r2 = None
+    r2: float | None = None
     if sum(t is not None for t in times) >= 5:
         try:
             dep = close_time_dependence(times, [r["scenario"] for r in est.records])
@@ -248,7 +239,7 @@ def _decisions(rule: Any, est: Any) -> dict[str, Any]:
     return {"tally": tally.to_dict(), "text": str(tally), "close_time_r2": r2}
 
 
-def _print_decisions(d: dict[str, Any]) -> None:
+def _print_decisions(d: Decisions) -> None:
     r2 = d["close_time_r2"]
     where = "n/a" if r2 is None else f"{r2:.2f}"
     print(f"  {d['text']}")
@@ -264,8 +255,15 @@ def _policy_rule(loaded: PolicyClosingRule, key: str) -> Rule:
 
 
 def _controls(
-    policy: Rule, est: Any, scenarios: Any, n: int, seed: int, kwargs: dict[str, Any]
-) -> tuple[dict[str, Rule], dict[str, Any]]:
+    policy: Rule,
+    est: SuccessEstimate,
+    scenarios: Scenario | DoESampler,
+    n: int,
+    seed: int,
+    *,
+    mc: MonteCarlo,
+    progress: bool,
+) -> tuple[dict[str, Rule], dict[str, SuccessEstimate]]:
     """The policy's two state-blind controls (:func:`studies.compare.records.control_rules`,
     from its close times in ``est``) on the same runs: their Rules and estimates by key
     (``random_close``, ``median_close``); none when no run closed."""
@@ -277,7 +275,7 @@ def _controls(
     except ValueError as err:
         print(f"no state-blind controls: {err}", file=sys.stderr)
         return {}, {}
-    ests = estimate_rules(list(rules), scenarios, n, seed, **kwargs)
+    ests = estimate_rules(list(rules), scenarios, n, seed, mc=mc, progress=progress)
     return {r.key: r for r in rules}, {r.key: e for r, e in zip(rules, ests, strict=True)}
 
 
@@ -286,15 +284,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "model", metavar="RUN_DIR_OR_MODEL", help="training run directory or model .safetensors"
     )
-    p.add_argument("--n", type=int, default=100, help="runs (confirmation set with --select)")
-    p.add_argument(
-        "--seed",
-        type=int,
-        default=3_000_000,
+    options.add_runs_option(p, 100, "runs (confirmation set with --select)")
+    options.add_seed_option(
+        p,
+        3_000_000,
         help="study seed of the runs (held out: training uses small seeds, checkpoint "
         "selection 1,000,000 and 2,000,000)",
     )
-    add_scenario_options(p, doe=True)
+    options.add_scenario_options(p, doe=True)
     p.add_argument(
         "--compare-fixed",
         type=float,
@@ -328,7 +325,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--actions",
-        choices=("deterministic", "stochastic", "median"),
+        choices=POLICY_ACTIONS,
         default="deterministic",
         help="deterministic: the policy's most probable action; stochastic: actions sampled "
         "as in training with a generator seeded by each run (reproducible on any backend); "
@@ -338,4 +335,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--store", type=Path, default=None, help="SQLite result store to use")
     p.add_argument("--json", action="store_true", help="print the estimate(s) as JSON")
-    add_runner_options(p, default_backend="batch")
+    options.add_runner_options(p, default_backend="batch")
+
+
+#: ``tethernet evaluate``.
+COMMAND = options.Command(
+    "evaluate",
+    help="P[success] of a trained policy (every action mode) over the DoE or a scenario",
+    description=(
+        "Estimate the capture success probability of a trained policy as a closing rule, "
+        "on the capture model it was trained on and with the seed Table 5 noise. Runs "
+        "are common random numbers by (seed, index): --compare-fixed evaluates a fixed "
+        "close time on exactly the same runs and prints the paired test; the policy's "
+        "other action modes (deterministic / stochastic / median) always run on them too, and "
+        "--controls adds its state-blind controls, with Holm-adjusted p-values. Stored in "
+        "RUN_DIR/evaluation.sqlite (or --store), so a rerun resumes."
+    ),
+    add_arguments=add_arguments,
+    run=run,
+    keeps_runs=keeps_runs,
+)

@@ -5,25 +5,22 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from studies.cli import options
 from studies.cli.options import UserError
 
 if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
     from reliability.outcomes import OutcomeTable
+    from studies.outputs import JSONValue
 
-__all__ = ["DESCRIPTION", "FORMATS", "HELP", "add_arguments", "run"]
+__all__ = ["COMMAND", "FORMATS"]
 
-#: ``tethernet export --help``: the one-line summary and the description.
-HELP = "write a result store's runs as one table (Parquet or CSV), one row per run"
-DESCRIPTION = (
-    "Every run stored in a result store (a runs.sqlite, or a report folder holding one) as "
-    "one table with typed columns: study, rule key, kind and id, seed, sample index, scenario, "
-    "success, CQI and its terms, containment, locked pairs, close time, divergence, cost "
-    "(reliability.outcomes.COLUMNS). In a report folder the rules' keys are read from its "
-    "summary.json. Reads the store only; simulates nothing."
-)
 
 #: Output formats by file suffix.
 FORMATS = {".parquet": "parquet", ".csv": "csv"}
@@ -95,13 +92,17 @@ def _store_and_keys(path: Path) -> tuple[Path, dict[str, str]]:
     summary = store.parent / "summary.json"
     if summary.is_file():
         try:
-            rules: dict[str, Any] = json.loads(summary.read_text(encoding="utf-8")).get("rules", {})
-        except (OSError, ValueError, AttributeError):
+            data: JSONValue = json.loads(summary.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            data = None
+        rules = data.get("rules") if isinstance(data, dict) else None
+        if not isinstance(rules, dict):
             rules = {}
         by_id: dict[str, list[str]] = {}
         for key, entry in rules.items():
-            if isinstance(entry, dict) and isinstance(entry.get("rule_id"), str):
-                by_id.setdefault(entry["rule_id"], []).append(key)
+            rule_id = entry.get("rule_id") if isinstance(entry, dict) else None
+            if isinstance(rule_id, str):
+                by_id.setdefault(rule_id, []).append(key)
         keys = {rid: ks[0] for rid, ks in by_id.items() if len(ks) == 1}
     return store, keys
 
@@ -110,6 +111,24 @@ def _with_keys(table: OutcomeTable, keys: dict[str, str]) -> OutcomeTable:
     """``table`` with its ``rule_key`` column read from ``keys`` (rule id -> key)."""
     from reliability.outcomes import COLUMNS, OutcomeTable
 
-    columns: dict[str, Any] = {c.name: table[c.name] for c in COLUMNS}
+    columns: dict[str, Sequence[str] | NDArray[np.generic]] = {
+        c.name: table[c.name] for c in COLUMNS
+    }
     columns["rule_key"] = [keys.get(str(rid), str(rid)) for rid in table["rule_id"]]
     return OutcomeTable(columns)
+
+
+#: ``tethernet export``.
+COMMAND = options.Command(
+    "export",
+    help="write a result store's runs as one table (Parquet or CSV), one row per run",
+    description=(
+        "Every run stored in a result store (a runs.sqlite, or a report folder holding one) as "
+        "one table with typed columns: study, rule key, kind and id, seed, sample index, scenario, "
+        "success, CQI and its terms, containment, locked pairs, close time, divergence, cost "
+        "(reliability.outcomes.COLUMNS). In a report folder the rules' keys are read from its "
+        "summary.json. Reads the store only; simulates nothing."
+    ),
+    add_arguments=add_arguments,
+    run=run,
+)

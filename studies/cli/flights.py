@@ -8,31 +8,11 @@ import json
 import math
 from pathlib import Path
 
-from studies.cli.options import (
-    UserError,
-    add_model_options,
-    add_progress_option,
-    add_seed_option,
-    check_count,
-    load_model,
-    print_json,
-    show_progress,
-)
+from studies.cli import options
+from studies.cli.options import UserError
 
-__all__ = ["DESCRIPTION", "HELP", "add_arguments", "keeps_runs", "run"]
+__all__ = ["COMMAND"]
 
-HELP = "build a dense close-time table of DoE flights (every close time on every run)"
-DESCRIPTION = (
-    "Flies N DoE runs of a study seed once each and captures each at every close time of a "
-    "grid (default every 1 s from 12 s to 36 s), storing each outcome (as the fixed rule of "
-    "its close time, readable by tethernet reliability --doe --store) and each flight's "
-    "observations at every decision instant. Then reports what the table answers with no "
-    "new simulation: P[success] against close time with Clopper-Pearson intervals, the best "
-    "fixed time over these flights with a bootstrap interval of where it lies, the hindsight "
-    "bound (the share of flights some grid time captures: no closing rule on the grid can "
-    "capture more of them), the mean success-window width and the R^2 of the window's centre "
-    "on the scenario. Resumes from the store. Use a fresh seed for a table that trains rules."
-)
 
 #: Most grid points a table may have (a capture window each per flight).
 MAX_GRID = 1000
@@ -40,7 +20,7 @@ MAX_GRID = 1000
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``tethernet flights``."""
-    p.add_argument("--n", type=int, default=200, help="number of DoE flights (default 200)")
+    options.add_runs_option(p, 200, "number of DoE flights (default 200)")
     p.add_argument(
         "--start",
         type=int,
@@ -48,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="index of the first DoE run (default 0): the table is runs START .. START+N-1, "
         "so a long table can be built in blocks, one store a block",
     )
-    add_seed_option(p)
+    options.add_seed_option(p)
     p.add_argument("--grid-start-s", type=float, default=12.0, help="first close time, s (12)")
     p.add_argument("--grid-stop-s", type=float, default=36.0, help="last close time, s (36)")
     p.add_argument("--grid-step-s", type=float, default=1.0, help="grid spacing, s (1)")
@@ -79,9 +59,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="FILE.json",
         help="also write the table's answers to this JSON file",
     )
-    add_model_options(p)
+    options.add_model_options(p)
     p.add_argument("--json", action="store_true", help="print the table's answers as JSON")
-    add_progress_option(p)
+    options.add_progress_option(p)
 
 
 def keeps_runs(args: argparse.Namespace) -> bool:
@@ -112,14 +92,13 @@ def run(args: argparse.Namespace) -> int:
     from reliability.flights import build_table
     from reliability.store import ResultStore, check_store_path
 
-    check_count("--n", args.n)
-    check_count("--start", args.start, minimum=0)
-    check_count("--seed", args.seed, minimum=0, maximum=2**63 - 1)
-    check_count("--workers", args.workers, 1, 1024)
-    if not args.study.strip():
-        raise UserError(f"--study = {args.study!r} must be a non-empty name")
+    options.check_count("--n", args.n)
+    options.check_count("--start", args.start, minimum=0)
+    options.check_seed(args)
+    options.check_count("--workers", args.workers, 1, 1024)
+    options.check_study_name(args)
     times = grid(args.grid_start_s, args.grid_stop_s, args.grid_step_s)
-    config, uncertainty = load_model(args, times[-1])
+    config, uncertainty = options.load_model(args, times[-1])
     check_store_path(args.store)
     for path in args.read_store:
         if not Path(path).is_file():
@@ -141,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
             read_stores=readers,
             study=args.study,
             n_workers=args.workers,
-            progress=show_progress(args),
+            progress=options.show_progress(args),
         )
     labels = DoESampler().bounds.free_labels()
     summary = table.summary(seed=args.seed, feature_names=labels)
@@ -155,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
     if args.summary is not None:
         write_text(args.summary, json.dumps(summary, indent=1) + "\n")  # never through a link
     if args.json:
-        print_json(summary)
+        options.print_json(summary)
         return 0
     best, bound = summary["best_fixed_time"], summary["hindsight_bound"]
     print(
@@ -183,3 +162,24 @@ def run(args: argparse.Namespace) -> int:
         print(f"R^2 of the window centre on the scenario ({features}): ", end="")
         print(f"{summary['window_centre_r2']:.3f}")
     return 0
+
+
+#: ``tethernet flights``.
+COMMAND = options.Command(
+    "flights",
+    help="build a dense close-time table of DoE flights (every close time on every run)",
+    description=(
+        "Flies N DoE runs of a study seed once each and captures each at every close time of a "
+        "grid (default every 1 s from 12 s to 36 s), storing each outcome (as the fixed rule of "
+        "its close time, readable by tethernet reliability --doe --store) and each flight's "
+        "observations at every decision instant. Then reports what the table answers with no "
+        "new simulation: P[success] against close time with Clopper-Pearson intervals, the best "
+        "fixed time over these flights with a bootstrap interval of where it lies, the hindsight "
+        "bound (the share of flights some grid time captures: no closing rule on the grid can "
+        "capture more of them), the mean success-window width and the R^2 of the window's centre "
+        "on the scenario. Resumes from the store. Use a fresh seed for a table that trains rules."
+    ),
+    add_arguments=add_arguments,
+    run=run,
+    keeps_runs=True,
+)

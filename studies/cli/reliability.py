@@ -7,50 +7,19 @@ import math
 from pathlib import Path
 
 from capture.validation import MAX_RUNS
-from studies.cli.options import (
-    UserError,
-    add_close_time_option,
-    add_model_options,
-    add_progress_option,
-    add_runner_options,
-    add_scenario_options,
-    add_seed_option,
-    check_count,
-    check_runner_options,
-    fixed_scenario,
-    given_scenario_options,
-    load_model,
-    make_runner,
-    print_json,
-    show_progress,
-)
+from studies.cli import options
+from studies.cli.options import UserError
 
-__all__ = ["DESCRIPTION", "HELP", "add_arguments", "keeps_runs", "run"]
-
-#: ``tethernet reliability --help``: the one-line summary and the description.
-HELP = "estimate the capture success probability of a fixed close time"
-DESCRIPTION = (
-    "Monte Carlo estimate of P[success] (CQI < 2 with the target enclosed) of closing "
-    "at a fixed time, with 95% Clopper-Pearson and Wilson intervals, the CQI-only "
-    "rate, CQI statistics with bootstrap intervals and the locked-pair histogram. Run i "
-    "uses sample index i: its noise (and with --doe its scenario) is fixed by (seed, i), "
-    "so two close times with the same seed are evaluated on the same draws. With "
-    "--store, finished runs are saved as they complete and a re-run resumes."
-)
+__all__ = ["COMMAND"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``tethernet reliability``."""
-    add_close_time_option(p)
-    add_scenario_options(p, doe=True)
-    p.add_argument(
-        "--n",
-        type=int,
-        default=100,
-        help="number of runs (first checkpoint with --target-halfwidth)",
-    )
-    add_seed_option(p)
-    add_runner_options(p)
+    options.add_close_time_option(p)
+    options.add_scenario_options(p, doe=True)
+    options.add_runs_option(p, 100, "number of runs (first checkpoint with --target-halfwidth)")
+    options.add_seed_option(p)
+    options.add_runner_options(p)
     p.add_argument(
         "--store",
         type=Path,
@@ -81,12 +50,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="runs per runner call without a store; sequential checkpoint step; default 20",
     )
-    add_model_options(p)
+    options.add_model_options(p)
     p.add_argument("--json", action="store_true", help="print the estimate as JSON")
     p.add_argument(
         "--records", action="store_true", help="with --json, include every run's outcome"
     )
-    add_progress_option(p)
+    options.add_progress_option(p)
 
 
 def keeps_runs(args: argparse.Namespace) -> bool:
@@ -106,8 +75,8 @@ def run(args: argparse.Namespace) -> int:
     from reliability.context import MonteCarlo
     from reliability.estimate import estimate
 
-    check_count("--n", args.n)
-    check_count("--seed", args.seed, minimum=0, maximum=2**63 - 1)
+    options.check_count("--n", args.n)
+    options.check_count("--seed", args.seed, minimum=0, maximum=2**63 - 1)
     if args.max_n is not None and args.target_halfwidth is None:
         raise UserError(
             f"--max-n = {args.max_n} only applies with --target-halfwidth (sequential estimation)"
@@ -119,24 +88,24 @@ def run(args: argparse.Namespace) -> int:
             f"(a smaller one can need more than MAX_RUNS = {MAX_RUNS:,} runs)"
         )
     if args.max_n is not None:
-        check_count("--max-n", args.max_n, minimum=args.n)
+        options.check_count("--max-n", args.max_n, minimum=args.n)
     if args.batch_size is not None:
-        check_count("--batch-size", args.batch_size)
+        options.check_count("--batch-size", args.batch_size)
     if args.study is not None and not args.study.strip():
         raise UserError(f"--study = {args.study!r} must be a non-empty name")
-    check_runner_options(args)
+    options.check_runner_options(args)
     if args.records and not args.json:
         raise UserError("--records only applies with --json")
-    given = given_scenario_options(args)
+    given = options.given_scenario_options(args)
     if args.doe and given:
         raise UserError(f"--doe draws the scenarios; do not also give {', '.join(given)}")
-    config, uncertainty = load_model(args, args.close_time_s)
-    scenarios = DoESampler() if args.doe else fixed_scenario(args)
+    config, uncertainty = options.load_model(args, args.close_time_s)
+    scenarios = DoESampler() if args.doe else options.fixed_scenario(args)
     if args.store is not None:
         from reliability.store import check_store_path
 
         check_store_path(args.store)
-    with make_runner(args) as runner:
+    with options.make_runner(args) as runner:
         est = estimate(
             args.close_time_s,
             scenarios,
@@ -152,13 +121,31 @@ def run(args: argparse.Namespace) -> int:
             target_halfwidth=args.target_halfwidth,
             max_n=args.max_n,
             batch_size=args.batch_size,
-            progress=show_progress(args),
+            progress=options.show_progress(args),
         )
     if args.json:
-        print_json(est.to_dict(include_records=args.records))
+        options.print_json(est.to_dict(include_records=args.records))
     else:
         print(est)
         if is_reduced_preset(args.preset):
             n = PRESET_NODES_PER_SIDE[args.preset]
             print(f"  ({args.preset} {n}x{n} preset: a reduced model, not the paper's)")
     return 0
+
+
+#: ``tethernet reliability``.
+COMMAND = options.Command(
+    "reliability",
+    help="estimate the capture success probability of a fixed close time",
+    description=(
+        "Monte Carlo estimate of P[success] (CQI < 2 with the target enclosed) of closing "
+        "at a fixed time, with 95% Clopper-Pearson and Wilson intervals, the CQI-only "
+        "rate, CQI statistics with bootstrap intervals and the locked-pair histogram. Run i "
+        "uses sample index i: its noise (and with --doe its scenario) is fixed by (seed, i), "
+        "so two close times with the same seed are evaluated on the same draws. With "
+        "--store, finished runs are saved as they complete and a re-run resumes."
+    ),
+    add_arguments=add_arguments,
+    run=run,
+    keeps_runs=keeps_runs,
+)

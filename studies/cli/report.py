@@ -4,28 +4,15 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
-from studies.cli.options import (
-    add_output_options,
-    add_runner_options,
-    add_settings_options,
-    study_settings,
-)
+from studies.cli import options
 from studies.compare.records import CONTROL_KINDS, SECOND_POLICY
 
-__all__ = ["DESCRIPTION", "HELP", "add_arguments", "keeps_runs", "run"]
+if TYPE_CHECKING:
+    from studies.compare.records import CompareResult
 
-#: ``tethernet report --help``: the one-line summary and the description.
-HELP = "compare the learned policy with the fixed and scenario-aware close times; write the report"
-DESCRIPTION = (
-    "The comparison study: the PPO closing policy, the BO-optimised fixed close time "
-    "and the scenario-aware close time, on the same common-random-number runs, on the "
-    "baseline's scenario, over the seed Table 4 DoE and per DoE region. A policy or "
-    "baseline not given is produced first. Writes OUT/report.html (self-contained), "
-    "OUT/report.md with OUT/figures/, and OUT/summary.json; every run is stored in "
-    "OUT/runs.sqlite, so a rerun reuses them and gives the same numbers."
-)
+__all__ = ["COMMAND"]
 
 
 def keeps_runs(args: argparse.Namespace) -> bool:
@@ -38,7 +25,7 @@ def run(args: argparse.Namespace) -> int:
     from studies.compare import load_settings
     from studies.compare import run as run_study
 
-    settings = study_settings(load_settings, args)
+    settings = options.study_settings(load_settings, args)
     res = run_study(
         settings,
         policy_dir=args.policy,
@@ -52,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _console_summary(res: Any) -> str:
+def _console_summary(res: CompareResult) -> str:
     lines = []
     if res.reduced:
         lines.append("REDUCED run (--quick or a small net): not comparable with the seed")
@@ -82,7 +69,7 @@ def _console_summary(res: Any) -> str:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``tethernet report``."""
-    add_settings_options(
+    options.add_settings_options(
         p,
         "compare TOML file (default: studies/compare.toml, full settings)",
         "REDUCED settings from the [quick] section (small net, quick baseline, a few "
@@ -114,8 +101,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="a `tethernet baseline` report directory of the same scenario and capture model "
         "(default: run the baseline study into OUT/baseline)",
     )
-    add_output_options(p, "report", "./report, or ./report-quick with --quick")
-    add_runner_options(p, from_config=True)
+    options.add_output_options(p, "report", "./report, or ./report-quick with --quick")
+    options.add_runner_options(p, from_config=True)
     p.add_argument(
         "--no-progress", action="store_true", help="no progress messages or bars on stderr"
     )
+
+
+#: ``tethernet report``.
+COMMAND = options.Command(
+    "report",
+    help="compare the learned policy with the fixed and scenario-aware close times; write the "
+    "report",
+    description=(
+        "The comparison study: the PPO closing policy, the BO-optimised fixed close time "
+        "and the scenario-aware close time, on the same common-random-number runs, on the "
+        "baseline's scenario, over the seed Table 4 DoE and per DoE region. A policy or "
+        "baseline not given is produced first. Writes OUT/report.html (self-contained), "
+        "OUT/report.md with OUT/figures/, and OUT/summary.json; every run is stored in "
+        "OUT/runs.sqlite, so a rerun reuses them and gives the same numbers."
+    ),
+    add_arguments=add_arguments,
+    run=run,
+    keeps_runs=True,
+)

@@ -5,34 +5,10 @@ from __future__ import annotations
 import argparse
 import math
 
-from studies.cli.options import (
-    UserError,
-    add_close_time_option,
-    add_model_options,
-    add_progress_option,
-    add_runner_options,
-    add_scenario_options,
-    add_seed_option,
-    check_count,
-    check_runner_options,
-    fixed_scenario,
-    load_model,
-    make_runner,
-    print_json,
-    show_progress,
-)
+from studies.cli import options
+from studies.cli.options import UserError
 
-__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
-
-#: ``tethernet sensitivity --help``: the one-line summary and the description.
-HELP = "Sobol / Morris sensitivity of CQI and success to noise and scenario"
-DESCRIPTION = (
-    "Global sensitivity (SALib) of the CQI and of success, for a fixed close time, to "
-    "the seed Table 4 scenario variables (over their ranges) and the seed Table 5 noise "
-    "margins (scale factors on each margin group). Sobol gives first- and total-order "
-    "indices with 95% intervals; Morris is the cheap screen. The design's run count "
-    "is checked against --max-runs before anything runs."
-)
+__all__ = ["COMMAND"]
 
 
 #: The widest noise a sensitivity design may range over, in seed Table 5 margins.
@@ -41,7 +17,7 @@ MAX_NOISE_SCALE = 10.0
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``tethernet sensitivity``."""
-    add_close_time_option(p)
+    options.add_close_time_option(p)
     p.add_argument("--method", choices=("sobol", "morris"), default="sobol", help="SALib method")
     p.add_argument(
         "--n-base",
@@ -69,12 +45,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="noise factors range over 0 to this times the seed Table 5 margin",
     )
     p.add_argument("--second-order", action="store_true", help="also second-order Sobol indices")
-    add_scenario_options(p, doe=False)
-    add_seed_option(p)
-    add_runner_options(p, default_backend=None)
-    add_model_options(p)
+    options.add_scenario_options(p, doe=False)
+    options.add_seed_option(p)
+    options.add_runner_options(p, default_backend=None)
+    options.add_model_options(p)
     p.add_argument("--json", action="store_true", help="print the indices as JSON")
-    add_progress_option(p)
+    options.add_progress_option(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -98,8 +74,8 @@ def run(args: argparse.Namespace) -> int:
             f"--second-order applies to --method sobol only (Morris has no second-order "
             f"indices), got --method {args.method}"
         )
-    check_runner_options(args)
-    config, uncertainty = load_model(args, args.close_time_s)
+    options.check_runner_options(args)
+    config, uncertainty = options.load_model(args, args.close_time_s)
     try:  # the widest noise the design asks for is still a noise model
         uncertainty.scaled(args.noise_scale_max)
     except ValueError as err:
@@ -134,9 +110,9 @@ def run(args: argparse.Namespace) -> int:
     clash = sorted(n for n in scenario_factors if fixed[n] is not None)
     if clash:
         raise UserError(f"factor(s) {clash} vary over seed Table 4; do not also fix them")
-    check_count("--max-runs", args.max_runs)
-    check_count("--n-base", args.n_base, minimum=2)
-    with make_runner(args) as runner:
+    options.check_count("--max-runs", args.max_runs)
+    options.check_count("--n-base", args.n_base, minimum=2)
+    with options.make_runner(args) as runner:
         res = sensitivity(
             args.close_time_s,
             factors,
@@ -152,11 +128,24 @@ def run(args: argparse.Namespace) -> int:
                 uncertainty=uncertainty,
                 runner=runner,
             ),
-            base_scenario=fixed_scenario(args),
-            progress=show_progress(args),
+            base_scenario=options.fixed_scenario(args),
+            progress=options.show_progress(args),
         )
-    if args.json:
-        print_json(res.to_dict())
-    else:
-        print(res)
+    options.print_result(args, res)
     return 0
+
+
+#: ``tethernet sensitivity``.
+COMMAND = options.Command(
+    "sensitivity",
+    help="Sobol / Morris sensitivity of CQI and success to noise and scenario",
+    description=(
+        "Global sensitivity (SALib) of the CQI and of success, for a fixed close time, to "
+        "the seed Table 4 scenario variables (over their ranges) and the seed Table 5 noise "
+        "margins (scale factors on each margin group). Sobol gives first- and total-order "
+        "indices with 95% intervals; Morris is the cheap screen. The design's run count "
+        "is checked against --max-runs before anything runs."
+    ),
+    add_arguments=add_arguments,
+    run=run,
+)

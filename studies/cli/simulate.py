@@ -6,53 +6,38 @@ import argparse
 import math
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
-from studies.cli.options import (
-    UserError,
-    add_close_time_option,
-    add_model_options,
-    add_scenario_options,
-    add_seed_option,
-    check_close_time,
-    fixed_scenario,
-    load_model,
-    print_json,
-)
+from studies.cli import options
+from studies.cli.options import UserError
 
-__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
+if TYPE_CHECKING:
+    from capture.records import CaptureOutcome
 
-#: ``tethernet simulate --help``: the one-line summary and the description.
-HELP = "run one capture and print its outcome"
-DESCRIPTION = (
-    "Run one tether-net capture: launch the net at a target on the +z axis, command "
-    "closing at a fixed time (or never), and report the Capture Quality Index (CQI) "
-    "20 s after closing starts. Success = CQI < 2 with at least 90% of the "
-    "target's volume inside the net's convex hull."
-)
+__all__ = ["COMMAND"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``tethernet simulate``."""
-    add_scenario_options(p, doe=False)
+    options.add_scenario_options(p, doe=False)
     p.add_argument(
         "--allow-extrapolation",
         action="store_true",
         help="accept a scenario outside seed Table 4's ranges",
     )
     close = p.add_mutually_exclusive_group()
-    add_close_time_option(close)
+    options.add_close_time_option(close)
     close.add_argument(
         "--never-close", action="store_true", help="never command closing (always a failure)"
     )
-    add_seed_option(p)
+    options.add_seed_option(p)
     p.add_argument(
         "--sample-index",
         type=int,
         default=0,
         help="index of this run in its study; with --seed it fixes every noise draw",
     )
-    add_model_options(p)
+    options.add_model_options(p)
     p.add_argument("--json", action="store_true", help="print the outcome as JSON")
     p.add_argument(
         "--save-trajectory",
@@ -107,7 +92,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--render-fps", type=float, default=12.0, help="playback rate of an animation")
 
 
-def _summary(outcome: Any) -> str:
+def _summary(outcome: CaptureOutcome) -> str:
     verdict = "SUCCESS" if outcome.success else "FAILURE"
     lines = [f"{verdict}  (success = CQI < 2 with the target enclosed by the net)"]
     close = (
@@ -148,11 +133,11 @@ def run(args: argparse.Namespace) -> int:
         )
     if not (math.isfinite(args.record_interval_s) and args.record_interval_s > 0):
         raise UserError(f"--record-interval-s = {args.record_interval_s} must be > 0")
-    config, uncertainty = load_model(args)
-    scenario = fixed_scenario(args, allow_extrapolation=args.allow_extrapolation)
+    config, uncertainty = options.load_model(args)
+    scenario = options.fixed_scenario(args, allow_extrapolation=args.allow_extrapolation)
     rule = None if args.never_close else args.close_time_s
     if rule is not None:
-        check_close_time(rule, config)
+        options.check_close_time(rule, config)
     if args.save_trajectory is not None:
         # numpy adds .npz to a name without it: name (and later print) the file it writes
         traj = args.save_trajectory
@@ -220,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
         except (RenderError, OSError) as err:
             raise UserError(f"cannot write {args.render}: {err}") from err
     if args.json:
-        print_json(outcome.to_dict())
+        options.print_json(outcome.to_dict())
     else:
         print(_summary(outcome))
         if args.save_trajectory is not None:
@@ -233,3 +218,18 @@ def run(args: argparse.Namespace) -> int:
         )
         print(note, file=sys.stderr if args.json else sys.stdout)
     return 0
+
+
+#: ``tethernet simulate``.
+COMMAND = options.Command(
+    "simulate",
+    help="run one capture and print its outcome",
+    description=(
+        "Run one tether-net capture: launch the net at a target on the +z axis, command "
+        "closing at a fixed time (or never), and report the Capture Quality Index (CQI) "
+        "20 s after closing starts. Success = CQI < 2 with at least 90% of the "
+        "target's volume inside the net's convex hull."
+    ),
+    add_arguments=add_arguments,
+    run=run,
+)

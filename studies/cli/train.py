@@ -5,21 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
-from studies.cli.options import UserError, check_count
+from studies.cli import options
+from studies.cli.options import UserError
 
-__all__ = ["DESCRIPTION", "HELP", "add_arguments", "run"]
+if TYPE_CHECKING:
+    from policy.config import PolicyConfig
 
-#: ``tethernet train --help``: the one-line summary and the description.
-HELP = "train the closing policy with PPO (seed Table 6), resumable"
-DESCRIPTION = (
-    "Train the PPO closing policy on the capture environment (tethernet/Capture-v0) "
-    "with the seed's staged reward. Writes a run directory with checkpoints (at every "
-    "reward-stage boundary and every checkpoint_interval steps), progress.csv (one row "
-    "per episode), TensorBoard logs (RUN_DIR/tb) and a resume point rewritten every "
-    "rollout, so an interrupted run continues with --resume."
-)
+__all__ = ["COMMAND"]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -36,8 +30,8 @@ def run(args: argparse.Namespace) -> int:
         ("--seeds", args.seeds, MAX_SEEDS),
     ):
         if value is not None:
-            check_count(opt, value, 1, most)
-    config: Any = None
+            options.check_count(opt, value, 1, most)
+    config: PolicyConfig | None = None
     if args.config is not None or args.quick:  # --quick: the file's [quick] (policy/default.toml)
         config = PolicyConfig.from_toml(args.config, quick=args.quick)
     run_dir = args.resume if args.resume is not None else (args.out or Path("runs/policy"))
@@ -80,7 +74,7 @@ def _claim_run_dir(args: argparse.Namespace, run_dir: Path) -> None:
         claim_output_dir(check_output_dir(run_dir, command))
 
 
-def _train(args: argparse.Namespace, config: Any, run_dir: Path) -> int:
+def _train(args: argparse.Namespace, config: PolicyConfig | None, run_dir: Path) -> int:
     from policy.train import train
 
     if args.seeds is not None:  # RUN_DIR/seed_<s> even for K = 1, so K can grow later
@@ -173,3 +167,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "K can be raised later",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+#: ``tethernet train``.
+COMMAND = options.Command(
+    "train",
+    help="train the closing policy with PPO (seed Table 6), resumable",
+    description=(
+        "Train the PPO closing policy on the capture environment (tethernet/Capture-v0) "
+        "with the seed's staged reward. Writes a run directory with checkpoints (at every "
+        "reward-stage boundary and every checkpoint_interval steps), progress.csv (one row "
+        "per episode), TensorBoard logs (RUN_DIR/tb) and a resume point rewritten every "
+        "rollout, so an interrupted run continues with --resume."
+    ),
+    add_arguments=add_arguments,
+    run=run,
+)

@@ -15,7 +15,6 @@ from capture.records import physics_record
 from reliability.context import MonteCarlo
 from studies.baseline import load_settings, run_baseline
 from studies.cli import baseline
-from studies.cli.options import add_command
 from surrogates.grid import grid_search
 from surrogates.scenario_aware import ScenarioAwareCloseTime
 from surrogates.synthetic import ScenarioBumpSimulator
@@ -100,7 +99,7 @@ def test_baseline_report_on_synthetic_model(tmp_path: Path) -> None:
 
 def test_cli_parser_and_settings_errors(tmp_path: Path) -> None:
     parser = argparse.ArgumentParser()
-    add_command(parser.add_subparsers(dest="command"), "baseline", baseline)
+    baseline.COMMAND.register(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["baseline", "--quick", "--out", str(tmp_path)])
     assert args.quick and args.out == tmp_path and callable(args.func)
     full = load_settings()

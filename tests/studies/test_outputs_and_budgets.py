@@ -157,18 +157,20 @@ def test_only_user_errors_become_one_line(
 ) -> None:
     """A bug (any exception that is not an InputError, ValueError included) keeps its
     traceback; an InputError is one line and exit status 2."""
+    from dataclasses import replace
+
     from capture.validation import InputError
-    from studies.cli import reliability
+    from studies.cli import COMMANDS
 
     def boom(args: object) -> int:
         raise ValueError("an internal bug")
 
-    monkeypatch.setattr(reliability, "run", boom)
+    monkeypatch.setitem(COMMANDS, "reliability", replace(COMMANDS["reliability"], run=boom))
     with pytest.raises(ValueError, match="an internal bug"):
         main(["reliability"])
 
     def user(args: object) -> int:
         raise InputError("--n = 0 must be >= 1")
 
-    monkeypatch.setattr(reliability, "run", user)
+    monkeypatch.setitem(COMMANDS, "reliability", replace(COMMANDS["reliability"], run=user))
     assert "--n = 0" in cli_error(capsys, ["reliability"])
