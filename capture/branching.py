@@ -106,14 +106,18 @@ class SharedFlight:
     ) -> None:
         self._sim = CaptureSim(config, uncertainty)
         self.config = self._sim.config
-        self._sim.reset(scenario, seed, sample_index)
-        self._physics = self._sim._physics
-        self._run: CaptureRun = self._sim.run
         #: wall and CPU time (s) spent flying (shared by every branch).
         self.flight_wall_s = 0.0
         self.flight_cpu_s = 0.0
         #: the outcome if the flight itself ended (diverged) before a close time.
         self._ended: CaptureOutcome | None = None
+        self._begin(scenario, seed, sample_index)
+
+    def _begin(self, scenario: Scenario | None, seed: int, sample_index: int) -> None:
+        """Start the run (:meth:`CaptureSim.reset`: its first observation is drawn)."""
+        self._sim.reset(scenario, seed, sample_index)
+        self._physics = self._sim._physics
+        self._run: CaptureRun = self._sim.run
 
     @property
     def time_s(self) -> float:

@@ -43,11 +43,9 @@ import time
 from collections.abc import Callable, Sequence
 
 from capture.branching import SharedFlight, _Snapshot
-from capture.config import CaptureConfig
 from capture.records import CaptureOutcome, ClosingRule, Observation
 from capture.scenario import Scenario
 from capture.sim import _as_close_time
-from capture.uncertainty import UncertaintyModel
 
 __all__ = ["FlightRecord", "close_step", "evaluate_rules"]
 
@@ -65,18 +63,10 @@ class FlightRecord(SharedFlight):
     :param uncertainty: noise model (default ``config.uncertainty``).
     """
 
-    def __init__(
-        self,
-        scenario: Scenario | None = None,
-        seed: int = 0,
-        sample_index: int = 0,
-        *,
-        config: CaptureConfig | None = None,
-        uncertainty: UncertaintyModel | None = None,
-    ) -> None:
-        super().__init__(scenario, seed, sample_index, config=config, uncertainty=uncertainty)
-        # SharedFlight's reset() drew one observation: start again without it, so the
-        # flight's first observation is the one a rule's first decision sees.
+    def _begin(self, scenario: Scenario | None, seed: int, sample_index: int) -> None:
+        """Start the run without observing it (:meth:`CaptureSim.start`: no observation noise
+        drawn), so the flight's first observation is the one a rule's first decision sees;
+        record instant 0."""
         self._sim.start(scenario, seed, sample_index)
         self._physics = self._sim._physics
         self._run = self._sim.run
