@@ -50,21 +50,18 @@ class CurvePoint:
 
 
 @dataclass(frozen=True)
-class BestFixedTime:
-    """The fixed close time with the most successes over a table's flights.
+class BestFixedTime(CurvePoint):
+    """The fixed close time with the most successes over a table's flights: its point of the
+    success curve, with how well the flights pin it down.
 
     :ivar close_time_s: the grid time (ties: the lower mean CQI, then the earlier time).
     :ivar successes, n, p, ci: its successes over the flights and Clopper–Pearson interval;
         optimistic for these flights, which chose it.
     :ivar time_interval_s: percentile interval of the optimum's time over bootstrap resamples
         of the flights (how well the flights pin the optimum down).
+    :ivar n_bootstrap: the resamples.
     """
 
-    close_time_s: float
-    successes: int
-    n: int
-    p: float
-    ci: tuple[float, float]
     time_interval_s: tuple[float, float]
     n_bootstrap: int
 

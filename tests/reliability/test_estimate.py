@@ -163,34 +163,39 @@ def test_interval_coverage_through_estimate() -> None:
 
 
 # ----------------------------------------------------------------------------- sequential
-def test_sequential_stops_at_first_checkpoint_below_target() -> None:
-    sim = BernoulliSimulator(0.9)
-    est = estimate(
+def _sequential(
+    sim: BernoulliSimulator,
+    n: int,
+    target_halfwidth: float,
+    *,
+    max_n: int | None = None,
+    n_bootstrap: int = 2000,
+) -> SuccessEstimate:
+    """A sequential estimate of a 16 s close at the nominal scenario (seed 4), checkpoints
+    every 10 runs from ``n``."""
+    return estimate(
         16.0,
         Scenario(),
-        10,
+        n,
         4,
-        target_halfwidth=0.1,
+        target_halfwidth=target_halfwidth,
+        max_n=max_n,
         batch_size=10,
-        n_bootstrap=0,
+        n_bootstrap=n_bootstrap,
         mc=MonteCarlo(simulator=sim),
     )
+
+
+def test_sequential_stops_at_first_checkpoint_below_target() -> None:
+    sim = BernoulliSimulator(0.9)
+    est = _sequential(sim, 10, 0.1, n_bootstrap=0)
     assert "half-width" in est.stop_reason and est.wilson_halfwidth <= 0.1
     assert est.n % 10 == 0 and 10 < est.n < _worst_case_n(0.1, 0.95)
     # The checkpoint before did not reach the target.
     prev = estimate(16.0, Scenario(), est.n - 10, 4, n_bootstrap=0, mc=MonteCarlo(simulator=sim))
     assert prev.wilson_halfwidth > 0.1
     # max_n caps it.
-    capped = estimate(
-        16.0,
-        Scenario(),
-        20,
-        4,
-        target_halfwidth=0.01,
-        max_n=45,
-        batch_size=10,
-        mc=MonteCarlo(simulator=sim),
-    )
+    capped = _sequential(sim, 20, 0.01, max_n=45)
     assert capped.n == 45 and "max_n" in capped.stop_reason
     # Default max_n: the worst case (p = 1/2) reaches the target there.
     m = _worst_case_n(0.05, 0.95)

@@ -17,7 +17,7 @@ from capture.sim import CaptureOutcome
 from capture.uncertainty import UncertaintyModel
 from reliability import Factor, SensitivitySettings, SerialRunner, sensitivity
 from reliability.context import MonteCarlo
-from reliability.sensitivity import default_factors, scaled_uncertainty
+from reliability.sensitivity import SensitivityResult, default_factors, scaled_uncertainty
 from reliability.synthetic import RunSimulator, synthetic_outcome
 
 pytest.importorskip("SALib")
@@ -204,15 +204,21 @@ class _DivergingSimulator:
         )
 
 
-def test_diverged_runs_are_excluded_from_the_indices_and_counted() -> None:
+def _diverging_above(tilt_rad: float, n_base: int, n_resamples: int) -> SensitivityResult:
+    """Sensitivity of a 16 s close to distance and tilt when runs tilted above ``tilt_rad``
+    diverge (:class:`_DivergingSimulator`)."""
     factors = (Factor("distance_m", 25.0, 35.0), Factor("orientation_rad[0]", 0.0, 1.5))
+    return sensitivity(
+        16.0,
+        factors,
+        settings=SensitivitySettings(n_base=n_base, n_resamples=n_resamples),
+        mc=MonteCarlo(simulator=_DivergingSimulator(tilt_rad)),
+    )
+
+
+def test_diverged_runs_are_excluded_from_the_indices_and_counted() -> None:
     with pytest.warns(UserWarning, match="left out of the sensitivity indices"):
-        res = sensitivity(
-            16.0,
-            factors,
-            settings=SensitivitySettings(n_base=512, n_resamples=20),
-            mc=MonteCarlo(simulator=_DivergingSimulator(1.2)),
-        )
+        res = _diverging_above(1.2, n_base=512, n_resamples=20)
     assert 0 < res.n_diverged <= res.n_excluded < res.n_runs
     st = res.indices["cqi"]["ST"]
     # the tilt has no effect on the CQI of the runs that did not diverge: scoring diverged
@@ -223,14 +229,8 @@ def test_diverged_runs_are_excluded_from_the_indices_and_counted() -> None:
 
 
 def test_all_runs_diverged_gives_undefined_indices_not_a_best_score() -> None:
-    factors = (Factor("distance_m", 25.0, 35.0), Factor("orientation_rad[0]", 0.0, 1.5))
     with pytest.warns(UserWarning, match="diverged"):
-        res = sensitivity(
-            16.0,
-            factors,
-            settings=SensitivitySettings(n_base=8, n_resamples=10),
-            mc=MonteCarlo(simulator=_DivergingSimulator(-1.0)),
-        )
+        res = _diverging_above(-1.0, n_base=8, n_resamples=10)
     assert res.n_diverged == res.n_excluded == res.n_runs
     for output in ("cqi", "success"):
         assert all(np.all(np.isnan(v)) for v in res.indices[output].values())
