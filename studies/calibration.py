@@ -16,7 +16,6 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from scipy import stats
@@ -25,14 +24,16 @@ from capture.batch import simulate_batch
 from capture.config import CaptureConfig
 from capture.runspec import RunSpec
 from capture.scenario import Scenario
-from capture.sim import CaptureSim, ClosingRule
+from capture.sim import CaptureSim
 from capture.uncertainty import UncertaintyModel
 from studies.defaults import DEFAULT_CLOSE_TIME_S
+from studies.outputs import JSONObject
 
 
-def opening(config: CaptureConfig, duration_s: float = 20.0) -> dict[str, Any]:
+def opening(config: CaptureConfig, duration_s: float = 20.0) -> JSONObject:
     """Noise-free opening of the net (target placed out of reach at 35 m + far)."""
-    out: dict[str, Any] = {"first_contact_s": {}}
+    first_contact_s: JSONObject = {}
+    out: JSONObject = {"first_contact_s": first_contact_s}
     for distance in (25.0, 30.0, 35.0):
         sim = CaptureSim(config, UncertaintyModel.none())
         sim.reset(Scenario(distance_m=distance), seed=0)
@@ -47,7 +48,7 @@ def opening(config: CaptureConfig, duration_s: float = 20.0) -> dict[str, Any]:
             front.append(float(nodes[:, 2].max()))
             if contact_t is None and sim._physics.data.ncon > 0:
                 contact_t = sim.time_s
-        out["first_contact_s"][f"{distance:g}"] = contact_t
+        first_contact_s[f"{distance:g}"] = contact_t
         if distance == 35.0:
             k = int(np.argmax(extents))
             out["peak_extent_m"] = extents[k]
@@ -58,9 +59,9 @@ def opening(config: CaptureConfig, duration_s: float = 20.0) -> dict[str, Any]:
     return out
 
 
-def success_rate(
-    config: CaptureConfig, rule: ClosingRule, seeds: int, threads: int
-) -> dict[str, Any]:
+def success_rate(config: CaptureConfig, rule: float | None, seeds: int, threads: int) -> JSONObject:
+    """``seeds`` noisy runs of the nominal scenario closing at ``rule`` (s; None: never),
+    run 0 of seeds 0 .. seeds-1: successes with the Wilson interval and every run's CQI."""
     t0 = time.perf_counter()
     runs = [RunSpec(Scenario.nominal(), rule, seed=s, sample_index=0) for s in range(seeds)]
     outcomes = simulate_batch(runs, config=config, nthread=threads)
@@ -95,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("docs/calibration.json"))
     args = p.parse_args(argv)
     config = CaptureConfig()
-    result: dict[str, Any] = {"opening": opening(config)}
+    result: JSONObject = {"opening": opening(config)}
     print(json.dumps(result["opening"]), flush=True)
     for rule, n in (
         (args.close_time_s, args.seeds),

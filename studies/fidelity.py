@@ -29,13 +29,17 @@ import sys
 from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from capture.config import CaptureConfig
 from capture.scenario import Scenario
 from studies import fidelity_contact
 from studies.fidelity_contact import plan
 from studies.runner import RunnerSettings
+
+if TYPE_CHECKING:
+    from reliability.estimate import SuccessEstimate
+    from reliability.runners import Simulator
 
 #: (label, thread stiffness N/m, timestep s).  The first is the default.
 MODELS: tuple[tuple[str, float, float], ...] = (
@@ -74,7 +78,7 @@ def run(
     models: Iterable[str],
     *,
     runner: RunnerSettings | None = None,
-    simulator: Any = None,
+    simulator: Simulator | None = None,
     progress: bool = True,
 ) -> None:
     """Run (or resume) the study: ``n`` runs per model and close time into ``store``.
@@ -109,12 +113,12 @@ def run(
                         print(f"[{n_k}/{n}] {label} T={t:g}: {est.k}/{est.n} success", flush=True)
 
 
-def load_estimates(store: Path) -> dict[tuple[str, float], Any]:
+def load_estimates(store: Path) -> dict[tuple[str, float], SuccessEstimate]:
     """(model label, close time s) -> :class:`reliability.SuccessEstimate` of the stored runs."""
     from reliability import ResultStore, SuccessEstimate
     from reliability.rules import fixed_close_time_of
 
-    out: dict[tuple[str, float], Any] = {}
+    out: dict[tuple[str, float], SuccessEstimate] = {}
     if not store.exists():
         return out
     with ResultStore(store) as db:
@@ -141,7 +145,7 @@ def _discussion(out: Path) -> str:
     return "\n" + _DISCUSSION_MARK + "\n"
 
 
-def _paired(est: Any, base: Any) -> tuple[str, str]:
+def _paired(est: SuccessEstimate, base: SuccessEstimate) -> tuple[str, str]:
     """Paired ΔCQI (with its interval and pairs) and Δ success of ``est`` against ``base``."""
     from reliability import SuccessEstimate, compare
 

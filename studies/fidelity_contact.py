@@ -39,16 +39,27 @@ import dataclasses
 import json
 import math
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from capture.config import CaptureConfig, contact_preset, preset
 from capture.scenario import DoESampler, Scenario
 from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
+from studies.fidelity_records import CurvePoint, Paired, PairedPoint, Point
 from studies.runner import MAX_WORKERS, RunnerSettings
+
+if TYPE_CHECKING:
+    from capture.records import CaptureOutcome, ClosingRule, Trajectory
+    from capture.uncertainty import UncertaintyModel
+    from reliability.estimate import SuccessEstimate
+    from reliability.runners import Runner, Simulator
+    from reliability.store import ResultStore
+
+#: A command's summary (printed and written as JSON): its keys and shapes are the command's.
+Summary = dict[str, object]
 
 #: Runs added per model and close time before moving on to the next (balance on interruption).
 STEP = 5
@@ -133,24 +144,36 @@ class ScriptSimulator:
     study and rule ids (``fixed:16``).  Without branching: each close time flies its own run.
     """
 
-    base: Any = None
+    base: Simulator | None = None
     simulator_id: str = SCRIPT_SIMULATOR_ID
 
-    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+    def __call__(
+        self,
+        scenario: Scenario | None,
+        closing_rule: ClosingRule,
+        seed: int = 0,
+        sample_index: int = 0,
+        *,
+        config: CaptureConfig | None = None,
+        uncertainty: UncertaintyModel | None = None,
+    ) -> CaptureOutcome:
         from capture.sim import simulate
 
-        return (self.base if self.base is not None else simulate)(*args, **kwargs)
+        sim = self.base if self.base is not None else simulate
+        return sim(
+            scenario, closing_rule, seed, sample_index, config=config, uncertainty=uncertainty
+        )
 
 
 @dataclasses.dataclass(frozen=True)
 class _Study:
     """Where one study's runs go and how they are made."""
 
-    db: Any  # an open reliability.ResultStore
-    pool: Any  # a reliability Runner
+    db: ResultStore  # open
+    pool: Runner
     workers: int
     progress: bool = True
-    simulator: Any = None  # None: capture's own (which allows branching)
+    simulator: Simulator | None = None  # None: capture's own (which allows branching)
     script_store: bool = False  # studies keyed as scripts/fidelity_study.py keyed them
 
     def estimates(
@@ -161,13 +184,15 @@ class _Study:
         seed: int,
         n: int,
         times_s: Sequence[float],
-    ) -> dict[float, Any]:
+    ) -> dict[float, SuccessEstimate]:
         """Close time (s) -> :class:`reliability.SuccessEstimate` of runs ``0 .. n-1`` of study
         ``name`` (made if missing, else loaded from the store)."""
         from reliability import MonteCarlo, estimate
         from surrogates.grid import grid_search
 
-        sim = ScriptSimulator(self.simulator) if self.script_store else self.simulator
+        sim: Simulator | None = (
+            ScriptSimulator(self.simulator) if self.script_store else self.simulator
+        )
         mc = MonteCarlo(config=config, runner=self.pool, store=self.db, study=name, simulator=sim)
         if self.script_store:  # its rule ids read "fixed:16", not estimate's "fixed:16.0"
             out = {
@@ -190,9 +215,9 @@ def _grown(
     models: Sequence[tuple[str, CaptureConfig, Scenario | DoESampler, int]],
     n: int,
     times_s: Sequence[float],
-) -> dict[str, dict[float, Any]]:
+) -> dict[str, dict[float, SuccessEstimate]]:
     """Every model's estimates at ``n`` runs, grown in steps across the models."""
-    out: dict[str, dict[float, Any]] = {}
+    out: dict[str, dict[float, SuccessEstimate]] = {}
     for n_k in plan(n):
         for name, config, scenarios, seed in models:
             out[name] = study.estimates(name, config, scenarios, seed, n_k, times_s)
@@ -202,16 +227,17 @@ def _grown(
 # ---- summaries ------------------------------------------------------------------------------
 
 
-def _values(records: Sequence[dict[str, Any]], key: str) -> list[float]:
-    return [float(r[key]) for r in records if r.get(key) is not None]
+def _values(records: Sequence[Mapping[str, object]], key: str) -> list[float]:
+    """The numbers (bools count) at ``key`` of the outcome records that have one."""
+    return [float(v) for r in records if isinstance(v := r.get(key), int | float)]
 
 
-def _mean(records: Sequence[dict[str, Any]], key: str) -> float | None:
+def _mean(records: Sequence[Mapping[str, object]], key: str) -> float | None:
     vals = _values(records, key)
     return float(np.mean(vals)) if vals else None
 
 
-def _point(est: Any) -> dict[str, Any]:
+def _point(est: SuccessEstimate) -> Point:
     """One close time's summary: successes with the Wilson interval, means of the verdict's
     quantities, and the successes under the seed's CQI-only and the centre-guard verdicts."""
     recs = est.records
@@ -230,7 +256,7 @@ def _point(est: Any) -> dict[str, Any]:
     }
 
 
-def _paired(a: Any, b: Any) -> dict[str, Any]:
+def _paired(a: SuccessEstimate, b: SuccessEstimate) -> Paired:
     """``a - b`` over their common runs (:func:`reliability.compare`)."""
     from reliability import compare
 
@@ -252,11 +278,11 @@ def _paired(a: Any, b: Any) -> dict[str, Any]:
 # ---- commands -------------------------------------------------------------------------------
 
 
-def cmd_penetration(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
+def cmd_penetration(study: _Study, args: argparse.Namespace) -> Summary:
     """Largest thread penetration on DoE runs at 16 s and 20 s (issue 11: <= 0.05 m)."""
     doe = DoESampler(seed=DOE_SEED)
     ests = _grown(study, [("fid-full-doe", CaptureConfig(), doe, DOE_SEED)], args.n, (16.0, 20.0))
-    out: dict[str, Any] = {}
+    out: Summary = {}
     for t, est in ests["fid-full-doe"].items():
         pen = _values(est.records, "max_thread_penetration_m")
         out[f"{t:g}"] = {
@@ -267,7 +293,7 @@ def cmd_penetration(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def cmd_bias(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
+def cmd_bias(study: _Study, args: argparse.Namespace) -> Summary:
     """The 9x9 preset against the full net on common DoE runs: paired ΔP and ΔCQI."""
     doe = DoESampler(seed=DOE_SEED)
     models = [
@@ -275,7 +301,7 @@ def cmd_bias(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
         ("fid-small-doe", preset("small"), doe, DOE_SEED),
     ]
     ests = _grown(study, models, args.n, (16.0, 20.0))
-    out: dict[str, Any] = {}
+    out: Summary = {}
     for t, full in ests["fid-full-doe"].items():
         small = ests["fid-small-doe"][t]
         pen = _values(small.records, "max_thread_penetration_m")
@@ -290,7 +316,9 @@ def cmd_bias(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
 
 def _curves(
     study: _Study, args: argparse.Namespace, scenarios: dict[str, Scenario], seed: int = 0
-) -> dict[str, Any]:
+) -> Summary:
+    """Per model (``fid-<where>-<preset>``) its close-time curve, and with ``default`` among
+    the presets every other preset's paired differences to it (``paired_minus_default``)."""
     groups = {
         where: [
             (f"fid-{where}-{name}", CaptureConfig(contact=contact_preset(name)), scen, seed)
@@ -305,14 +333,14 @@ def _curves(
     for where, group in groups.items():  # then a scenario's extra close times, if any
         if EXTRA_CURVE_TIMES_S.get(where):
             ests.update(_grown(study, group, args.n, curve_times_s(where)))
-    out: dict[str, Any] = {
-        name: [{"close_time_s": t, **_point(e)} for t, e in ests[name].items()]
+    out: Summary = {
+        name: [CurvePoint(close_time_s=t, **_point(e)) for t, e in ests[name].items()]
         for name, *_ in models
     }
     if "default" in args.presets:  # the same runs under each other preset, paired
         out["paired_minus_default"] = {
             f"fid-{where}-{name}": [
-                {"close_time_s": t, **_paired(e, ests[f"fid-{where}-default"][t])}
+                PairedPoint(close_time_s=t, **_paired(e, ests[f"fid-{where}-default"][t]))
                 for t, e in ests[f"fid-{where}-{name}"].items()
             ]
             for where in scenarios
@@ -322,12 +350,12 @@ def _curves(
     return out
 
 
-def cmd_window(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
+def cmd_window(study: _Study, args: argparse.Namespace) -> Summary:
     """P[success] against close time at the nominal scenario, per contact preset."""
     return _curves(study, args, {"window": Scenario()})
 
 
-def cmd_corners(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
+def cmd_corners(study: _Study, args: argparse.Namespace) -> Summary:
     """P[success] against close time at the two DoE corners, per contact preset."""
     return _curves(study, args, CORNERS)
 
@@ -339,7 +367,7 @@ def cmd_corners(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
 STIFF_CLOSE_TIMES_S: dict[str, tuple[float, ...]] = {"25m-spin": (16.0,), "35m-spin": (16.0, 20.0)}
 
 
-def cmd_stiff(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
+def cmd_stiff(study: _Study, args: argparse.Namespace) -> Summary:
     """Default against the stiff reference at each corner and close time of
     :data:`STIFF_CLOSE_TIMES_S`, paired; ``{corner: {"16": {...}, ...}}``.
 
@@ -347,18 +375,19 @@ def cmd_stiff(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
     scenario and seed, so run ``i`` has the same draws as stiff run ``i``); where ``corners``
     has run, its runs are reused and only the stiff runs are simulated."""
     base = CaptureConfig(contact=contact_preset("default"))
-    out: dict[str, Any] = {}
+    out: Summary = {}
     for corner, scen in CORNERS.items():
         models = [
             (f"fid-{corner}-default", base, scen, 0),
             (f"fid-{corner}-stiff", stiff_reference(base), scen, 0),
         ]
-        out[corner] = {}
+        cells: Summary = {}
+        out[corner] = cells
         for t in STIFF_CLOSE_TIMES_S[corner]:
             ests = _grown(study, models, args.n, (t,))
             a, b = ests[models[0][0]][t], ests[models[1][0]][t]
             pen = [_values(e.records, "max_thread_penetration_m") for e in (a, b)]
-            out[corner][f"{t:g}"] = {
+            cells[f"{t:g}"] = {
                 "default_minus_stiff": _paired(a, b),
                 "default": _point(a),
                 "stiff": _point(b),
@@ -367,7 +396,7 @@ def cmd_stiff(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def cmd_conventions(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
+def cmd_conventions(study: _Study, args: argparse.Namespace) -> Summary:
     """A stored study's P[success] under every named convention (nothing simulated)."""
     from capture.cqi import conventions_table
 
@@ -383,7 +412,7 @@ def cmd_conventions(study: _Study, args: argparse.Namespace) -> dict[str, Any]:
     return {"study": args.study, "runs": {r: len(v) for r, v in records.items()}, "table": table}
 
 
-def open_net_hull(trajectory: Any, config: CaptureConfig) -> list[dict[str, float]]:
+def open_net_hull(trajectory: Trajectory, config: CaptureConfig) -> list[dict[str, float]]:
     """Per recorded sample of a run: the fraction of the target's volume inside the convex
     hull of the net's nodes (open or closed), the hull's volume and the distance from the
     nodes' mean to the target's centre.
@@ -428,7 +457,7 @@ def opening(
     seed: int = 0,
     record_interval_s: float = 1.0,
     config: CaptureConfig | None = None,
-) -> dict[str, Any]:
+) -> Summary:
     """One run (seed Table 5 noise, run ``sample_index`` of study seed ``seed``: the same run
     as the ``window`` curves' (``scenario="window"``, the nominal scenario) or the
     ``corners`` curves' (a key of :data:`CORNERS`) at that close time), recorded every
@@ -466,7 +495,7 @@ def opening(
 
 
 #: Subcommand -> (function, default runs, help).
-COMMANDS: dict[str, tuple[Callable[[_Study, argparse.Namespace], dict[str, Any]], int, str]] = {
+COMMANDS: dict[str, tuple[Callable[[_Study, argparse.Namespace], Summary], int, str]] = {
     "penetration": (cmd_penetration, 20, "thread penetration on DoE runs at 16 s and 20 s"),
     "bias": (cmd_bias, 40, "9x9 preset vs full net, paired, on DoE runs at 16 s and 20 s"),
     "window": (cmd_window, 20, "P[success] vs close time per contact preset (nominal)"),
@@ -476,7 +505,7 @@ COMMANDS: dict[str, tuple[Callable[[_Study, argparse.Namespace], dict[str, Any]]
 }
 
 
-def add_parsers(sub: Any) -> None:
+def add_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the subcommands of :data:`COMMANDS` to ``python -m studies.fidelity``'s parser."""
     p = sub.add_parser(
         "opening", help="one recorded nominal run: how much of the target the net's hull holds"
@@ -532,10 +561,10 @@ def measure(
     workers: int = 2,
     presets: Sequence[str] = PRESETS,
     study: str = "fid-full-doe",
-    simulator: Any = None,
+    simulator: Simulator | None = None,
     script_store: bool = False,
     progress: bool = True,
-) -> dict[str, Any]:
+) -> Summary:
     """Run (or resume) one of :data:`COMMANDS` on the runs in ``store``; returns its summary.
 
     :param n: runs per point (default the command's).
@@ -608,7 +637,7 @@ def main(args: argparse.Namespace, prog: str = "python -m studies.fidelity") -> 
     return 0
 
 
-def _strict(value: Any) -> Any:
+def _strict(value: object) -> object:
     """``value`` with every non-finite float (an interval of too few pairs) as None."""
     if isinstance(value, dict):
         return {k: _strict(v) for k, v in value.items()}

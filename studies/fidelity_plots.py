@@ -4,10 +4,14 @@ close time per contact preset, one panel (``--plot``, matplotlib, Agg) or one Ma
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from studies.report.format import ci_text, number, signed
+
+if TYPE_CHECKING:
+    from studies.fidelity_records import CurvePoint, Paired, Point
 
 __all__ = ["curve_panels", "curve_tables_markdown", "plot_curves"]
 
@@ -19,11 +23,11 @@ SCENARIO_TITLES = {
 }
 
 
-def curve_panels(summary: dict[str, Any]) -> dict[str, dict[str, list[dict[str, Any]]]]:
+def curve_panels(summary: Mapping[str, object]) -> dict[str, dict[str, list[CurvePoint]]]:
     """Scenario -> contact preset -> points, from a ``window`` / ``corners`` summary whose
     curve keys read ``fid-<scenario>-<preset>`` (other keys, such as the paired differences,
     are skipped)."""
-    panels: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    panels: dict[str, dict[str, list[CurvePoint]]] = {}
     for key, points in summary.items():
         if not (key.startswith("fid-") and isinstance(points, list)):
             continue
@@ -39,7 +43,7 @@ def curve_panels(summary: dict[str, Any]) -> dict[str, dict[str, list[dict[str, 
 _INITIAL = {"default": "d", "mujoco-default": "m", "bouncy": "b"}
 
 
-def _rate(point: dict[str, Any]) -> str:
+def _rate(point: Point) -> str:
     return f"{point['successes']}/{point['n']} {ci_text(point['wilson95'], 2)}"
 
 
@@ -49,12 +53,12 @@ def _pvalue(p: float | None) -> str:
     return "1" if p >= 0.995 else f"{p:.2g}"
 
 
-def _diff(pair: dict[str, Any]) -> str:
+def _diff(pair: Paired) -> str:
     interval = ci_text(pair["dP_ci95"], 2, signed=True)
     return f"{signed(pair['dP'], 2)} {interval}, p = {_pvalue(pair['mcnemar_p'])}"
 
 
-def curve_tables_markdown(summary: dict[str, Any]) -> str:
+def curve_tables_markdown(summary: Mapping[str, object]) -> str:
     """One Markdown table per scenario of a ``window`` / ``corners`` summary: per close time,
     each preset's successes with the 95% Wilson interval, every other preset's paired ΔP
     against ``default`` (Newcombe interval, exact McNemar p; where the summary has them),
@@ -65,7 +69,9 @@ def curve_tables_markdown(summary: dict[str, Any]) -> str:
     panels = curve_panels(summary)
     if not panels:
         raise ValueError("the summary has no close-time curves to tabulate")
-    paired = summary.get("paired_minus_default", {})
+    paired = summary.get("paired_minus_default")
+    if not isinstance(paired, dict):  # a summary without default among the presets
+        paired = {}
     out: list[str] = []
     for scenario, curves in panels.items():
         presets = [p for p in _INITIAL if p in curves] + sorted(set(curves) - set(_INITIAL))
@@ -100,7 +106,7 @@ def curve_tables_markdown(summary: dict[str, Any]) -> str:
     return "\n\n".join(out) + "\n"
 
 
-def plot_curves(summary: dict[str, Any], path: Path) -> None:
+def plot_curves(summary: Mapping[str, object], path: Path) -> None:
     """P[success] (dots, 95% Wilson bars) against close time (s) for each contact preset,
     one panel per scenario of ``summary``; the seed's t1 = 15 s and t2 = 20 s marked."""
     import matplotlib

@@ -68,9 +68,10 @@ def json_ready(x: object) -> Any:  # a JSONValue; Any while callers index into i
     return v if math.isfinite(v) else None
 
 
-def dumps(obj: object, **kwargs: Any) -> str:
-    """``json.dumps`` of :func:`json_ready` ``(obj)``: strict JSON (raises on a bare NaN)."""
-    return json.dumps(json_ready(obj), allow_nan=False, **kwargs)
+def dumps(obj: object, *, indent: int | None = None, sort_keys: bool = False) -> str:
+    """``json.dumps`` of :func:`json_ready` ``(obj)``: strict JSON (raises on a bare NaN);
+    ``indent`` and ``sort_keys`` as :func:`json.dumps`'s."""
+    return json.dumps(json_ready(obj), allow_nan=False, indent=indent, sort_keys=sort_keys)
 
 
 def progress_printer(

@@ -24,10 +24,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from capture.records import ClosingRule
-from reliability.rules import RuleKind, register_rule_kind
+from reliability.rules import RuleKind, _only, register_rule_kind
+
+if TYPE_CHECKING:
+    from capture.config import CaptureConfig
+    from studies.outputs import JSONObject
 
 __all__ = ["POLICY_ACTIONS", "LearnedKind", "PolicyKind", "ScenarioAwareKind", "existing_path"]
 
@@ -36,7 +40,7 @@ __all__ = ["POLICY_ACTIONS", "LearnedKind", "PolicyKind", "ScenarioAwareKind", "
 POLICY_ACTIONS: tuple[str, ...] = ("deterministic", "stochastic", "median")
 
 
-def existing_path(kind: type[RuleKind], parameters: Mapping[str, Any], name: str) -> str:
+def existing_path(kind: type[RuleKind], parameters: Mapping[str, object], name: str) -> str:
     """``parameters[name]`` as the text of a path that exists; a one-line ``ValueError``
     naming the kind and the field otherwise."""
     value = parameters.get(name)
@@ -47,18 +51,6 @@ def existing_path(kind: type[RuleKind], parameters: Mapping[str, Any], name: str
     return str(value)
 
 
-def _only_keys(
-    kind: type[RuleKind], parameters: Mapping[str, Any], allowed: tuple[str, ...]
-) -> None:
-    """Refuse parameters a kind does not take (a typo must not pass silently)."""
-    extra = sorted(set(parameters) - set(allowed))
-    if extra:
-        raise ValueError(
-            f"rule kind {kind.kind!r} takes {', '.join(allowed)}; unknown parameter(s) "
-            f"{', '.join(extra)}"
-        )
-
-
 @register_rule_kind
 class PolicyKind(RuleKind):
     """A trained PPO policy with its action mode."""
@@ -67,46 +59,61 @@ class PolicyKind(RuleKind):
     label = "PPO policy"
 
     @classmethod
-    def check(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
+    def check(cls, parameters: Mapping[str, object]) -> JSONObject:
         actions = parameters.get("actions", "deterministic")
-        if actions not in POLICY_ACTIONS:
+        if not isinstance(actions, str) or actions not in POLICY_ACTIONS:
             raise ValueError(
                 f"rule kind 'policy': actions = {actions!r} must be one of "
                 f"{', '.join(POLICY_ACTIONS)}"
             )
-        _only_keys(cls, parameters, ("path", "actions"))
+        _only(cls, parameters, ("path", "actions"))
         return {"path": existing_path(cls, parameters, "path"), "actions": actions}
 
     @classmethod
-    def build(cls, parameters: Mapping[str, Any]) -> ClosingRule:
+    def build(cls, parameters: Mapping[str, object]) -> ClosingRule:
         from policy import load_rule
 
-        rule: ClosingRule = load_rule(Path(parameters["path"]), parameters["actions"])
+        rule: ClosingRule = load_rule(Path(str(parameters["path"])), str(parameters["actions"]))
         return rule
 
 
+class _SavedRuleKind(RuleKind):
+    """A kind whose one parameter is the path of a saved rule (``{"path": ...}``), which its
+    :meth:`load` reads."""
+
+    @classmethod
+    def check(cls, parameters: Mapping[str, object]) -> JSONObject:
+        _only(cls, parameters, ("path",))
+        return {"path": existing_path(cls, parameters, "path")}
+
+    @classmethod
+    def build(cls, parameters: Mapping[str, object]) -> ClosingRule:
+        return cls.load(str(parameters["path"]))
+
+    @classmethod
+    def load(cls, path: str) -> ClosingRule:
+        """The rule saved at ``path``."""
+        raise NotImplementedError
+
+
 @register_rule_kind
-class ScenarioAwareKind(RuleKind):
+class ScenarioAwareKind(_SavedRuleKind):
     """The scenario-aware close-time map fitted by the baseline study."""
 
     kind = "scenario_aware"
     label = "scenario-aware close time"
 
     @classmethod
-    def check(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
-        _only_keys(cls, parameters, ("path",))
-        return {"path": existing_path(cls, parameters, "path")}
-
-    @classmethod
-    def build(cls, parameters: Mapping[str, Any]) -> ClosingRule:
+    def load(cls, path: str) -> ClosingRule:
+        """The map of a baseline's ``scenario_aware.json``."""
         from surrogates.scenario_aware import ScenarioAwareCloseTime
 
-        rule: ClosingRule = ScenarioAwareCloseTime.load(parameters["path"])
+        rule: ClosingRule = ScenarioAwareCloseTime.load(path)
         return rule
 
 
 @register_rule_kind
-class LearnedKind(RuleKind):
+class LearnedKind(_SavedRuleKind):
     """A stopping rule learned from counterfactual flights (:mod:`surrogates.learned_rules`),
     loaded from its JSON + npz file: ``{"path": <rule>.json}``; rule id ``learned:<sha12>``
     (its own).  Checked against the study's capture model (its grid times must be decision
@@ -116,19 +123,15 @@ class LearnedKind(RuleKind):
     label = "stopping rule learned from counterfactual flights"
 
     @classmethod
-    def check(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
-        _only_keys(cls, parameters, ("path",))
-        return {"path": existing_path(cls, parameters, "path")}
-
-    @classmethod
-    def build(cls, parameters: Mapping[str, Any]) -> ClosingRule:
+    def load(cls, path: str) -> ClosingRule:
+        """The rule of a learned rule's ``.json`` (beside its ``.npz``)."""
         from surrogates.learned_rules import load_learned_rule
 
-        rule: ClosingRule = load_learned_rule(parameters["path"])
+        rule: ClosingRule = load_learned_rule(path)
         return rule
 
     @classmethod
-    def check_model(cls, closing: ClosingRule, config: Any) -> None:
+    def check_model(cls, closing: ClosingRule, config: CaptureConfig) -> None:
         check = getattr(closing, "check", None)
         if callable(check):
             check(config)
