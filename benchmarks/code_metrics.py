@@ -2,11 +2,13 @@
 
 Prints:
 
-- import cycles among the packages' modules, twice: with module-level imports only (what
-  executes at import time; ``if TYPE_CHECKING:`` blocks excluded) and with function-level
-  (deferred) imports added; each cycle is a strongly connected component of the import graph
-  with one closed path through it.  ``from pkg import name`` counts as an import of
-  ``pkg.name`` when that is a module, else of ``pkg`` (its ``__init__``);
+- import cycles among the packages' modules, three times: with module-level imports only
+  (what executes at import time; ``if TYPE_CHECKING:`` blocks excluded), with function-level
+  (deferred) imports added, and with ``if TYPE_CHECKING:`` imports added too (every import:
+  what ``tests/project/test_import_cycles.py`` requires to have none); each cycle is a
+  strongly connected component of the import graph with one closed path through it.
+  ``from pkg import name`` counts as an import of ``pkg.name`` when that is a module, else of
+  ``pkg`` (its ``__init__``);
 - files over 800 lines;
 - functions (and methods) over 150 lines (``def`` line to last line, docstring included);
 - the 10 longest parameter lists of public functions and methods (name without a leading
@@ -65,14 +67,18 @@ def _is_type_checking(node: ast.If) -> bool:
     )
 
 
-def _imports(tree: ast.Module) -> Iterator[tuple[ast.Import | ast.ImportFrom, bool]]:
-    """Every import of a module with whether it is module-level (not inside a function)."""
+def _imports(
+    tree: ast.Module, type_checking: bool = False
+) -> Iterator[tuple[ast.Import | ast.ImportFrom, bool]]:
+    """Every import of a module with whether it is module-level (not inside a function);
+    those under a module-level ``if TYPE_CHECKING:`` only with ``type_checking``."""
 
     def walk(
         node: ast.AST, in_function: bool
     ) -> Iterator[tuple[ast.Import | ast.ImportFrom, bool]]:
         for child in ast.iter_child_nodes(node):
-            if isinstance(child, ast.If) and not in_function and _is_type_checking(child):
+            skip = not (type_checking or in_function)
+            if skip and isinstance(child, ast.If) and _is_type_checking(child):
                 continue
             if isinstance(child, ast.Import | ast.ImportFrom):
                 yield child, not in_function
@@ -108,8 +114,11 @@ def _targets(
     return out
 
 
-def import_graphs(root: Path) -> tuple[dict[str, set[str]], dict[str, set[str]]]:
-    """(module-level graph, module- plus function-level graph): module -> imported modules."""
+def import_graphs(
+    root: Path, *, type_checking: bool = False
+) -> tuple[dict[str, set[str]], dict[str, set[str]]]:
+    """(module-level graph, module- plus function-level graph): module -> imported modules;
+    with ``type_checking``, the imports under ``if TYPE_CHECKING:`` count in both."""
     files = module_files(root)
     modules = set(files)
     top: dict[str, set[str]] = {m: set() for m in modules}
@@ -117,7 +126,7 @@ def import_graphs(root: Path) -> tuple[dict[str, set[str]], dict[str, set[str]]]
     for module, path in files.items():
         tree = ast.parse(path.read_text(encoding="utf-8"))
         is_package = path.name == "__init__.py"
-        for node, module_level in _imports(tree):
+        for node, module_level in _imports(tree, type_checking):
             targets = _targets(node, module, is_package, modules)
             every[module] |= targets
             if module_level:
@@ -235,7 +244,13 @@ def main() -> None:
     root: Path = args.root
 
     top, every = import_graphs(root)
-    for label, graph in (("module-level imports", top), ("module- and function-level", every)):
+    _, typed = import_graphs(root, type_checking=True)
+    graphs = (
+        ("module-level imports", top),
+        ("module- and function-level", every),
+        ("every import, type-checking ones too", typed),
+    )
+    for label, graph in graphs:
         found = cycles(graph)
         print(f"import cycles ({label}): {len(found)}")
         for c in found:
