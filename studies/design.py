@@ -36,9 +36,10 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from capture.config import PRESETS, is_reduced_preset
 from capture.settings import (
@@ -59,6 +60,16 @@ from studies.outputs import (
 )
 from studies.runner import HasRunner, runner_setting
 
+if TYPE_CHECKING:
+    from reliability.context import MonteCarlo
+    from reliability.estimate import SuccessEstimate
+    from reliability.runners import Simulator
+    from reliability.store import ResultStore
+    from surrogates.design import DesignSpace
+    from surrogates.design_results import DesignResult, Fidelity
+    from surrogates.design_settings import DesignBOSettings
+    from studies.outputs import JSONObject
+
 __all__ = ["DesignStudySettings", "load_settings", "run_design_study"]
 
 _DEFAULT_CONFIG = Path(__file__).with_name("design.toml")
@@ -77,7 +88,7 @@ class DesignStudySettings(HasRunner):
     high: str = setting("full", toml="model.high", choices=PRESETS, doc="target fidelity")
     low: str = setting("small", toml="model.low", choices=PRESETS, doc="cheap fidelity")
     model_config: str | None = setting(None, toml="model.config", kind="path")
-    design: dict[str, Any] = setting(  # noqa: RUF009  (a dataclass field)
+    design: dict[str, list[float] | float] = setting(  # noqa: RUF009  (a dataclass field)
         toml="design", kind="", default_factory=dict, doc="[lower, upper] or a value per variable"
     )
     form: str = setting("rbdo", toml="problem.form", choices=("rbdo", "max_reliability"))
@@ -115,7 +126,7 @@ class DesignStudySettings(HasRunner):
         if is_reduced_preset(self.high):  # a reduced net as the target: a reduced study
             object.__setattr__(self, "reduced", True)
 
-    def bo_settings(self, method: str) -> Any:
+    def bo_settings(self, method: str) -> DesignBOSettings:
         """The :class:`surrogates.DesignBOSettings` of one search (``method``)."""
         from surrogates.design_settings import DesignBOSettings
 
@@ -130,10 +141,10 @@ class DesignStudySettings(HasRunner):
             },
         )
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> JSONObject:
         """The settings, JSON-able; ``high_reserve`` only where it is not 0 (a study without a
         reserve, as every study before it existed, records none: its summary regenerates)."""
-        out = asdict(self)
+        out: JSONObject = asdict(self)
         if self.high_reserve == 0.0:
             del out["high_reserve"]
         return out
@@ -225,9 +236,20 @@ def load_settings(path: Path | None = None, *, quick: bool = False) -> DesignStu
     )
 
 
-def _method_summary(res: Any, target: float, form: str) -> dict[str, Any]:
+def _target_note(res: DesignResult, target: float) -> str:
+    """Whether an RBDO answer's confirmation meets the target, in words."""
     conf = res.confirmation
-    out: dict[str, Any] = {
+    if conf is None:
+        return "no confirmation"
+    if res.meets_target:
+        return f"lower 95% Clopper-Pearson bound {conf.ci_exact[0]:.3f} >= target {target:g}"
+    return f"MISSES THE TARGET: lower 95% Clopper-Pearson bound {conf.ci_exact[0]:.3f} < {target:g}"
+
+
+def _method_summary(res: DesignResult, target: float, form: str) -> JSONObject:
+    """One method's entry of ``summary.json``."""
+    conf = res.confirmation
+    out: JSONObject = {
         "design": res.design.to_dict(),
         "cost_j": res.cost_j,
         "posterior": dict(zip(("mean", "lower", "upper"), res.posterior, strict=True)),
@@ -253,16 +275,7 @@ def _method_summary(res: Any, target: float, form: str) -> dict[str, Any]:
     if form == "rbdo":
         out["target"] = target
         out["meets_target"] = res.meets_target
-        out["target_note"] = (
-            "no confirmation"
-            if conf is None
-            else (
-                f"lower 95% Clopper-Pearson bound {conf.ci_exact[0]:.3f} >= target {target:g}"
-                if res.meets_target
-                else f"MISSES THE TARGET: lower 95% Clopper-Pearson bound {conf.ci_exact[0]:.3f} "
-                f"< {target:g}"
-            )
-        )
+        out["target_note"] = _target_note(res, target)
     return out
 
 
@@ -271,19 +284,19 @@ class _Study:
     """What the phases of one design study share."""
 
     settings: DesignStudySettings
-    space: Any
-    high: Any
-    low: Any
-    mc: Any
-    say: Any
+    space: DesignSpace
+    high: Fidelity
+    low: Fidelity
+    mc: MonteCarlo
+    say: Callable[[str], None]
     label: str
 
 
 def _fidelities(
     settings: DesignStudySettings,
-    simulators: dict[str, Any] | None,
+    simulators: dict[str, Simulator] | None,
     costs_per_run_s: dict[str, float] | None,
-) -> tuple[Any, Any]:
+) -> tuple[Fidelity, Fidelity]:
     """The target and cheap :class:`surrogates.Fidelity` (presets, model overrides, stand-in
     simulators and given costs applied)."""
     from capture.config import CaptureConfig, preset
@@ -300,7 +313,7 @@ def _fidelities(
     return fidelity(settings.high), fidelity(settings.low)
 
 
-def _search(study: _Study, method: str, prefix: str) -> Any:
+def _search(study: _Study, method: str, prefix: str) -> DesignResult:
     """One design optimisation (``method``) over the DoE; its :class:`surrogates.DesignResult`."""
     from capture.scenario import DoESampler
     from surrogates.multifidelity import optimise_design
@@ -324,7 +337,7 @@ def _search(study: _Study, method: str, prefix: str) -> Any:
     )
 
 
-def _seed_design_estimate(study: _Study) -> tuple[dict[str, Any], Any] | None:
+def _seed_design_estimate(study: _Study) -> tuple[JSONObject, SuccessEstimate] | None:
     """The seed-default design on the same fresh confirmation runs: its summary and its
     :class:`reliability.SuccessEstimate` (None without confirmation runs)."""
     from capture.scenario import DoESampler
@@ -343,7 +356,7 @@ def _seed_design_estimate(study: _Study) -> tuple[dict[str, Any], Any] | None:
         s.seed + 1,
         mc=study.mc.replace(study=f"design:confirm-seed:{study.high.name}:{ref.key}"),
     )
-    summary = {
+    summary: JSONObject = {
         "design": ref.to_dict(),
         "cost_j": ref.cost_j(),
         "n": est.n,
@@ -355,13 +368,13 @@ def _seed_design_estimate(study: _Study) -> tuple[dict[str, Any], Any] | None:
     return summary, est
 
 
-def _cqi_mean(est: Any) -> dict[str, float] | None:
+def _cqi_mean(est: SuccessEstimate) -> dict[str, float] | None:
     """Mean CQI of an estimate's non-diverged runs with its bootstrap interval (None if none)."""
     stat = est.cqi.get("mean")
     return None if stat is None else stat.to_dict()
 
 
-def _vs_seed_design(res: Any, seed_est: Any) -> dict[str, Any] | None:
+def _vs_seed_design(res: DesignResult, seed_est: SuccessEstimate | None) -> JSONObject | None:
     """The chosen design against the seed-default one, paired on the same confirmation runs
     (:func:`reliability.compare`: ΔP with Newcombe's interval, exact McNemar, ΔCQI)."""
     from reliability.compare import compare
@@ -373,17 +386,17 @@ def _vs_seed_design(res: Any, seed_est: Any) -> dict[str, Any] | None:
 
 def _summary(
     s: DesignStudySettings,
-    results: dict[str, Any],
-    seed: tuple[dict[str, Any], Any] | None,
-    wall: dict[str, float],
-) -> dict[str, Any]:
+    results: dict[str, DesignResult],
+    seed: tuple[JSONObject, SuccessEstimate] | None,
+    wall: JSONObject,
+) -> JSONObject:
     """The content of ``summary.json``."""
     seed_summary, seed_est = seed if seed is not None else (None, None)
-    methods = {}
+    methods: dict[str, JSONObject] = {}
     for method, res in results.items():
         methods[method] = _method_summary(res, s.target, s.form)
         methods[method]["vs_seed_design"] = _vs_seed_design(res, seed_est)
-    summary: dict[str, Any] = {
+    summary: JSONObject = {
         "reduced": s.reduced,
         "note": (
             f"REDUCED (--quick or a reduced target net): target fidelity {s.high!r}, "
@@ -411,7 +424,7 @@ def _summary(
 
 
 def _write_outputs(
-    s: DesignStudySettings, results: dict[str, Any], summary: dict[str, Any], out_dir: Path
+    s: DesignStudySettings, results: dict[str, DesignResult], summary: JSONObject, out_dir: Path
 ) -> None:
     """``history.json``, ``summary.json`` (strict JSON), ``convergence.png``, ``slice.png``."""
     history = {
@@ -430,7 +443,7 @@ def _write_outputs(
     plot_slice(results["multi_fidelity"], s, out_dir / "slice.png")
 
 
-def _report(study: _Study, results: dict[str, Any], summary: dict[str, Any]) -> None:
+def _report(study: _Study, results: dict[str, DesignResult]) -> None:
     """One line per method: the design, its energy, its confirmation, the target verdict."""
     for method, res in results.items():
         conf = res.confirmation
@@ -441,7 +454,7 @@ def _report(study: _Study, results: dict[str, Any], summary: dict[str, Any]) -> 
                 f"{conf.ci_exact[1]:.3f}] (n = {conf.n})"
             )
         if study.settings.form == "rbdo":
-            line += f" -- {summary[method]['target_note']}"
+            line += f" -- {_target_note(res, study.settings.target)}"
         study.say(line)
 
 
@@ -449,12 +462,12 @@ def run_design_study(
     settings: DesignStudySettings,
     out_dir: Path,
     *,
-    simulators: dict[str, Any] | None = None,
+    simulators: dict[str, Simulator] | None = None,
     costs_per_run_s: dict[str, float] | None = None,
-    store: Any = None,
+    store: ResultStore | str | Path | None = None,
     verbose: bool = True,
     force: bool = False,
-) -> dict[str, Any]:
+) -> JSONObject:
     """Run the study and write the report to ``out_dir``; returns the summary dict.
 
     :param simulators: per fidelity name (``settings.high``/``settings.low``) a stand-in
@@ -480,8 +493,8 @@ def run_design_study(
     costs = {**(settings.cost_per_run_s or {}), **(costs_per_run_s or {})}
     high, low = _fidelities(settings, simulators, costs)
     label = "REDUCED " if settings.reduced else ""
-    results: dict[str, Any] = {}
-    wall: dict[str, float] = {}
+    results: dict[str, DesignResult] = {}
+    wall: JSONObject = {}
     db = store if store is not None else out_dir / "runs.sqlite"
     methods = _METHODS if settings.single_fidelity else _METHODS[:1]
     with settings.runner.make_runner() as runner:
@@ -497,6 +510,6 @@ def run_design_study(
             seed = _seed_design_estimate(study)
     summary = _summary(settings, results, seed, wall)
     _write_outputs(settings, results, summary, out_dir)
-    _report(study, results, summary)
+    _report(study, results)
     say(f"{label}report written to {out_dir}")
     return summary

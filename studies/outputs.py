@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import math
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, SupportsFloat, TypeAlias
 
 from capture.outputs import (
@@ -39,10 +39,13 @@ __all__ = [
 ]
 
 
-#: A value of strict JSON: what :func:`json_ready` gives and a ``summary.json`` holds.
-JSONValue: TypeAlias = "str | int | float | bool | list[JSONValue] | dict[str, JSONValue] | None"
+#: A value of strict JSON: what :func:`json_ready` gives and a ``summary.json`` holds (read-only
+#: containers, so that e.g. a ``dict[str, float]`` is one).
+JSONValue: TypeAlias = (
+    "str | int | float | bool | Sequence[JSONValue] | Mapping[str, JSONValue] | None"
+)
 
-#: A JSON object (a ``summary.json``, an entry of one).
+#: A JSON object being built (a ``summary.json``, an entry of one).
 JSONObject: TypeAlias = "dict[str, JSONValue]"
 
 

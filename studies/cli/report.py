@@ -10,7 +10,7 @@ from studies.cli import options
 from studies.compare.records import CONTROL_KINDS, SECOND_POLICY
 
 if TYPE_CHECKING:
-    from studies.compare.records import CompareResult
+    from studies.compare import CompareResult
 
 __all__ = ["COMMAND"]
 
