@@ -39,7 +39,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from capture.config import PRESETS, is_reduced_preset
 from capture.settings import (
@@ -60,6 +60,15 @@ from studies.outputs import (
 )
 from studies.runner import HasRunner, runner_setting
 from studies.seed_reference import SEED_FIXED_MEAN_CQI, SEED_FIXED_P_SUCCESS
+
+if TYPE_CHECKING:
+    from reliability.context import MonteCarlo
+    from reliability.estimate import SuccessEstimate
+    from reliability.runners import Simulator
+    from reliability.store import ResultStore
+    from studies.outputs import JSONObject
+    from surrogates.grid import GridResult
+    from surrogates.optimise import BOSettings, OptimisationResult
 
 __all__ = ["BaselineSettings", "load_settings", "run_baseline"]
 
@@ -238,7 +247,8 @@ class BaselineSettings(HasRunner):
         maximum=_SEED,
     )
     reduced: bool = False
-    quick: dict[str, Any] = field(default_factory=dict, repr=False)
+    #: the file's ``[quick]`` values by field name, kept for :func:`capture.settings.apply_quick`
+    quick: dict[str, object] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -246,8 +256,9 @@ class BaselineSettings(HasRunner):
         if is_reduced_preset(self.preset):
             object.__setattr__(self, "reduced", True)
 
-    def to_dict(self) -> dict[str, Any]:
-        out = asdict(self)
+    def to_dict(self) -> JSONObject:
+        """The settings, JSON-able (``quick`` left out)."""
+        out: JSONObject = asdict(self)
         out.pop("quick")
         return out
 
@@ -308,7 +319,7 @@ def _on_bound(t_s: float, bounds_s: tuple[float, float], resolution_s: float = 0
     return bool(min(abs(t_s - bounds_s[0]), abs(t_s - bounds_s[1])) <= tol + 1e-9)
 
 
-def _headline(est: Any) -> dict[str, Any]:
+def _headline(est: SuccessEstimate) -> JSONObject:
     """P[success] with 95% intervals, mean CQI with its bootstrap interval, mean close time."""
     close = [r["close_time_s"] for r in est.records if r["close_time_s"] is not None]
     return {
@@ -331,14 +342,14 @@ class _Context:
     """Where the baseline's runs go and how it reports (shared by its phases)."""
 
     settings: BaselineSettings
-    mc: Any  # reliability.MonteCarlo: config, runner, store and simulator of every phase
+    mc: MonteCarlo  # config, runner, store and simulator of every phase
     say: Callable[[str], None]
     label: str
     wall: dict[str, float]
     out_dir: Path
 
 
-def _bo_settings(settings: BaselineSettings, *, scenario_aware: bool = False) -> Any:
+def _bo_settings(settings: BaselineSettings, *, scenario_aware: bool = False) -> BOSettings:
     """The :class:`surrogates.BOSettings` of the baseline's search: the ``[optimiser]`` keys,
     which are BOSettings fields, on ``BOSettings()``; or (``scenario_aware``) of each
     scenario-aware training scenario's: the ``[scenario_aware]`` keys that are BOSettings
@@ -361,11 +372,11 @@ def run_baseline(
     settings: BaselineSettings,
     out_dir: Path,
     *,
-    simulator: Any = None,
-    store: Any = None,
+    simulator: Simulator | None = None,
+    store: ResultStore | str | Path | None = None,
     verbose: bool = True,
     force: bool = False,
-) -> dict[str, Any]:
+) -> JSONObject:
     """Run the study and write the report to ``out_dir``; returns the summary dict.
 
     :param simulator: stand-in simulator (tests: a synthetic closing model); default physics.
@@ -476,7 +487,7 @@ def run_baseline(
     return summary
 
 
-def _scenario_aware(ctx: _Context, doe: Any, result: Any) -> dict[str, Any]:
+def _scenario_aware(ctx: _Context, doe: SuccessEstimate, result: OptimisationResult) -> JSONObject:
     """Fit the scenario-aware rule, save it, and compare it with the fixed time over the DoE on
     the same runs; the ``scenario_aware`` section of ``summary.json``."""
     from capture.scenario import DoESampler
@@ -529,7 +540,7 @@ def _scenario_aware(ctx: _Context, doe: Any, result: Any) -> dict[str, Any]:
     wall["scenario_aware_doe_s"] = time.perf_counter() - t0
     comp = compare(sa_doe, doe, seed=settings.seed)
     on_bound = fit.on_bound()
-    sa: dict[str, Any] = {
+    sa: JSONObject = {
         "reduced": settings.reduced,
         "note": (
             "REDUCED settings (--quick): few training scenarios with tiny BO budgets; "
@@ -576,8 +587,13 @@ def _scenario_aware(ctx: _Context, doe: Any, result: Any) -> dict[str, Any]:
 
 
 def _summary(
-    settings: BaselineSettings, result: Any, grid: Any, doe: Any, sa: Any, wall: dict[str, float]
-) -> dict[str, Any]:
+    settings: BaselineSettings,
+    result: OptimisationResult,
+    grid: GridResult,
+    doe: SuccessEstimate,
+    sa: JSONObject | None,
+    wall: dict[str, float],
+) -> JSONObject:
     """The content of ``summary.json``."""
     lo, hi = settings.bounds_s
     conf = result.confirmation

@@ -3,19 +3,24 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Protocol
+
+from studies.plots import ReportSettings, save_figure, use_agg
+
+if TYPE_CHECKING:
+    from surrogates.grid import GridResult
+    from surrogates.optimise import OptimisationResult
+    from surrogates.scenario_aware import LeaveOneOutError, ScenarioAwareFit
 
 __all__ = ["BaselinePlotSettings", "plot_gp", "plot_scenario_aware"]
 
 
-class BaselinePlotSettings(Protocol):
-    """What the figures read of the study's settings (:class:`studies.baseline.BaselineSettings`;
-    a protocol, so this module does not import the study that imports it)."""
+class BaselinePlotSettings(ReportSettings, Protocol):
+    """What the figures read of the study's settings
+    (:class:`studies.baseline.BaselineSettings`)."""
 
     @property
     def preset(self) -> str: ...
-    @property
-    def reduced(self) -> bool: ...
     @property
     def bounds_s(self) -> tuple[float, float]: ...
     @property
@@ -24,12 +29,12 @@ class BaselinePlotSettings(Protocol):
     def grid_n(self) -> int: ...
 
 
-def plot_gp(result: Any, grid: Any, settings: BaselinePlotSettings, path: Path) -> None:
+def plot_gp(
+    result: OptimisationResult, grid: GridResult, settings: BaselinePlotSettings, path: Path
+) -> None:
     """GP mean and 95% interval of P[success] vs close time, the evaluated points and the grid;
     the incumbent per iteration (``gp.png``)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    use_agg()
     import matplotlib.pyplot as plt
     import numpy as np
 
@@ -86,16 +91,14 @@ def plot_gp(result: Any, grid: Any, settings: BaselinePlotSettings, path: Path) 
     ax_it.set_xlabel("runs used")
     ax_it.set_ylabel("incumbent posterior P[success]")
     ax_it.set_title("incumbent per iteration", fontsize="medium")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
-def plot_scenario_aware(fit: Any, loo: Any, settings: BaselinePlotSettings, path: Path) -> None:
+def plot_scenario_aware(
+    fit: ScenarioAwareFit, loo: LeaveOneOutError, settings: BaselinePlotSettings, path: Path
+) -> None:
     """Predicted (LOO and in-sample) vs optimised close time; optimum vs distance."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    use_agg()
     import matplotlib.pyplot as plt
     import numpy as np
 
@@ -161,6 +164,4 @@ def plot_scenario_aware(fit: Any, loo: Any, settings: BaselinePlotSettings, path
     ax_d.set_ylabel("close time (s)")
     ax_d.set_title(f"{tag}optimised close time over the DoE", fontsize="medium")
     ax_d.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)

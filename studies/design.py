@@ -65,10 +65,10 @@ if TYPE_CHECKING:
     from reliability.estimate import SuccessEstimate
     from reliability.runners import Simulator
     from reliability.store import ResultStore
+    from studies.outputs import JSONObject
     from surrogates.design import DesignSpace
     from surrogates.design_results import DesignResult, Fidelity
     from surrogates.design_settings import DesignBOSettings
-    from studies.outputs import JSONObject
 
 __all__ = ["DesignStudySettings", "load_settings", "run_design_study"]
 

@@ -3,15 +3,22 @@ searches and a slice of the multi-fidelity GP's P[success]."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Protocol
+
+from studies.plots import ReportSettings, save_figure, use_agg
+
+if TYPE_CHECKING:
+    from surrogates.design_results import DesignResult
 
 __all__ = ["DesignPlotSettings", "plot_convergence", "plot_slice"]
 
 
-class DesignPlotSettings(Protocol):
-    """What the figures read of the study's settings (:class:`studies.design.DesignStudySettings`;
-    a protocol, so this module does not import the study that imports it)."""
+class DesignPlotSettings(ReportSettings, Protocol):
+    """What the figures read of the study's settings (:class:`studies.design.DesignStudySettings`):
+    the problem's form (``rbdo`` or ``max_reliability``), its target P[success] and the target
+    fidelity's name."""
 
     @property
     def form(self) -> str: ...
@@ -19,17 +26,15 @@ class DesignPlotSettings(Protocol):
     def target(self) -> float: ...
     @property
     def high(self) -> str: ...
-    @property
-    def reduced(self) -> bool: ...
 
 
-def plot_convergence(results: dict[str, Any], settings: DesignPlotSettings, path: Path) -> None:
+def plot_convergence(
+    results: Mapping[str, DesignResult], settings: DesignPlotSettings, path: Path
+) -> None:
     """``convergence.png``: per method the recommendation's posterior P[success] (95% band)
     and its launch energy against target-fidelity-equivalent runs (full-net runs unless the
     target is a reduced net), with the final confirmations."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    use_agg()
     import matplotlib.pyplot as plt
 
     fig, (ax, ax_c) = plt.subplots(1, 2, figsize=(11, 4))
@@ -68,17 +73,13 @@ def plot_convergence(results: dict[str, Any], settings: DesignPlotSettings, path
     ax_c.set_ylabel("launch kinetic energy of the recommended design (J)")
     ax_c.set_title(f"{tag}cost of the recommendation", fontsize="medium")
     ax_c.legend(fontsize="small")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
-def plot_slice(res: Any, settings: DesignPlotSettings, path: Path) -> None:
+def plot_slice(res: DesignResult, settings: DesignPlotSettings, path: Path) -> None:
     """``slice.png``: the GP's P[success] at the target fidelity over the first two searched
     variables (the others at the chosen design's values), with the evaluated points."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    use_agg()
     import matplotlib.pyplot as plt
     import numpy as np
 
@@ -125,6 +126,4 @@ def plot_slice(res: Any, settings: DesignPlotSettings, path: Path) -> None:
         ax.set_xlabel(f"{names[0]} (unit scale)")
         ax.set_ylabel("GP P[success]")
         ax.set_title(f"{tag}GP over {names[0]}", fontsize="small")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)

@@ -8,6 +8,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from studies.plots import save_figure, use_agg
 from studies.report.format import ci_text, number, signed
 
 if TYPE_CHECKING:
@@ -109,9 +110,7 @@ def curve_tables_markdown(summary: Mapping[str, object]) -> str:
 def plot_curves(summary: Mapping[str, object], path: Path) -> None:
     """P[success] (dots, 95% Wilson bars) against close time (s) for each contact preset,
     one panel per scenario of ``summary``; the seed's t1 = 15 s and t2 = 20 s marked."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    use_agg()
     import matplotlib.pyplot as plt
 
     panels = curve_panels(summary)
@@ -140,6 +139,4 @@ def plot_curves(summary: Mapping[str, object], path: Path) -> None:
         ax.legend(fontsize="x-small", loc="best")  # the least-covered corner of each panel
     axes[0][0].set_ylabel("P[success] (CQI < 2, ≥ 90% of the volume held)")
     fig.suptitle("Full net: success against close time per contact model", fontsize="medium")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)
