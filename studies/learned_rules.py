@@ -33,7 +33,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,6 +41,13 @@ from studies.cli.options import UserError, add_model_options, load_model
 from surrogates.flight_data import TrainingFlights
 from surrogates.learned_rules import KINDS, LearnedClosingRule
 from surrogates.learning_curve import FITTERS, LearningCurve, choose_best_rule, learning_curve
+
+if TYPE_CHECKING:
+    from capture.config import CaptureConfig
+    from capture.records import ClosingRule
+    from capture.uncertainty import UncertaintyModel
+    from policy.rule import PolicyClosingRule
+    from studies.outputs import JSONObject
 
 __all__ = ["checkpoint_points", "evaluate_on_flights", "main", "ppo_checkpoints", "write_results"]
 
@@ -134,9 +141,14 @@ def write_results(
     figure: bool = True,
     contextual_bootstrap: int = 20,
     fitters: dict[str, Callable[..., LearnedClosingRule]] | None = None,
-    **kwargs: Any,
+    reference_time_s: float | None = None,
+    capture_window_s: float = 20.0,
+    confidence_level: float = 0.95,
 ) -> LearningCurve:
     """Run the learning curve and write every file of the module docstring under ``out``.
+
+    ``sizes``, ``kinds``, ``seed``, ``reference_time_s`` (s), ``capture_window_s`` (s) and
+    ``confidence_level`` are :func:`surrogates.learning_curve.learning_curve`'s.
 
     :param contextual_bootstrap: bootstrap resamples of the contextual rule's parameters for
         the rule trained on the most flights (its uncertainty, in its file's ``fit``).
@@ -162,7 +174,7 @@ def write_results(
     fitters = dict(FITTERS if fitters is None else fitters)
     plain = fitters["contextual"]
 
-    def contextual(sub: TrainingFlights, **kw: Any) -> LearnedClosingRule:
+    def contextual(sub: TrainingFlights, **kw: object) -> LearnedClosingRule:
         if sub.n_flights == largest and contextual_bootstrap:
             kw = dict(kw, n_bootstrap=contextual_bootstrap)
         return plain(sub, **kw)
@@ -176,7 +188,9 @@ def write_results(
         seed=seed,
         on_rule=save,
         fitters=fitters,
-        **kwargs,
+        reference_time_s=reference_time_s,
+        capture_window_s=capture_window_s,
+        confidence_level=confidence_level,
     )
     (out / "learning_curve.json").write_text(
         json.dumps(curve.to_dict(), indent=2, allow_nan=True) + "\n", encoding="utf-8"
@@ -201,12 +215,12 @@ def write_results(
 
 
 def evaluate_on_flights(
-    rules: Sequence[Any],
+    rules: Sequence[ClosingRule],
     flights: TrainingFlights,
     seed: int,
     *,
-    config: Any = None,
-    uncertainty: Any = None,
+    config: CaptureConfig | None = None,
+    uncertainty: UncertaintyModel | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Successes (R, N) and close times (R, N; NaN: never) of any closing rules (a PPO
     policy deciding every 0.1 s, a control) on a table's flights, through counterfactual
@@ -234,7 +248,9 @@ def evaluate_on_flights(
     return succ, times
 
 
-def ppo_checkpoints(run_dir: str | Path, actions: str = "deterministic") -> list[tuple[Any, int]]:
+def ppo_checkpoints(
+    run_dir: str | Path, actions: str = "deterministic"
+) -> list[tuple[PolicyClosingRule, int]]:
     """Every saved checkpoint of a PPO training run (``run_dir/checkpoints/step_*``) as
     ``(closing rule, global step)``, in step order (:func:`policy.rule.load_rule`: safetensors
     + JSON, nothing unpickled)."""
@@ -249,16 +265,16 @@ def ppo_checkpoints(run_dir: str | Path, actions: str = "deterministic") -> list
 
 
 def checkpoint_points(
-    checkpoints: Sequence[tuple[Any, int]],
+    checkpoints: Sequence[tuple[ClosingRule, int]],
     flights: TrainingFlights,
     seed: int,
     *,
     reference_time_s: float,
     decision_interval_s: float = 0.1,
     confidence_level: float = 0.95,
-    config: Any = None,
-    uncertainty: Any = None,
-) -> list[dict[str, Any]]:
+    config: CaptureConfig | None = None,
+    uncertainty: UncertaintyModel | None = None,
+) -> list[JSONObject]:
     """The PPO side of the learning-curve figure: each checkpoint's P[success] on the held-out
     flights (:func:`evaluate_on_flights`) with its Clopper–Pearson interval, paired against the
     fixed ``reference_time_s`` (a grid time: its outcomes are the table's), and its training
@@ -277,7 +293,7 @@ def checkpoint_points(
     succ, times = evaluate_on_flights(
         [r for r, _ in checkpoints], flights, seed, config=config, uncertainty=uncertainty
     )
-    points = []
+    points: list[JSONObject] = []
     for (rule, step), s, t in zip(checkpoints, succ, times, strict=True):
         ci, _ = binomial_intervals(int(s.sum()), s.size, confidence_level)
         points.append(
@@ -321,22 +337,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         config, uncertainty = load_model(args)
-        train = TrainingFlights.from_stores(
-            args.train,
-            args.train_seed,
-            args.grid,
-            args.n_train,
-            config=config,
-            uncertainty=uncertainty,
-        )
-        held = TrainingFlights.from_stores(
-            args.held_out,
-            args.held_out_seed,
-            args.grid,
-            args.n_held_out,
-            config=config,
-            uncertainty=uncertainty,
-        )
+
+        def table(stores: Sequence[str], seed: int, n: int) -> TrainingFlights:
+            """The flights ``0 .. n-1`` of ``seed`` on the grid, read from ``stores``."""
+            return TrainingFlights.from_stores(
+                stores, seed, args.grid, n, config=config, uncertainty=uncertainty
+            )
+
+        train = table(args.train, args.train_seed, args.n_train)
+        held = table(args.held_out, args.held_out_seed, args.n_held_out)
         curve = write_results(
             train,
             held,

@@ -16,13 +16,14 @@ Example::
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from capture.settings import setting
 from capture.validation import InputError, check_choice, check_float, check_int
 
 if TYPE_CHECKING:
     from reliability.runners import Runner
+    from studies.outputs import JSONObject
 
 __all__ = [
     "RUNNER_KEYS",
@@ -37,6 +38,19 @@ BACKENDS: tuple[str, ...] = ("serial", "batch", "loky", "dask")
 
 #: Most workers a runner may be asked for (threads, processes or local Dask workers).
 MAX_WORKERS = 1024
+
+
+class _RunnerFields(Protocol):
+    """A study's settings with the ``[runner]`` fields."""
+
+    @property
+    def backend(self) -> str: ...
+    @property
+    def workers(self) -> int: ...
+    @property
+    def scheduler(self) -> str | None: ...
+    @property
+    def scheduler_timeout_s(self) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -78,12 +92,18 @@ class RunnerSettings:
             raise InputError(f"{w} workers = {self.workers}: backend 'serial' runs one")
 
     @classmethod
-    def of(cls, settings: Any, where: str = "[runner]") -> RunnerSettings:
+    def of(cls, settings: _RunnerFields, where: str = "[runner]") -> RunnerSettings:
         """The runner fields (``backend``, ``workers``, ``scheduler``,
         ``scheduler_timeout_s``) of a study's settings object."""
-        return cls(**{k: getattr(settings, k) for k in RUNNER_KEYS}, where=where)
+        return cls(
+            settings.backend,
+            settings.workers,
+            settings.scheduler,
+            settings.scheduler_timeout_s,
+            where=where,
+        )
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> JSONObject:
         """The section's fields (``where`` left out)."""
         return {k: getattr(self, k) for k in RUNNER_KEYS}
 
@@ -107,7 +127,7 @@ class HasRunner:
     ``workers``, ``scheduler``, ``scheduler_timeout_s``): gives it :attr:`runner`."""
 
     @property
-    def runner(self) -> RunnerSettings:
+    def runner(self: _RunnerFields) -> RunnerSettings:
         """The ``[runner]`` settings."""
         return RunnerSettings.of(self)
 
@@ -116,7 +136,7 @@ class HasRunner:
 RUNNER_KEYS: tuple[str, ...] = tuple(f.name for f in fields(RunnerSettings) if f.name != "where")
 
 
-def runner_setting(name: str) -> Any:
+def runner_setting(name: str) -> Any:  # a dataclass field, as dataclasses.field() is typed
     """The settings-dataclass field of ``[runner] name`` (one of :data:`RUNNER_KEYS`) with
     :class:`RunnerSettings`'s default; :class:`RunnerSettings` checks its value."""
     default = {f.name: f.default for f in fields(RunnerSettings)}[name]
