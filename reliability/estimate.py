@@ -503,33 +503,25 @@ class StudyArguments(TypedDict):
 
 
 def study_arguments(
-    scenarios: Scenario | DoESampler,
-    seed: int,
-    *,
-    config: CaptureConfig,
-    uncertainty: UncertaintyModel,
-    name: str,
-    simulator: str = "capture.sim.simulate",
+    scenarios: Scenario | DoESampler, seed: int, mc: MonteCarlo, default_name: str = "default"
 ) -> StudyArguments:
     """What a study of ``scenarios`` under ``seed`` is registered and found by in a store:
     ``db.open_study(**study_arguments(...))`` or ``db.find_study(**study_arguments(...))``.
 
     :param scenarios: the one scenario of every run, or the DoE (:func:`scenario_source`).
     :param seed: study seed (>= 0).
-    :param config: capture configuration of the runs.
-    :param uncertainty: noise model of the runs.
-    :param name: study name in the store.
-    :param simulator: :func:`reliability.runners.simulator_id` of the simulator (default
-        ``capture.sim.simulate``'s).
+    :param mc: the runs' context: its capture config, noise model, simulator
+        (:func:`reliability.runners.simulator_id`) and study name are part of the key.
+    :param default_name: the study name when ``mc`` names none (the calling function's).
     :raises TypeError: if ``scenarios`` is neither a Scenario nor a DoESampler.
     """
     return {
-        "config": config,
-        "uncertainty": uncertainty,
+        "config": mc.capture_config,
+        "uncertainty": mc.noise,
         "seed": seed,
         "scenario_source": scenario_source(scenarios),
-        "simulator": simulator,
-        "name": name,
+        "simulator": simulator_id(mc.sim),
+        "name": mc.study_name(default_name),
     }
 
 
@@ -642,14 +634,7 @@ def estimate(
     target, limit = _sequential_budget(n, target_halfwidth, max_n, confidence_level)
     config, uncertainty = mc.capture_config, mc.noise
     sim, run_with = mc.sim, mc.run_with
-    key = study_arguments(
-        scenarios,
-        seed,
-        config=config,
-        uncertainty=uncertainty,
-        name=mc.study_name("default"),
-        simulator=simulator_id(sim),
-    )
+    key = study_arguments(scenarios, seed, mc)
     if isinstance(closing_rule, Rule):  # a rule as data: its stored id and its runnable rule
         rule_id = closing_rule.rule_id if rule_id is None else rule_id
         closing_rule = closing_rule.closing

@@ -36,7 +36,8 @@ from capture.scenario import DoESampler
 from capture.uncertainty import UncertaintyModel
 from capture.validation import MAX_RUNS, InputError, check_int
 from reliability._progress import progress_bar
-from reliability.estimate import rule_id_for, study_arguments
+from reliability.context import MonteCarlo
+from reliability.estimate import StudyArguments, rule_id_for, study_arguments
 from reliability.flight_tables import CloseTimeTable
 from reliability.store import ResultStore
 
@@ -44,6 +45,7 @@ __all__ = [
     "OBSERVATION_COLUMNS",
     "FlightResult",
     "build_table",
+    "flights_study",
     "fly",
     "pack_observations",
     "unpack_observations",
@@ -198,16 +200,13 @@ def build_table(
     outcomes: dict[int, list[dict[str, Any]]] = {}
     todo = list(range(start, start + n))
     sid = ""
+    key = flights_study(seed, config, uncertainty, study)
     for db in [*read_stores, *([store] if store is not None else [])]:
-        found = _stored_flights(db, rules, todo, config, uncertainty, seed, study)
+        found = _stored_flights(db, rules, todo, key)
         outcomes.update(found)
         todo = [i for i in todo if i not in found]
     if store is not None:
-        sid = store.open_study(
-            **study_arguments(
-                DoESampler(), seed, config=config, uncertainty=uncertainty, name=study
-            )
-        )
+        sid = store.open_study(**key)
         if todo:
             store.require_runnable(sid, f"{len(todo)} flights are not in it")
 
@@ -241,20 +240,22 @@ def build_table(
     return _table(times, outcomes, seed)
 
 
+def flights_study(
+    seed: int, config: CaptureConfig, uncertainty: UncertaintyModel, study: str
+) -> StudyArguments:
+    """The store key of the flights of ``seed``: the DoE study that
+    :func:`reliability.estimate` opens for the same config, noise and study name
+    (capture's own simulator), so a flight's outcomes serve it too."""
+    mc = MonteCarlo(config=config, uncertainty=uncertainty, study=study)
+    return study_arguments(DoESampler(), seed, mc)
+
+
 def _stored_flights(
-    db: ResultStore,
-    rules: list[str],
-    wanted: list[int],
-    config: CaptureConfig,
-    uncertainty: UncertaintyModel,
-    seed: int,
-    study: str,
+    db: ResultStore, rules: list[str], wanted: list[int], key: StudyArguments
 ) -> dict[int, list[dict[str, Any]]]:
-    """The outcomes (grid order) of the wanted flights that ``db`` holds complete: every grid
-    rule's outcome and the observations."""
-    sid = db.find_study(
-        **study_arguments(DoESampler(), seed, config=config, uncertainty=uncertainty, name=study)
-    )
+    """The outcomes (grid order) of the wanted flights that ``db`` holds complete (under the
+    study ``key``): every grid rule's outcome and the observations."""
+    sid = db.find_study(**key)
     if sid is None:
         return {}
     flown = db.flights(sid)

@@ -49,7 +49,6 @@ from reliability.estimate import (
     study_arguments,
 )
 from reliability.rules import Rule
-from reliability.runners import simulator_id
 
 __all__ = ["FlightTask", "estimate_rules", "fly_rules"]
 
@@ -176,16 +175,7 @@ def _run_flights(
         db = ctx.result_store
         study_id = ""
         if db is not None:
-            study_id = db.open_study(
-                **study_arguments(
-                    scenarios,
-                    seed,
-                    config=config,
-                    uncertainty=uncertainty,
-                    name=mc.study_name("default"),
-                    simulator=simulator_id(mc.sim),
-                )
-            )
+            study_id = db.open_study(**study_arguments(scenarios, seed, mc))
             for rid in rids:
                 results[rid] = {int(r["sample_index"]): r for r in db.load(study_id, rid)}
         # Per run, the rules that lack it (flown together, each outcome kept for its rule).

@@ -45,12 +45,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from capture.config import CaptureConfig
-from capture.scenario import DoESampler
 from capture.uncertainty import UncertaintyModel
 from capture.validation import InputError
-from reliability.estimate import study_arguments
 from reliability.flight_tables import CloseTimeTable
-from reliability.flights import OBSERVATION_COLUMNS, build_table, unpack_observations
+from reliability.flights import (
+    OBSERVATION_COLUMNS,
+    build_table,
+    flights_study,
+    unpack_observations,
+)
 from reliability.store import ResultStore
 
 __all__ = [
@@ -299,14 +302,11 @@ class TrainingFlights:
             )
             columns: list[dict[str, FloatArray]] = []
             study_ids: list[str] = []
+            key = flights_study(seed, config, uncertainty, study)
             for i in table.sample_indices.tolist():
                 blob = None
                 for db in dbs:
-                    sid = db.find_study(
-                        **study_arguments(
-                            DoESampler(), seed, config=config, uncertainty=uncertainty, name=study
-                        )
-                    )
+                    sid = db.find_study(**key)
                     if sid is not None and (blob := db.flight(sid, int(i))) is not None:
                         if sid not in study_ids:
                             study_ids.append(sid)

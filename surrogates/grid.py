@@ -23,15 +23,10 @@ from typing import Any
 import numpy as np
 
 from capture.branching import simulate_close_times
-from capture.config import CaptureConfig
 from capture.scenario import Scenario
-from capture.sim import simulate as capture_simulate
-from capture.uncertainty import UncertaintyModel
 from capture.validation import MAX_RUNS, check_int
 from reliability.context import MonteCarlo, monte_carlo_or_default
 from reliability.estimate import SuccessEstimate, estimate, rule_id_for, study_arguments
-from reliability.runners import simulator_id
-from reliability.store import ResultStore
 
 __all__ = ["GridResult", "grid_search"]
 
@@ -103,7 +98,7 @@ def grid_search(
     :raises ValueError: on an empty grid or a close time out of range.
     """
     mc = monte_carlo_or_default(mc)
-    config, uncertainty = mc.capture_config, mc.noise
+    config = mc.capture_config
     study = mc.study_name("bo")
     scenario = scenario if scenario is not None else Scenario()
     times = sorted({float(t) for t in close_times_s})
@@ -118,10 +113,9 @@ def grid_search(
     n = check_int("n", n, minimum=1, maximum=MAX_RUNS)
     use_branching = branching and mc.simulator is None
     with mc.opened() as ctx:
-        db = ctx.result_store
         branched: dict[float, SuccessEstimate] = {}
         if use_branching:
-            branched = _branch_runs(scenario, times, n, seed, config, uncertainty, db, study)
+            branched = _branch_runs(scenario, times, n, seed, ctx.replace(study=study))
         ests = []
         for t in times:
             if t in branched:
@@ -138,27 +132,19 @@ def _branch_runs(
     times: list[float],
     n: int,
     seed: int,
-    config: CaptureConfig,
-    uncertainty: UncertaintyModel,
-    db: ResultStore | None,
-    study: str,
+    mc: MonteCarlo,
 ) -> dict[float, SuccessEstimate]:
     """Run the missing samples by branching and store them; without a store, return the
-    estimates directly (with one, return {} and let :func:`estimate` load them)."""
+    estimates directly (with one, return {} and let :func:`estimate` load them).
+
+    ``mc`` is the opened context, with the grid's study name and no simulator (capture's own
+    physics, which branching flies)."""
+    config, uncertainty, db = mc.capture_config, mc.noise, mc.result_store
     rids = [rule_id_for(t, None, required=True) for t in times]
     done: dict[str, set[int]] = {rid: set() for rid in rids}
     study_id = ""
     if db is not None:
-        study_id = db.open_study(
-            **study_arguments(
-                scenario,
-                seed,
-                config=config,
-                uncertainty=uncertainty,
-                name=study,
-                simulator=simulator_id(capture_simulate),
-            )
-        )
+        study_id = db.open_study(**study_arguments(scenario, seed, mc))
         done = {rid: db.completed(study_id, rid) for rid in rids}
         missing = sum(n - len(done[rid] & set(range(n))) for rid in rids)
         if missing:  # refused before any simulation on a store that cannot be written

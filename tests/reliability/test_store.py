@@ -60,13 +60,8 @@ def test_study_arguments_key_the_study_that_the_explicit_arguments_key(tmp_path:
                 simulator="capture.sim.simulate",
                 name=f"s-{type(scenarios).__name__}",
             )
-            key = study_arguments(
-                scenarios,
-                3,
-                config=cfg,
-                uncertainty=cfg.uncertainty,
-                name=f"s-{type(scenarios).__name__}",
-            )
+            mc = MonteCarlo(config=cfg, study=f"s-{type(scenarios).__name__}")
+            key = study_arguments(scenarios, 3, mc)
             assert store.find_study(**key) == sid
             assert store.open_study(**key) == sid
 
