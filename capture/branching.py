@@ -34,7 +34,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -200,15 +200,24 @@ class SharedFlight:
         self._fly_to(step)
         if self._ended is not None:
             return self._ended
+
+        def capture() -> None:
+            self._run.command_close()
+            self._run_events()
+
+        return self._branch_outcome(capture, then=self._save())
+
+    def _branch_outcome(self, fly: Callable[[], None], then: _Snapshot) -> CaptureOutcome:
+        """The outcome of a branch: ``fly`` flies it on from the current state to its end;
+        it reports the shared flight's time plus its own (wall and CPU, s), and the flight is
+        restored to ``then`` after."""
         run = self._run
-        snap = self._save()
         t0, c0 = time.perf_counter(), time.thread_time()
-        run.command_close()
-        self._run_events()
+        fly()
         run.wall_time_s = self.flight_wall_s + (time.perf_counter() - t0)
         run.cpu_time_s = self.flight_cpu_s + (time.thread_time() - c0)
         out = run.outcome()
-        self._restore(snap)
+        self._restore(then)
         return out
 
 

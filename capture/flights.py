@@ -39,7 +39,6 @@ Example::
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Sequence
 
 from capture.branching import SharedFlight, _Snapshot
@@ -143,22 +142,20 @@ class FlightRecord(SharedFlight):
         head = self._save()
         run = self._run
         self._restore(self._snapshots[k])
-        t0, c0 = time.perf_counter(), time.thread_time()
-        # without observing (nothing after instant k reads the sensors) and with no event
-        # before ``end``: as the rule's own run flies from instant k
-        self._run_events(end)
-        if not run.done:
-            if close_step is None:
-                run.done = True  # the deadline with no close commanded, as in simulate()
-            else:
-                run.command_close()
-                self._run_events()
+
+        def fly() -> None:
+            # without observing (nothing after instant k reads the sensors) and with no event
+            # before ``end``: as the rule's own run flies from instant k
+            self._run_events(end)
+            if not run.done:
+                if close_step is None:
+                    run.done = True  # the deadline with no close commanded, as in simulate()
+                else:
+                    run.command_close()
+                    self._run_events()
+
         # a branch reports the shared flight to its instant plus its own capture
-        run.wall_time_s = self.flight_wall_s + (time.perf_counter() - t0)
-        run.cpu_time_s = self.flight_cpu_s + (time.thread_time() - c0)
-        out = run.outcome()
-        self._restore(head)
-        return out
+        return self._branch_outcome(fly, then=head)
 
 
 def close_step(rule: ClosingRule, flight: FlightRecord) -> int | None:
