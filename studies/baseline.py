@@ -51,14 +51,8 @@ from capture.settings import (
 )
 from capture.validation import MAX_RUNS, InputError
 from studies.baseline_plots import plot_gp, plot_scenario_aware
-from studies.outputs import (
-    check_output_dir,
-    claim_output_dir,
-    dumps,
-    progress_printer,
-    write_text,
-)
-from studies.runner import HasRunner, runner_setting
+from studies.outputs import check_output_dir, dumps, progress_printer, write_text
+from studies.runner import HasRunner, claimed_runner, runner_setting
 from studies.seed_reference import SEED_FIXED_MEAN_CQI, SEED_FIXED_P_SUCCESS
 
 if TYPE_CHECKING:
@@ -416,8 +410,7 @@ def run_baseline(
     grid_times = [float(t) for t in np.arange(lo, hi + 1e-9, settings.grid_step_s)]
     wall: dict[str, float] = {}
     label = "REDUCED (--quick or small net) " if settings.reduced else ""
-    with settings.runner.make_runner() as runner:
-        claim_output_dir(out)
+    with claimed_runner(out, settings.runner) as runner:
         mc = MonteCarlo(config=config, runner=runner, store=db, simulator=simulator)
         say(f"{label}baseline: optimising the close time over [{lo:g}, {hi:g}] s")
         t0 = time.perf_counter()

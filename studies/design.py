@@ -51,14 +51,8 @@ from capture.settings import (
 )
 from capture.validation import MAX_RUNS, InputError, check_float
 from studies.design_plots import plot_convergence, plot_slice
-from studies.outputs import (
-    check_output_dir,
-    claim_output_dir,
-    dumps,
-    progress_printer,
-    write_text,
-)
-from studies.runner import HasRunner, runner_setting
+from studies.outputs import check_output_dir, dumps, progress_printer, write_text
+from studies.runner import HasRunner, claimed_runner, runner_setting
 
 if TYPE_CHECKING:
     from reliability.context import MonteCarlo
@@ -476,10 +470,10 @@ def run_design_study(
     :param costs_per_run_s: per fidelity name a given cost (s of a core per run), over
         ``settings.cost_per_run_s``; a fidelity given neither has its cost measured from the
         CPU time of its initial-design runs.
-    :param store: result store (or path); default ``out_dir / "runs.sqlite"`` (resumable).
-    :param verbose: print progress lines.
-    :param force: write into ``out_dir`` even when it is a non-empty folder that is not a
-        previous ``tethernet design`` output.
+    ``store`` (default ``out_dir / "runs.sqlite"``: resumable), ``verbose`` and ``force``
+    (write into a non-empty folder that is not a previous ``tethernet design`` output) are as
+    :func:`studies.baseline.run_baseline`'s.
+
     :raises InputError: on an output folder that is not a previous design output.
     """
     from reliability.context import MonteCarlo
@@ -487,7 +481,7 @@ def run_design_study(
 
     say = progress_printer(verbose)
 
-    # checked now, claimed (--force's removals) only once the inputs and the runner are good
+    # checked now; claimed_runner claims it once the fidelities and the runner are good
     out = check_output_dir(Path(out_dir), "tethernet design", force=force)
     out_dir = out.path
     costs = {**(settings.cost_per_run_s or {}), **(costs_per_run_s or {})}
@@ -497,8 +491,7 @@ def run_design_study(
     wall: JSONObject = {}
     db = store if store is not None else out_dir / "runs.sqlite"
     methods = _METHODS if settings.single_fidelity else _METHODS[:1]
-    with settings.runner.make_runner() as runner:
-        claim_output_dir(out)
+    with claimed_runner(out, settings.runner) as runner:
         with MonteCarlo(runner=runner, store=db).opened() as mc:
             study = _Study(
                 settings, DesignSpace.from_dict(settings.design), high, low, mc, say, label

@@ -48,12 +48,13 @@ import numpy as np
 from capture.config import CaptureConfig, contact_preset, preset
 from capture.scenario import DoESampler, Scenario
 from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
+from reliability.synthetic import RunSimulator
 from studies.fidelity_records import CurvePoint, Paired, PairedPoint, Point
 from studies.runner import MAX_WORKERS, RunnerSettings
 
 if TYPE_CHECKING:
-    from capture.records import CaptureOutcome, ClosingRule, Trajectory
-    from capture.uncertainty import UncertaintyModel
+    from capture.records import CaptureOutcome, Trajectory
+    from capture.runspec import RunSpec
     from reliability.estimate import SuccessEstimate
     from reliability.runners import Runner, Simulator
     from reliability.store import ResultStore
@@ -136,7 +137,7 @@ SCRIPT_SIMULATOR_ID = "capture.branching.simulate_close_times"
 
 
 @dataclasses.dataclass(frozen=True)
-class ScriptSimulator:
+class ScriptSimulator(RunSimulator):
     """:func:`capture.simulate` (or ``base``) under the id of a script-made store's studies.
 
     Branched runs are bit-identical to :func:`capture.simulate`'s (capture.branching), so a
@@ -147,22 +148,12 @@ class ScriptSimulator:
     base: Simulator | None = None
     simulator_id: str = SCRIPT_SIMULATOR_ID
 
-    def __call__(
-        self,
-        scenario: Scenario | None,
-        closing_rule: ClosingRule,
-        seed: int = 0,
-        sample_index: int = 0,
-        *,
-        config: CaptureConfig | None = None,
-        uncertainty: UncertaintyModel | None = None,
-    ) -> CaptureOutcome:
+    def simulate_run(self, run: RunSpec) -> CaptureOutcome:
+        """``run`` by ``base``, else by :func:`capture.simulate`."""
         from capture.sim import simulate
+        from reliability.runners import run_task
 
-        sim = self.base if self.base is not None else simulate
-        return sim(
-            scenario, closing_rule, seed, sample_index, config=config, uncertainty=uncertainty
-        )
+        return run_task(run, self.base if self.base is not None else simulate)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -15,6 +15,8 @@ Example::
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -22,6 +24,7 @@ from capture.settings import setting
 from capture.validation import InputError, check_choice, check_float, check_int
 
 if TYPE_CHECKING:
+    from capture.outputs import OutputDir
     from reliability.runners import Runner
     from studies.outputs import JSONObject
 
@@ -29,6 +32,7 @@ __all__ = [
     "RUNNER_KEYS",
     "HasRunner",
     "RunnerSettings",
+    "claimed_runner",
     "runner_setting",
 ]
 
@@ -141,3 +145,16 @@ def runner_setting(name: str) -> Any:  # a dataclass field, as dataclasses.field
     :class:`RunnerSettings`'s default; :class:`RunnerSettings` checks its value."""
     default = {f.name: f.default for f in fields(RunnerSettings)}[name]
     return setting(default, toml=f"runner.{name}", kind="", unit="s" if name.endswith("_s") else "")
+
+
+@contextmanager
+def claimed_runner(out: OutputDir, settings: RunnerSettings) -> Iterator[Runner]:
+    """A study's runner (:meth:`RunnerSettings.make_runner`), closed on exit; once it has
+    started, the checked output folder ``out`` (:func:`capture.outputs.check_output_dir`) is
+    claimed, so that ``--force``'s removals happen only when the inputs and the runner are
+    good."""
+    from capture.outputs import claim_output_dir
+
+    with settings.make_runner() as runner:
+        claim_output_dir(out)
+        yield runner
