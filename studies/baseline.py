@@ -51,6 +51,7 @@ from capture.settings import (
 )
 from capture.validation import MAX_RUNS, InputError
 from studies.baseline_plots import plot_gp, plot_scenario_aware
+from studies.fields import runs_setting, seed_setting
 from studies.outputs import check_output_dir, dumps, progress_printer, write_text
 from studies.runner import HasRunner, claimed_runner, runner_setting
 from studies.seed_reference import SEED_FIXED_MEAN_CQI, SEED_FIXED_P_SUCCESS
@@ -71,9 +72,6 @@ SEED_P_SUCCESS = SEED_FIXED_P_SUCCESS
 SEED_MEAN_CQI = SEED_FIXED_MEAN_CQI
 
 _DEFAULT_CONFIG = Path(__file__).with_name("baseline.toml")
-
-
-_SEED = 2**63 - 1
 
 
 @dataclass(frozen=True)
@@ -117,21 +115,11 @@ class BaselineSettings(HasRunner):
         unit="s",
         doc="close-time search bounds, 0 <= lo < hi <= 60",
     )
-    budget_runs: int = setting(
-        400,
-        toml="optimiser.budget_runs",
-        doc="Monte Carlo runs for the search (confirmation excluded)",
-        unit="runs",
-        minimum=1,
-        maximum=MAX_RUNS,
+    budget_runs: int = runs_setting(
+        400, "optimiser.budget_runs", "Monte Carlo runs for the search (confirmation excluded)"
     )
-    runs_per_point: int = setting(
-        40,
-        toml="optimiser.runs_per_point",
-        doc="runs per evaluated close time (common random numbers)",
-        unit="runs",
-        minimum=1,
-        maximum=MAX_RUNS,
+    runs_per_point: int = runs_setting(
+        40, "optimiser.runs_per_point", "runs per evaluated close time (common random numbers)"
     )
     batch_size: int = setting(
         2,
@@ -140,13 +128,7 @@ class BaselineSettings(HasRunner):
         minimum=1,
         maximum=64,
     )
-    seed: int = setting(
-        0,
-        toml="optimiser.seed",
-        doc="study seed of the search and the grid",
-        minimum=0,
-        maximum=_SEED,
-    )
+    seed: int = seed_setting(0, "optimiser.seed", "study seed of the search and the grid")
     tolerance: float = setting(
         0.01,
         toml="optimiser.tolerance",
@@ -155,20 +137,14 @@ class BaselineSettings(HasRunner):
         maximum=1.0,
         exclusive_minimum=True,
     )
-    confirm_n: int = setting(
+    confirm_n: int = runs_setting(
         100,
-        toml="optimiser.confirm_n",
-        doc="fresh confirmation runs at the best close time (seed + 1)",
-        unit="runs",
+        "optimiser.confirm_n",
+        "fresh confirmation runs at the best close time (seed + 1)",
         minimum=0,
-        maximum=MAX_RUNS,
     )
-    rng_seed: int = setting(
-        0,
-        toml="optimiser.rng_seed",
-        doc="seeds the BO's designs and acquisition optimiser",
-        minimum=0,
-        maximum=_SEED,
+    rng_seed: int = seed_setting(
+        0, "optimiser.rng_seed", "seeds the BO's designs and acquisition optimiser"
     )
     grid_step_s: float = setting(
         1.0,
@@ -178,16 +154,9 @@ class BaselineSettings(HasRunner):
         minimum=0.0,
         exclusive_minimum=True,
     )
-    grid_n: int = setting(
-        100, toml="grid.n", doc="runs per grid close time", unit="runs", minimum=1, maximum=MAX_RUNS
-    )
-    doe_n: int = setting(
-        100,
-        toml="doe.n",
-        doc="runs of the optimised close time over the DoE (seed Table 4)",
-        unit="runs",
-        minimum=1,
-        maximum=MAX_RUNS,
+    grid_n: int = runs_setting(100, "grid.n", "runs per grid close time")
+    doe_n: int = runs_setting(
+        100, "doe.n", "runs of the optimised close time over the DoE (seed Table 4)"
     )
     backend: str = runner_setting("backend")
     workers: int = runner_setting("workers")
@@ -203,21 +172,11 @@ class BaselineSettings(HasRunner):
         minimum=3,
         maximum=10_000,
     )
-    sa_budget_runs: int = setting(
-        160,
-        toml="scenario_aware.budget_runs",
-        doc="BO runs per training scenario",
-        unit="runs",
-        minimum=1,
-        maximum=MAX_RUNS,
+    sa_budget_runs: int = runs_setting(
+        160, "scenario_aware.budget_runs", "BO runs per training scenario"
     )
-    sa_runs_per_point: int = setting(
-        20,
-        toml="scenario_aware.runs_per_point",
-        doc="runs per close time in each training scenario's BO",
-        unit="runs",
-        minimum=1,
-        maximum=MAX_RUNS,
+    sa_runs_per_point: int = runs_setting(
+        20, "scenario_aware.runs_per_point", "runs per close time in each training scenario's BO"
     )
     sa_n_initial: int = setting(
         4,
@@ -226,19 +185,11 @@ class BaselineSettings(HasRunner):
         minimum=1,
         maximum=10_000,
     )
-    sa_seed: int = setting(
-        2,
-        toml="scenario_aware.seed",
-        doc="training runs' study seed (disjoint from the [doe] runs)",
-        minimum=0,
-        maximum=_SEED,
+    sa_seed: int = seed_setting(
+        2, "scenario_aware.seed", "training runs' study seed (disjoint from the [doe] runs)"
     )
-    sa_design_seed: int = setting(
-        0,
-        toml="scenario_aware.design_seed",
-        doc="seed of the Latin hypercube of scenarios",
-        minimum=0,
-        maximum=_SEED,
+    sa_design_seed: int = seed_setting(
+        0, "scenario_aware.design_seed", "seed of the Latin hypercube of scenarios"
     )
     reduced: bool = False
     #: the file's ``[quick]`` values by field name, kept for :func:`capture.settings.apply_quick`

@@ -51,6 +51,7 @@ from capture.settings import (
 )
 from capture.validation import MAX_RUNS, InputError, check_float
 from studies.design_plots import plot_convergence, plot_slice
+from studies.fields import runs_setting, seed_setting
 from studies.outputs import check_output_dir, dumps, progress_printer, write_text
 from studies.runner import HasRunner, claimed_runner, runner_setting
 
@@ -67,7 +68,6 @@ if TYPE_CHECKING:
 __all__ = ["DesignStudySettings", "load_settings", "run_design_study"]
 
 _DEFAULT_CONFIG = Path(__file__).with_name("design.toml")
-_MAX_SEED = 2**63 - 1
 
 #: The methods of the study: (method, store study-name prefix).
 _METHODS = (("multi_fidelity", "design:mf"), ("single_fidelity", "design:sf"))
@@ -88,15 +88,11 @@ class DesignStudySettings(HasRunner):
     form: str = setting("rbdo", toml="problem.form", choices=("rbdo", "max_reliability"))
     target: float = setting(0.9, toml="problem.target", kind="")
     budget_runs: float = setting(600.0, toml="optimiser.budget_runs", kind="", unit="runs")
-    runs_per_point: int = setting(
-        20, toml="optimiser.runs_per_point", unit="runs", minimum=1, maximum=MAX_RUNS
-    )
+    runs_per_point: int = runs_setting(20, "optimiser.runs_per_point")
     batch_size: int = setting(2, toml="optimiser.batch_size", minimum=1, maximum=64)
-    seed: int = setting(0, toml="optimiser.seed", minimum=0, maximum=_MAX_SEED)
-    confirm_n: int = setting(
-        100, toml="optimiser.confirm_n", unit="runs", minimum=0, maximum=MAX_RUNS
-    )
-    rng_seed: int = setting(0, toml="optimiser.rng_seed", minimum=0, maximum=_MAX_SEED)
+    seed: int = seed_setting(0, "optimiser.seed")
+    confirm_n: int = runs_setting(100, "optimiser.confirm_n", minimum=0)
+    rng_seed: int = seed_setting(0, "optimiser.rng_seed")
     acquisition: str = setting("mes", toml="optimiser.acquisition", choices=("mes", "kg"))
     num_fantasies: int = setting(8, toml="optimiser.num_fantasies", minimum=1, maximum=1024)
     num_restarts: int = setting(4, toml="optimiser.num_restarts", minimum=1, maximum=1000)
