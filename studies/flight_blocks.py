@@ -1,0 +1,281 @@
+"""A dense close-time table built in blocks across sessions: one store per block, committed
+compressed as it grows (``docs/results/flights/``, issue 32).
+
+A table of 200 full-net flights takes more CPU than one working session has, and one SQLite
+store of it would be a 40 MB file re-committed at every commit.  So the table lives in a
+folder of block stores ``runs-AAA-BBB.sqlite`` (DoE runs ``AAA`` to ``BBB``), each committed
+as ``runs-AAA-BBB.sqlite.xz``.  This module does the bookkeeping that was done by hand:
+
+- :func:`unpack` decompresses every committed block that has no store beside it yet (a store
+  already there is newer than its ``.xz`` and is kept);
+- :func:`plan_blocks` lists the blocks that tile runs ``0 .. n-1``: the ones present, then new
+  ones of ``block_size`` runs;
+- :func:`snapshot` compresses a store into its ``.xz`` while it may still be written to (an
+  SQLite online backup, so the snapshot is a consistent store of the flights finished so far);
+- :func:`build` flies each block in turn through ``tethernet flights`` (the same command a user
+  types, so the same checks, stored ids and resumption), with every other block as a
+  ``--read-store``, snapshotting the growing block every ``snapshot_every_s``; with
+  ``summary``, it then reads the whole table (nothing flown) into that JSON file.
+
+Usage (resumes where the last session stopped; commit the ``.xz`` files as they grow)::
+
+    python -m studies.flight_blocks docs/results/flights --seed 32000 --n 200 --workers 2
+    python -m studies.flight_blocks docs/results/flights --seed 32000 --n 200 --snapshot-only
+"""
+
+from __future__ import annotations
+
+import argparse
+import lzma
+import re
+import shutil
+import sqlite3
+import sys
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["Block", "build", "main", "plan_blocks", "snapshot", "unpack"]
+
+_NAME = re.compile(r"^runs-(\d{3,})-(\d{3,})\.sqlite$")
+
+
+@dataclass(frozen=True)
+class Block:
+    """DoE runs ``start .. start + n - 1`` of a table, stored at ``path`` (a ``.sqlite``)."""
+
+    start: int
+    n: int
+    path: Path
+
+    @property
+    def stop(self) -> int:
+        """The last DoE run of the block (inclusive)."""
+        return self.start + self.n - 1
+
+    @property
+    def archive(self) -> Path:
+        """The compressed copy that is committed (``<path>.xz``)."""
+        return self.path.with_name(self.path.name + ".xz")
+
+
+def block_path(directory: Path, start: int, n: int) -> Path:
+    """The store of runs ``start .. start + n - 1`` in ``directory`` (``runs-AAA-BBB.sqlite``)."""
+    return directory / f"runs-{start:03d}-{start + n - 1:03d}.sqlite"
+
+
+def _present(directory: Path) -> list[Block]:
+    """The blocks in ``directory`` (a store or its ``.xz``), by first run."""
+    found: dict[int, Block] = {}
+    for path in directory.iterdir():
+        name = path.name.removesuffix(".xz")
+        match = _NAME.match(name)
+        if match is None:
+            continue
+        start, stop = int(match[1]), int(match[2])
+        if stop < start:
+            raise ValueError(f"block {path.name}: its last run {stop} is before its first {start}")
+        found[start] = Block(start, stop - start + 1, directory / name)
+    return [found[k] for k in sorted(found)]
+
+
+def plan_blocks(directory: Path, n: int, block_size: int) -> list[Block]:
+    """The blocks that tile DoE runs ``0 .. n - 1``: those in ``directory``, then new ones of
+    ``block_size`` runs (the last one shorter where ``n`` ends it).
+
+    :raises ValueError: where the blocks present overlap, leave a gap, or reach past ``n``.
+    """
+    if n < 1 or block_size < 1:
+        raise ValueError(f"n = {n} and block_size = {block_size} must both be >= 1")
+    blocks = _present(directory)
+    end = 0
+    for block in blocks:
+        if block.start != end:
+            what = "overlaps the one before" if block.start < end else f"leaves runs {end}.."
+            raise ValueError(f"block {block.path.name} {what} (expected it to start at {end})")
+        end = block.stop + 1
+    if end > n:
+        raise ValueError(f"the blocks in {directory} reach run {end - 1}, past n - 1 = {n - 1}")
+    while end < n:
+        size = min(block_size, n - end)
+        blocks.append(Block(end, size, block_path(directory, end, size)))
+        end += size
+    return blocks
+
+
+def unpack(blocks: Sequence[Block]) -> list[Block]:
+    """Decompress each block's ``.xz`` that has no store beside it; returns those unpacked."""
+    done = []
+    for block in blocks:
+        if block.archive.is_file() and not block.path.exists():
+            tmp = block.path.with_name(block.path.name + ".part")
+            with lzma.open(block.archive) as src, tmp.open("wb") as dst:
+                shutil.copyfileobj(src, dst, 1 << 20)
+            tmp.replace(block.path)
+            done.append(block)
+    return done
+
+
+def flights_stored(path: Path) -> int:
+    """How many flights (observation sequences) the store at ``path`` holds (0: no store)."""
+    if not path.is_file():
+        return 0
+    conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    try:
+        has = conn.execute(
+            "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'flights'"
+        ).fetchone()[0]
+        return int(conn.execute("SELECT count(*) FROM flights").fetchone()[0]) if has else 0
+    finally:
+        conn.close()
+
+
+def snapshot(block: Block, preset: int = 9) -> int:
+    """Compress the block's store into its ``.xz`` (replaced atomically), consistent even while
+    another process writes to the store; returns the number of flights in the snapshot."""
+    copy = block.path.with_name(block.path.name + ".snapshot")
+    copy.unlink(missing_ok=True)
+    src = sqlite3.connect(f"file:{block.path}?mode=ro", uri=True)
+    dst = sqlite3.connect(copy)
+    try:
+        src.backup(dst)
+        dst.execute("PRAGMA journal_mode=DELETE")  # one self-contained file, no -wal beside it
+    finally:
+        dst.close()
+        src.close()
+    n_flights = flights_stored(copy)
+    tmp = block.archive.with_name(block.archive.name + ".part")
+    with copy.open("rb") as src_file, lzma.open(tmp, "wb", preset=preset) as out:
+        shutil.copyfileobj(src_file, out, 1 << 20)
+    tmp.replace(block.archive)
+    copy.unlink()
+    return n_flights
+
+
+def _flights_argv(
+    block: Block, others: Sequence[Block], seed: int, workers: int, extra: Sequence[str]
+) -> list[str]:
+    argv = ["flights", "--start", str(block.start), "--n", str(block.n), "--seed", str(seed)]
+    argv += ["--store", str(block.path), "--workers", str(workers), "--no-progress", *extra]
+    for other in others:
+        if other.path.is_file():
+            argv += ["--read-store", str(other.path)]
+    return argv
+
+
+def build(
+    directory: Path,
+    *,
+    seed: int,
+    n: int,
+    extra: Sequence[str] = (),
+    summary: Path | None = None,
+    block_size: int = 24,
+    workers: int = 1,
+    snapshot_every_s: float = 1800.0,
+) -> int:
+    """Fly every block of the table that is not complete, then (with ``summary``) read the
+    whole table into that JSON file; returns the exit status of ``tethernet flights``.
+
+    :param directory: the table's folder of block stores.
+    :param seed: the table's study seed.
+    :param n: DoE runs in the whole table.
+    :param block_size: runs in each new block.
+    :param workers: processes flying in parallel.
+    :param snapshot_every_s: seconds between snapshots of the block being flown (its ``.xz``).
+    :param summary: where to write the whole table's answers once every block is complete.
+    :param extra: more ``tethernet flights`` options (the grid, the model), the same for every
+        block.
+    """
+    from studies.cli import main as tethernet
+
+    blocks = plan_blocks(directory, n, block_size)
+    unpack(blocks)
+    for block in blocks:
+        if flights_stored(block.path) >= block.n:
+            continue
+        others = [b for b in blocks if b is not block]
+        stop = threading.Event()
+
+        def every(b: Block = block, halt: threading.Event = stop) -> None:
+            while not halt.wait(snapshot_every_s):
+                if b.path.is_file():
+                    print(f"snapshot {b.archive.name}: {snapshot(b)} flights", file=sys.stderr)
+
+        thread = threading.Thread(target=every, daemon=True)
+        thread.start()
+        try:
+            status = tethernet(_flights_argv(block, others, seed, workers, extra))
+        finally:
+            stop.set()
+            thread.join()
+            if block.path.is_file():
+                print(f"{block.archive.name}: {snapshot(block)} flights", file=sys.stderr)
+        if status != 0:
+            return status
+    if summary is None:
+        return 0
+    whole = Block(0, n, blocks[-1].path)
+    argv = _flights_argv(whole, blocks[:-1], seed, 1, [*extra, "--summary", str(summary)])
+    return tethernet(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m studies.flight_blocks``: see the module's docstring."""
+    p = argparse.ArgumentParser(
+        prog="python -m studies.flight_blocks",
+        description="Build (or resume) a dense close-time table in blocks of DoE runs, one "
+        "store a block, each compressed beside it (.xz, the file to commit) as it grows.",
+    )
+    p.add_argument("directory", type=Path, help="the table's folder (runs-AAA-BBB.sqlite[.xz])")
+    for flag, default, text in (
+        ("--seed", None, "the table's study seed (required)"),
+        ("--n", None, "DoE runs in the whole table (required)"),
+        ("--block-size", 24, "runs in a new block (24)"),
+        ("--workers", 1, "processes flying in parallel (1)"),
+    ):
+        p.add_argument(flag, type=int, default=default, required=default is None, help=text)
+    p.add_argument(
+        "--snapshot-every-min",
+        type=float,
+        default=30.0,
+        help="minutes between snapshots (.xz) of the block being flown (30)",
+    )
+    p.add_argument("--summary", type=Path, help="when complete, write the table's JSON here")
+    p.add_argument(
+        "--snapshot-only",
+        action="store_true",
+        help="only compress each block's store into its .xz (fly nothing)",
+    )
+    args = p.parse_args(argv)
+    if not args.directory.is_dir():
+        p.error(f"directory {args.directory} is not a folder")
+    for name in ("seed", "n", "block_size", "workers"):
+        low = 0 if name == "seed" else 1
+        if getattr(args, name) < low:
+            p.error(f"--{name.replace('_', '-')} = {getattr(args, name)} must be >= {low}")
+    if not args.snapshot_every_min > 0:
+        p.error(f"--snapshot-every-min = {args.snapshot_every_min} must be > 0")
+    try:
+        blocks = plan_blocks(args.directory, args.n, args.block_size)
+    except ValueError as err:
+        p.error(str(err))
+    if args.snapshot_only:
+        for block in blocks:
+            if block.path.is_file():
+                print(f"{block.archive.name}: {snapshot(block)} of {block.n} flights")
+        return 0
+    return build(
+        args.directory,
+        seed=args.seed,
+        n=args.n,
+        block_size=args.block_size,
+        workers=args.workers,
+        snapshot_every_s=60.0 * args.snapshot_every_min,
+        summary=args.summary,
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())

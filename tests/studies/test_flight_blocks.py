@@ -1,0 +1,107 @@
+"""studies.flight_blocks: a dense table built block by block, each block's store compressed
+beside it as it grows, resumed from the compressed copies alone, and read whole at the end."""
+
+from __future__ import annotations
+
+import json
+import lzma
+import sqlite3
+from pathlib import Path
+
+import pytest
+
+from studies.flight_blocks import Block, build, flights_stored, plan_blocks, snapshot, unpack
+
+
+def _touch(directory: Path, *names: str) -> None:
+    for name in names:
+        (directory / name).write_bytes(b"")
+
+
+def test_the_plan_keeps_the_blocks_present_and_tiles_the_rest(tmp_path: Path) -> None:
+    _touch(tmp_path, "runs-000-015.sqlite.xz", "runs-016-039.sqlite", "runs-016-039.sqlite.xz")
+    _touch(tmp_path, "notes.md", "runs-x.sqlite")
+    blocks = plan_blocks(tmp_path, 100, 24)
+    assert [(b.start, b.n) for b in blocks] == [(0, 16), (16, 24), (40, 24), (64, 24), (88, 12)]
+    assert blocks[2].path.name == "runs-040-063.sqlite"
+    assert blocks[2].archive.name == "runs-040-063.sqlite.xz"
+    assert sum(b.n for b in blocks) == 100
+
+
+@pytest.mark.parametrize(
+    ("names", "message"),
+    [
+        (("runs-000-015.sqlite", "runs-010-020.sqlite"), "overlaps"),
+        (("runs-000-015.sqlite", "runs-020-030.sqlite"), "leaves runs 16"),
+        (("runs-005-015.sqlite",), "leaves runs 0"),
+        (("runs-000-050.sqlite",), "past n - 1 = 39"),
+    ],
+)
+def test_a_plan_that_cannot_tile_the_table_is_refused(
+    tmp_path: Path, names: tuple[str, ...], message: str
+) -> None:
+    _touch(tmp_path, *names)
+    with pytest.raises(ValueError, match=message):
+        plan_blocks(tmp_path, 40, 24)
+
+
+def _store(path: Path, n_flights: int) -> None:
+    conn = sqlite3.connect(path)
+    conn.execute("PRAGMA journal_mode=WAL")
+    conn.execute("CREATE TABLE flights (sample_index INTEGER, observations BLOB)")
+    conn.executemany(
+        "INSERT INTO flights VALUES (?, ?)", [(i, b"x" * 100) for i in range(n_flights)]
+    )
+    conn.commit()
+    conn.close()
+
+
+def test_a_snapshot_is_a_consistent_store_taken_while_it_is_written(tmp_path: Path) -> None:
+    block = Block(0, 5, tmp_path / "runs-000-004.sqlite")
+    _store(block.path, 3)
+    writer = sqlite3.connect(block.path)  # an open writer with uncheckpointed WAL pages
+    writer.execute("INSERT INTO flights VALUES (3, x'00')")
+    writer.commit()
+    assert snapshot(block) == 4
+    writer.close()
+    block.path.unlink()
+    assert not block.path.exists()
+    assert unpack([block]) == [block]
+    assert flights_stored(block.path) == 4
+    # a store already beside its .xz is newer than it and is kept
+    _store(tmp_path / "other.sqlite", 1)
+    (tmp_path / "other.sqlite").replace(block.path)
+    assert unpack([block]) == []
+    assert flights_stored(block.path) == 1
+    with lzma.open(block.archive) as f:
+        assert f.read(16) == b"SQLite format 3\x00"
+
+
+def test_a_table_built_in_blocks_resumes_from_its_archives_and_reads_whole(
+    tmp_path: Path, tiny_toml: Path
+) -> None:
+    extra = ["--preset", "small", "--config", str(tiny_toml), "--grid-start-s", "0.2"]
+    extra += ["--grid-stop-s", "0.4", "--grid-step-s", "0.1"]
+    table = tmp_path / "table"
+    table.mkdir()
+    assert build(table, seed=4, n=2, block_size=1, extra=extra) == 0
+    archives = sorted(p.name for p in table.glob("*.xz"))
+    assert archives == ["runs-000-000.sqlite.xz", "runs-001-001.sqlite.xz"]
+    # a fresh machine has only the archives: one more run resumes them and adds run 2
+    for store in table.glob("*.sqlite"):
+        store.unlink()
+    summary = tmp_path / "summary.json"
+    assert build(table, seed=4, n=3, block_size=1, summary=summary, extra=extra) == 0
+    assert flights_stored(table / "runs-000-000.sqlite") == 1
+    assert flights_stored(table / "runs-002-002.sqlite") == 1
+    whole = json.loads(summary.read_text())
+    assert whole["n_flights"] == 3 and whole["first_run"] == 0 and whole["seed"] == 4
+    # the same table flown in one store answers the same
+    one = tmp_path / "one.sqlite"
+    from studies.cli import main
+
+    argv = ["flights", "--n", "3", "--seed", "4", "--store", str(one), *extra]
+    assert main([*argv, "--summary", str(tmp_path / "one.json"), "--no-progress"]) == 0
+    same = json.loads((tmp_path / "one.json").read_text())
+    assert same["success_curve"] == whole["success_curve"]
+    assert same["hindsight_bound"] == whole["hindsight_bound"]
