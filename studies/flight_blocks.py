@@ -36,7 +36,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Block", "build", "main", "plan_blocks", "snapshot", "unpack"]
+__all__ = ["Block", "build", "main", "plan_blocks", "refresh", "snapshot", "unpack"]
 
 _NAME = re.compile(r"^runs-(\d{3,})-(\d{3,})\.sqlite$")
 
@@ -153,6 +153,27 @@ def snapshot(block: Block, preset: int = 9) -> int:
     return n_flights
 
 
+def archived_flights(block: Block) -> int:
+    """How many flights the block's ``.xz`` holds (0: no archive)."""
+    if not block.archive.is_file():
+        return 0
+    copy = block.path.with_name(block.path.name + ".snapshot")
+    with lzma.open(block.archive) as src, copy.open("wb") as dst:
+        shutil.copyfileobj(src, dst, 1 << 20)
+    try:
+        return flights_stored(copy)
+    finally:
+        copy.unlink()
+
+
+def refresh(block: Block) -> int | None:
+    """Snapshot the block's store where it holds more flights than its ``.xz`` (so an archive
+    already up to date is not rewritten); returns the flights snapshot, or None."""
+    if flights_stored(block.path) > archived_flights(block):
+        return snapshot(block)
+    return None
+
+
 def _flights_argv(
     block: Block, others: Sequence[Block], seed: int, workers: int, extra: Sequence[str]
 ) -> list[str]:
@@ -194,6 +215,7 @@ def build(
     unpack(blocks)
     for block in blocks:
         if flights_stored(block.path) >= block.n:
+            refresh(block)  # finished by an earlier run that stopped before its snapshot
             continue
         others = [b for b in blocks if b is not block]
         stop = threading.Event()
@@ -246,7 +268,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--snapshot-only",
         action="store_true",
-        help="only compress each block's store into its .xz (fly nothing)",
+        help="only compress each block's store that holds more flights than its .xz into it "
+        "(fly nothing)",
     )
     args = p.parse_args(argv)
     if not args.directory.is_dir():
@@ -263,8 +286,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.error(str(err))
     if args.snapshot_only:
         for block in blocks:
-            if block.path.is_file():
-                print(f"{block.archive.name}: {snapshot(block)} of {block.n} flights")
+            n_flights = refresh(block)
+            if n_flights is not None:
+                print(f"{block.archive.name}: {n_flights} of {block.n} flights")
         return 0
     return build(
         args.directory,

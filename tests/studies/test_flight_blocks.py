@@ -10,7 +10,15 @@ from pathlib import Path
 
 import pytest
 
-from studies.flight_blocks import Block, build, flights_stored, plan_blocks, snapshot, unpack
+from studies.flight_blocks import (
+    Block,
+    build,
+    flights_stored,
+    plan_blocks,
+    refresh,
+    snapshot,
+    unpack,
+)
 
 
 def _touch(directory: Path, *names: str) -> None:
@@ -75,6 +83,13 @@ def test_a_snapshot_is_a_consistent_store_taken_while_it_is_written(tmp_path: Pa
     assert flights_stored(block.path) == 1
     with lzma.open(block.archive) as f:
         assert f.read(16) == b"SQLite format 3\x00"
+    # refresh rewrites an archive only where the store holds more flights than it
+    before = block.archive.stat().st_mtime_ns, block.archive.read_bytes()
+    assert refresh(block) is None
+    assert (block.archive.stat().st_mtime_ns, block.archive.read_bytes()) == before
+    block.path.unlink()
+    _store(block.path, 5)
+    assert refresh(block) == 5
 
 
 def test_a_table_built_in_blocks_resumes_from_its_archives_and_reads_whole(
