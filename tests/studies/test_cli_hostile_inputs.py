@@ -62,21 +62,35 @@ def _tree(root: Path) -> dict[str, Any]:
     return out
 
 
+def _child_env() -> dict[str, str]:
+    """The environment of a child Python: this checkout first on its path, no warnings."""
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    return {**os.environ, "PYTHONPATH": path, "PYTHONWARNINGS": "ignore"}
+
+
 def _tethernet(
     args: list[str], cwd: Path, timeout: float = 120.0
 ) -> subprocess.CompletedProcess[str]:
-    env = {
-        **os.environ,
-        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
-        "PYTHONWARNINGS": "ignore",
-    }
     return subprocess.run(
         [sys.executable, "-m", "studies.cli", *args],
         cwd=cwd,
         capture_output=True,
         text=True,
         timeout=timeout,
-        env=env,
+        env=_child_env(),
+    )
+
+
+def _start_tethernet(args: list[str]) -> subprocess.Popen[str]:
+    """``tethernet ARGS`` started in its own session (a signal can go to it alone), its
+    stdout and stderr piped."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "studies.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        env=_child_env(),
     )
 
 
@@ -222,20 +236,8 @@ def test_4_a_signal_to_the_trainer_alone_exits_130_within_seconds(
     cfg = small_policy_config(tmp_path, {"n_steps": 64, "initial_close_probability": 0.03}, train)
     (tmp_path / "c.toml").write_text(tomli_w.dumps(cfg.to_dict()))
     run = tmp_path / "run"
-    env = {
-        **os.environ,
-        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
-        "PYTHONWARNINGS": "ignore",
-    }
     argv = ["train", "--config", str(tmp_path / "c.toml"), "--out", str(run), "--no-progress"]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "studies.cli", *argv],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-        env=env,
-    )
+    proc = _start_tethernet(argv)
     try:
         resume = run / "resume.json"
         deadline = time.monotonic() + 300.0
@@ -307,13 +309,8 @@ def test_4_an_interrupt_between_two_workers_answers_does_not_hang(tmp_path: Path
     train = {"total_steps": 100_000, "n_envs": 2, "vec_env": "subproc"}
     cfg = small_policy_config(tmp_path, {"n_steps": 64}, train)
     (tmp_path / "c.toml").write_text(tomli_w.dumps(cfg.to_dict()))
-    env = {
-        **os.environ,
-        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
-        "PYTHONWARNINGS": "ignore",
-    }
     argv = [sys.executable, "-c", _MID_STEP, str(tmp_path / "c.toml"), str(tmp_path / "run")]
-    proc = subprocess.Popen(argv, env=env, start_new_session=True, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(argv, env=_child_env(), start_new_session=True, stderr=subprocess.PIPE)
     try:
         _, err = proc.communicate(timeout=180)
     except subprocess.TimeoutExpired:
@@ -329,19 +326,7 @@ def test_4_sigterm_to_a_study_stops_its_workers_and_exits_130(tmp_path: Path) ->
     store = tmp_path / "runs.sqlite"
     argv = ["reliability", "--preset", "small", "--config", str(toml), "--n", "400"]
     argv += ["--backend", "loky", "--workers", "2", "--store", str(store), "--no-progress"]
-    env = {
-        **os.environ,
-        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
-        "PYTHONWARNINGS": "ignore",
-    }
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "studies.cli", *argv],
-        stderr=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-        env=env,
-    )
+    proc = _start_tethernet(argv)
     try:
         deadline = time.monotonic() + 240.0
         while time.monotonic() < deadline and proc.poll() is None:

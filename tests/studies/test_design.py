@@ -13,6 +13,7 @@ import pytest
 from studies import cli
 from studies.design import load_settings, run_design_study
 from surrogates.synthetic_design import DesignBumpSimulator
+from tests.helpers import cli_error
 
 TOML = """
 [model]
@@ -199,14 +200,12 @@ def test_bad_settings_are_refused_at_load_time(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str
 ) -> None:
     """Whole-file validation before any run: one line naming file, section, key, value, range."""
-    path = tmp_path / "d.toml"
-    path.write_text(text)
-    out = tmp_path / "o"
+    (tmp_path / "d.toml").write_text(text)
     quick = ["--quick"] if "quick" in text + message else []
-    assert cli.main(["design", "--config", str(path), *quick, "--out", str(out)]) == 2
-    err = capsys.readouterr().err
-    assert message.format(path=path) in err and str(path) in err
-    assert "Traceback" not in err and not out.exists()
+    argv = ["design", "--config", str(tmp_path / "d.toml"), *quick, "--out", str(tmp_path / "o")]
+    err = cli_error(capsys, argv)  # one line, exit status 2
+    assert message.format(path=tmp_path / "d.toml") in err and str(tmp_path / "d.toml") in err
+    assert not (tmp_path / "o").exists()
 
 
 def test_cli_runner_options_and_output_folder_safety(
