@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypedDict
 
 from studies.cli import options
 from studies.cli.options import UserError
@@ -74,33 +74,34 @@ def _claim_run_dir(args: argparse.Namespace, run_dir: Path) -> None:
         claim_output_dir(check_output_dir(run_dir, command))
 
 
+class _Budget(TypedDict):
+    """The keywords that :func:`policy.train.train` and :func:`policy.seeds.train_seeds` take
+    alike from the command line."""
+
+    total_steps: int | None
+    n_envs: int | None
+    resume: bool
+    progress_bar: bool
+
+
 def _train(args: argparse.Namespace, config: PolicyConfig | None, run_dir: Path) -> int:
     from policy.train import train
 
-    if args.seeds is not None:  # RUN_DIR/seed_<s> even for K = 1, so K can grow later
-        from policy.seeds import train_seeds
-
-        results = train_seeds(
-            config,
-            run_dir,
-            args.seeds,
-            total_steps=args.total_steps,
-            n_envs=args.envs,
-            resume=args.resume is not None,
-            progress_bar=not args.no_progress and sys.stderr.isatty(),
-        )
-        for r in results:
-            print(f"{r.run_dir}: {r.global_step:,} steps, {r.episodes:,} episodes")
-        print("  select each seed: tethernet evaluate --select RUN_DIR/seed_<s>")
-        return 0
-    result = train(
-        config,
-        run_dir,
+    budget = _Budget(
         total_steps=args.total_steps,
         n_envs=args.envs,
         resume=args.resume is not None,
         progress_bar=not args.no_progress and sys.stderr.isatty(),
     )
+    if args.seeds is not None:  # RUN_DIR/seed_<s> even for K = 1, so K can grow later
+        from policy.seeds import train_seeds
+
+        results = train_seeds(config, run_dir, args.seeds, **budget)
+        for r in results:
+            print(f"{r.run_dir}: {r.global_step:,} steps, {r.episodes:,} episodes")
+        print("  select each seed: tethernet evaluate --select RUN_DIR/seed_<s>")
+        return 0
+    result = train(config, run_dir, **budget)
     print(f"run directory : {result.run_dir}")
     print(f"steps         : {result.global_step:,}  (reward stage {result.reward_stage})")
     print(f"episodes      : {result.episodes:,}")
