@@ -18,9 +18,12 @@ The pieces, in the order the study uses them:
   and the frame strip;
 - :mod:`studies.compare.analysis`: DoE regions and closing-time figures;
 - :mod:`studies.compare.provenance`: capture model description, versions, git state;
-- :mod:`studies.compare.records`: the typed records passed between them;
-- :mod:`studies.compare.study`: :func:`run`, end to end; the report files are written by
-  :mod:`studies.report`.
+- :mod:`studies.compare.records`, :mod:`studies.compare.plan`: the typed records passed
+  between them (the rules, the checked inputs, the collaborators of one run);
+- :mod:`studies.compare.result`: the typed result, :class:`CompareResult`; ``summary.json``
+  is its :meth:`~CompareResult.to_json` (:meth:`~CompareResult.read` parses one back);
+- :mod:`studies.compare.study`: :func:`run`, end to end; the report files are rendered from
+  the result by :mod:`studies.report`.
 
 Example::
 
@@ -29,6 +32,7 @@ Example::
     result = run("studies/compare.toml", quick=True, out_dir="report-quick")
     print(result.report_html)                      # report-quick/report.html
     print(result.estimates["doe"]["policy"])       # a reliability.SuccessEstimate
+    print(result.sections["doe"].tests["policy_vs_fixed"].holm_pvalue)
 """
 
 from __future__ import annotations
@@ -47,10 +51,10 @@ from studies.compare.records import (
     RULE_KEYS,
     STUDY_DOE,
     STUDY_SCENARIO,
-    CompareResult,
     RegionCell,
     ReportInputError,
 )
+from studies.compare.result import CompareResult
 from studies.compare.settings import CompareSettings, apply_quick, load_settings
 from studies.compare.study import run
 from studies.seed_reference import SEED_POLICY_MEAN_CQI, SEED_POLICY_P_SUCCESS

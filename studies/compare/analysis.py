@@ -6,10 +6,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING
 
+from reliability.compare import Comparison
+from reliability.estimate import SuccessEstimate
 from reliability.rules import RulePair
-from studies.compare.records import DependenceRow, RegionCell
+from studies.compare.jsontypes import JsonObject, as_float, as_list, as_object
+from studies.compare.records import CellEstimate, DependenceRow, RegionCell
+from studies.compare.result import CloseTimeStats, ConventionScore
+
+if TYPE_CHECKING:
+    from studies.compare.settings import CompareSettings
 
 __all__ = [
     "close_time_stats",
@@ -39,11 +46,12 @@ def region_edges(distance_bins: int, omega_bins: int) -> tuple[list[float], list
     )
 
 
-def scenario_coordinates(record: Mapping[str, Any]) -> tuple[float, float]:
+def scenario_coordinates(record: JsonObject) -> tuple[float, float]:
     """(distance m, ``|angular velocity|`` rad/s) of a run record's scenario."""
-    s = record["scenario"]
-    w = s["angular_velocity_rad_s"]
-    return float(s["distance_m"]), float(math.sqrt(sum(float(x) ** 2 for x in w)))
+    s = as_object(record["scenario"], "a run record's scenario")
+    w = as_list(s["angular_velocity_rad_s"], "its angular_velocity_rad_s")
+    distance = as_float(s["distance_m"], "its distance_m")
+    return float(distance), float(math.sqrt(sum(float(as_float(x, "ω") ** 2) for x in w)))
 
 
 def _bin(x: float, edges: list[float]) -> int:
@@ -53,30 +61,24 @@ def _bin(x: float, edges: list[float]) -> int:
     return len(edges) - 2
 
 
-def close_time_stats(est: Any) -> dict[str, Any]:
+def close_time_stats(est: SuccessEstimate) -> CloseTimeStats:
     """Closing-time and N_L figures of a SuccessEstimate, read from its records and its N_L
-    histogram: mean commanded close time (s) over the runs that closed, runs that never
-    closed, mean locked pairs N_L."""
-    times = [float(r["close_time_s"]) for r in est.records if r.get("close_time_s") is not None]
-    hist = list(est.n_locked_hist)
-    n = sum(hist)
-    return {
-        "mean_close_time_s": sum(times) / len(times) if times else None,
-        "min_close_time_s": min(times) if times else None,
-        "max_close_time_s": max(times) if times else None,
-        "n_closed": len(times),
-        "n_never_closed": est.n - len(times),
-        "mean_n_locked": sum(i * c for i, c in enumerate(hist)) / n if n else None,
-    }
+    histogram (:meth:`CloseTimeStats.of`): mean commanded close time (s) over the runs that
+    closed, runs that never closed, mean locked pairs N_L."""
+    return CloseTimeStats.of(est)
 
 
 def regions(
-    doe: Mapping[str, Any], settings: Any, cqi_threshold: float, pairs: Sequence[RulePair]
+    doe: Mapping[str, SuccessEstimate],
+    settings: CompareSettings,
+    cqi_threshold: float,
+    pairs: Sequence[RulePair],
 ) -> list[RegionCell]:
-    """Per-region SuccessEstimates from the DoE runs (same records, split by scenario), and in
-    each cell the paired comparison of every pair in ``pairs`` whose rules are both in
-    ``doe`` (rule key -> SuccessEstimate)."""
-    from reliability import SuccessEstimate, compare
+    """Per-region results from the DoE runs (same records, split by scenario): each rule's
+    :class:`~reliability.SuccessEstimate` of the cell's runs, and in each cell the paired
+    comparison of every pair in ``pairs`` whose rules are both in ``doe`` (rule key ->
+    SuccessEstimate)."""
+    from reliability import compare
 
     d_edges, w_edges = region_edges(settings.distance_bins, settings.omega_bins)
     any_est = next(iter(doe.values()))
@@ -88,10 +90,11 @@ def regions(
     for i in range(settings.distance_bins):
         for j in range(settings.omega_bins):
             idx = {k for k, c in cell_of.items() if c == (i, j)}
-            cell = RegionCell([d_edges[i], d_edges[i + 1]], [w_edges[j], w_edges[j + 1]], len(idx))
+            estimates: dict[str, SuccessEstimate] = {}
+            comparisons: dict[str, Comparison] = {}
             if idx:
                 for key, est in doe.items():
-                    cell.estimates[key] = SuccessEstimate.from_outcomes(
+                    estimates[key] = SuccessEstimate.from_outcomes(
                         [r for r in est.records if int(r["sample_index"]) in idx],
                         est.rule_id,
                         cqi_threshold=cqi_threshold,
@@ -100,22 +103,28 @@ def regions(
                     )
                 for pair in pairs:
                     a, b = pair.a.key, pair.b.key
-                    if a in cell.estimates and b in cell.estimates:
-                        cell.comparisons[pair.name] = compare(
-                            cell.estimates[a],
-                            cell.estimates[b],
+                    if a in estimates and b in estimates:
+                        comparisons[pair.name] = compare(
+                            estimates[a],
+                            estimates[b],
                             n_bootstrap=settings.n_bootstrap,
                             seed=settings.seed,
                         )
-            cells.append(cell)
+            cells.append(
+                RegionCell(
+                    (d_edges[i], d_edges[i + 1]),
+                    (w_edges[j], w_edges[j + 1]),
+                    len(idx),
+                    {k: CellEstimate.of(e) for k, e in estimates.items()},
+                    comparisons,
+                )
+            )
     return cells
 
 
-def estimate_dict(est: Any) -> dict[str, Any]:
-    return {**est.to_dict(include_records=False), **close_time_stats(est)}
-
-
-def holm_family(comparisons: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, float]]:
+def holm_family(
+    comparisons: Mapping[str, Mapping[str, Comparison]],
+) -> dict[str, dict[str, float]]:
     """Holm-adjusted exact McNemar p-values across every comparison of every section (the
     report's family): section -> comparison name -> adjusted p."""
     from reliability.compare import holm
@@ -130,7 +139,9 @@ def holm_family(comparisons: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[
     return out
 
 
-def state_dependence(doe: Mapping[str, Any], keys: tuple[str, ...]) -> dict[str, DependenceRow]:
+def state_dependence(
+    doe: Mapping[str, SuccessEstimate], keys: tuple[str, ...]
+) -> dict[str, DependenceRow]:
     """Close time against the scenario (:func:`reliability.close_time_dependence`) of each rule
     in ``keys`` that was evaluated over the DoE, from its runs (no new runs)."""
     from reliability.dependence import close_time_dependence
@@ -149,27 +160,29 @@ def state_dependence(doe: Mapping[str, Any], keys: tuple[str, ...]) -> dict[str,
     return out
 
 
-def conventions(estimates: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+def conventions(
+    estimates: Mapping[str, Mapping[str, SuccessEstimate]],
+) -> dict[str, dict[str, dict[str, ConventionScore]]]:
     """The headline P[success] of every rule under each named success convention
     (:data:`capture.cqi.CONVENTIONS`), re-scored from the runs' stored final-window series by
     :func:`capture.cqi.rescore`: nothing is simulated.
 
-    :return: section -> convention name -> rule key -> ``{"k", "n", "p_hat"}``, or
-        ``{"skipped": why}`` for a rule whose runs cannot be re-scored (no series: synthetic
-        runs, or runs stored before outcome schema 2).
+    :return: section -> convention name -> rule key -> :class:`ConventionScore` (skipped,
+        saying why, for a rule whose runs cannot be re-scored: no series, i.e. synthetic runs,
+        or runs stored before outcome schema 2).
     """
     from capture.cqi import CONVENTIONS, NotRescorableError, rescore
 
-    out: dict[str, Any] = {}
+    out: dict[str, dict[str, dict[str, ConventionScore]]] = {}
     for section, ests in estimates.items():
-        table: dict[str, dict[str, Any]] = {name: {} for name in CONVENTIONS}
+        table: dict[str, dict[str, ConventionScore]] = {name: {} for name in CONVENTIONS}
         for key, est in ests.items():
             for name, conv in CONVENTIONS.items():
                 try:
                     k = sum(rescore(r, conv).success for r in est.records)
                 except NotRescorableError as err:
-                    table[name][key] = {"skipped": str(err)}
+                    table[name][key] = ConventionScore(None, None, None, str(err))
                     continue
-                table[name][key] = {"k": int(k), "n": est.n, "p_hat": k / est.n}
+                table[name][key] = ConventionScore(int(k), est.n, k / est.n)
         out[section] = table
     return out

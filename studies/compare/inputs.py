@@ -10,14 +10,27 @@ import os
 from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, SupportsFloat
 
+from capture.records import ClosingRule
 from capture.validation import InputError
+from studies.compare.jsontypes import JsonObject, JsonValue
+from studies.compare.plan import BaselineReport, Plan
 from studies.compare.provenance import config_difference, describe_config
-from studies.compare.records import STUDY_DOE, STUDY_SCENARIO, Plan, ReportInputError
+from studies.compare.records import STUDY_DOE, STUDY_SCENARIO, ReportInputError
 from studies.compare.settings import CompareSettings
 from studies.outputs import check_output_dir, claim_output_dir, json_ready
 from studies.runner import RUNNER_KEYS
+
+if TYPE_CHECKING:
+    from capture.config import CaptureConfig
+    from capture.scenario import DoESampler, Scenario
+    from policy.config import PolicyConfig
+    from policy.seeds import SeedSummary
+    from reliability.runners import Simulator
+    from reliability.store import ResultStore
+    from studies.baseline import BaselineSettings
+    from surrogates.scenario_aware import ScenarioAwareCloseTime
 
 __all__ = ["claim_output", "find_policy_model", "prepare"]
 
@@ -32,7 +45,7 @@ def claim_output(plan: Plan) -> None:
             raise ReportInputError(str(err)) from err
 
 
-def _capture_config(settings: CompareSettings) -> Any:
+def _capture_config(settings: CompareSettings) -> CaptureConfig:
     from capture.config import CaptureConfig, preset
 
     base = preset(settings.preset)
@@ -41,11 +54,11 @@ def _capture_config(settings: CompareSettings) -> Any:
     return CaptureConfig.from_toml(settings.model_config, base)
 
 
-def _without_runner(settings: Mapping[str, Any]) -> dict[str, Any]:
+def _without_runner(settings: JsonObject) -> dict[str, JsonValue]:
     return {k: v for k, v in settings.items() if k not in RUNNER_KEYS}
 
 
-def _load_policy_rule(path: Path, actions: str = "deterministic") -> Any:
+def _load_policy_rule(path: Path, actions: str = "deterministic") -> ClosingRule:
     """:func:`policy.load_rule` (the hook tests replace with a fake)."""
     try:
         from policy import load_rule
@@ -59,7 +72,7 @@ def _load_policy_rule(path: Path, actions: str = "deterministic") -> Any:
         raise ReportInputError(f"cannot load policy {path}: {err}") from err
 
 
-def _load_scenario_aware(path: Path) -> Any:
+def _load_scenario_aware(path: Path) -> ScenarioAwareCloseTime:
     """:meth:`surrogates.scenario_aware.ScenarioAwareCloseTime.load` (tests replace it)."""
     try:
         from surrogates.scenario_aware import ScenarioAwareCloseTime
@@ -100,7 +113,7 @@ def find_policy_model(path: Path) -> Path:
     return found[max(found)]
 
 
-def _check_policy_rule(rule: Any, config: Any, where: Path) -> None:
+def _check_policy_rule(rule: ClosingRule, config: CaptureConfig, where: Path) -> None:
     if not callable(rule) and not callable(getattr(rule, "new_episode", None)):
         raise ReportInputError(f"policy {where} did not load as a closing rule: {rule!r}")
     rid = getattr(rule, "rule_id", None)
@@ -121,7 +134,7 @@ def _check_policy_rule(rule: Any, config: Any, where: Path) -> None:
         )
 
 
-def _baseline_settings(settings: CompareSettings) -> Any:
+def _baseline_settings(settings: CompareSettings) -> BaselineSettings:
     from studies.baseline import load_settings as load_baseline
 
     path = None if settings.baseline_config is None else Path(settings.baseline_config)
@@ -129,7 +142,7 @@ def _baseline_settings(settings: CompareSettings) -> Any:
         bs = load_baseline(path, quick=settings.quick_applied)
     except ValueError as err:
         raise ReportInputError(str(err)) from err
-    over = dict(settings.baseline_overrides)
+    over: dict[str, Any] = dict(settings.baseline_overrides)  # any BaselineSettings fields
     # the report's capture model and runner, whatever the baseline file says
     over.update({k: getattr(settings, k) for k in ("preset", "model_config", *RUNNER_KEYS)})
     if settings.reduced:
@@ -140,21 +153,33 @@ def _baseline_settings(settings: CompareSettings) -> Any:
         raise ReportInputError(f"baseline settings: {err}") from err
 
 
-def _scenario_of(d: Mapping[str, Any]) -> Any:
+def _number(x: object) -> float:
+    if isinstance(x, SupportsFloat | str):
+        return float(x)
+    raise TypeError(f"{x!r} is not a number")
+
+
+def _numbers(x: object) -> list[float]:
+    if isinstance(x, str) or not isinstance(x, list | tuple):
+        raise TypeError(f"{x!r} is not a list of numbers")
+    return [_number(v) for v in x]
+
+
+def _scenario_of(d: Mapping[str, object]) -> Scenario:
     from capture.scenario import Scenario
 
-    o = [float(x) for x in d["orientation_rad"]]
-    w = [float(x) for x in d["angular_velocity_rad_s"]]
+    o = _numbers(d["orientation_rad"])
+    w = _numbers(d["angular_velocity_rad_s"])
     if len(o) != 3 or len(w) != 3:
         raise ValueError("orientation_rad and angular_velocity_rad_s need 3 components each")
     return Scenario(
-        distance_m=float(d["distance_m"]),
+        distance_m=_number(d["distance_m"]),
         orientation_rad=(o[0], o[1], o[2]),
         angular_velocity_rad_s=(w[0], w[1], w[2]),
     )
 
 
-def _read_baseline_summary(baseline_dir: Path) -> dict[str, Any]:
+def _read_baseline_summary(baseline_dir: Path) -> BaselineReport:
     path = baseline_dir / "summary.json"
     if not baseline_dir.is_dir():
         raise ReportInputError(f"baseline report {baseline_dir} is not a directory")
@@ -172,25 +197,30 @@ def _read_baseline_summary(baseline_dir: Path) -> dict[str, Any]:
     t = summary.get("best_close_time_s")
     if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
         raise ReportInputError(f"baseline report {path} has no best_close_time_s")
-    return summary
+    return BaselineReport(
+        best_close_time_s=float(t),
+        reduced=bool(summary.get("reduced")),
+        runs=summary.get("runs"),
+        settings=summary["settings"],
+    )
 
 
 def _check_baseline_summary(
-    summary: dict[str, Any],
+    summary: BaselineReport,
     baseline_dir: Path,
-    config: Any,
-    scenario: Any,
+    config: CaptureConfig,
+    scenario: Scenario,
     settings: CompareSettings,
 ) -> None:
     from capture.config import CaptureConfig, preset
 
-    bs = summary["settings"]
+    bs = summary.settings
     where = f"baseline report {baseline_dir}"
     try:
         base = preset(str(bs.get("preset", "full")))
         model_config = bs.get("model_config")
         if model_config:
-            mc = Path(model_config)
+            mc = Path(str(model_config))
             if not mc.is_absolute() and not mc.exists():
                 mc = baseline_dir / mc
             their = CaptureConfig.from_toml(mc, base)
@@ -215,30 +245,30 @@ def _check_baseline_summary(
             f"{settings.baseline_config or 'studies/baseline.toml'}); use a baseline of that "
             "scenario"
         )
-    if bool(summary.get("reduced")) and not settings.reduced:
+    if summary.reduced and not settings.reduced:
         raise ReportInputError(
             f"{where} is REDUCED (--quick) but this report uses full settings; pass --quick "
             "or a full baseline report"
         )
     deadline = config.closing.close_deadline_s
-    t = float(summary["best_close_time_s"])
+    t = summary.best_close_time_s
     if not 0.0 <= t <= deadline:
         raise ReportInputError(f"{where}: best_close_time_s = {t} is outside [0, {deadline:g}] s")
 
 
-def _policy_config(settings: CompareSettings) -> Any:
+def _policy_config(settings: CompareSettings) -> PolicyConfig:
     from policy.config import PolicyConfig
 
     try:
         base = PolicyConfig.from_toml(settings.policy_config)
-        train: dict[str, Any] = {}
+        train: dict[str, int] = {}
         if settings.policy_total_steps is not None:
             train["total_steps"] = settings.policy_total_steps
         if settings.policy_n_envs is not None:
             train["n_envs"] = settings.policy_n_envs
         if settings.policy_checkpoint_interval is not None:
             train["checkpoint_interval"] = settings.policy_checkpoint_interval
-        data: dict[str, Any] = {
+        data: dict[str, object] = {
             "env": {"preset": settings.preset, "capture_config": settings.model_config or ""}
         }
         if train:
@@ -283,7 +313,7 @@ def prepare(
     except ValueError as err:
         raise ReportInputError(f"baseline scenario: {err}") from err
 
-    summary: dict[str, Any] | None = None
+    summary: BaselineReport | None = None
     given = baseline_dir is not None
     bdir = Path(baseline_dir) if baseline_dir is not None else out_dir / "baseline"
     if given:
@@ -294,7 +324,7 @@ def prepare(
         summary = _read_baseline_summary(bdir)
         # The runner does not change the results: only the other settings must agree.
         want = json_ready(_without_runner(bsettings.to_dict()))
-        theirs = json_ready(_without_runner(summary["settings"]))
+        theirs = json_ready(_without_runner(summary.settings))
         if theirs != want:
             diff = sorted(k for k in set(want) | set(theirs) if want.get(k) != theirs.get(k))
             raise ReportInputError(
@@ -306,11 +336,12 @@ def prepare(
         if bdir.parent.exists() and not (bdir.parent.is_dir() and os.access(bdir.parent, os.W_OK)):
             raise ReportInputError(f"cannot create the baseline report in {bdir}")
 
-    policy_rule = None
+    policy_rule: ClosingRule = None
     pconfig = None
     pgiven = policy_dir is not None
     ppath = Path(policy_dir) if policy_dir is not None else out_dir / "policy"
-    seeds = chosen = None
+    seeds: SeedSummary | None = None
+    chosen: int | None = None
     if pgiven:
         ppath, policy_rule, seeds, chosen = _given_policy(ppath, settings, config)
     else:
@@ -356,12 +387,13 @@ def prepare(
 
 
 def _given_policy(
-    path: Path, settings: CompareSettings, config: Any
-) -> tuple[Path, Any, Any, int | None]:
+    path: Path, settings: CompareSettings, config: CaptureConfig
+) -> tuple[Path, ClosingRule, SeedSummary | None, int | None]:
     """A policy given by path, loaded and checked against the capture model: its path (the
     chosen seed's run for a ``--seeds`` folder), rule, seeds record and chosen seed (None, None
     for a single run)."""
-    seeds = chosen = None
+    seeds: SeedSummary | None = None
+    chosen: int | None = None
     if _is_multi_seed(path):
         seeds, chosen = read_seeds(path)
         path = path / f"seed_{chosen}"
@@ -372,16 +404,17 @@ def _given_policy(
 
 
 def _second_policy(
-    path: Path | None, settings: CompareSettings, config: Any, first: Any
-) -> tuple[Path | None, Any]:
+    path: Path | None, settings: CompareSettings, config: CaptureConfig, first: ClosingRule
+) -> tuple[Path | None, ClosingRule]:
     """The second policy's path and rule (:func:`_given_policy`); it must be another model
     than the first."""
     if path is None:
         return None, None
     path, rule, _, _ = _given_policy(Path(path), settings, config)
-    if first is not None and rule.rule_id == first.rule_id:
+    rule_id = getattr(rule, "rule_id", None)
+    if first is not None and rule_id == getattr(first, "rule_id", None):
         raise ReportInputError(
-            f"--second-policy {path} is the same model as --policy ({rule.rule_id}); give "
+            f"--second-policy {path} is the same model as --policy ({rule_id}); give "
             "another trained policy"
         )
     return path, rule
@@ -395,7 +428,7 @@ def _is_multi_seed(path: Path) -> bool:
     return path.is_dir() and not has_model and bool(seed_dirs(path))
 
 
-def read_seeds(path: Path) -> tuple[Any, int]:
+def read_seeds(path: Path) -> tuple[SeedSummary, int]:
     """The seeds' confirmed results of a multi-seed folder (each ``seed_<s>/selection.json``)
     as a :class:`policy.seeds.SeedSummary`, and the seed the report evaluates: the best
     confirmed P[success], ties by lower mean CQI, then the lower seed.
@@ -404,10 +437,10 @@ def read_seeds(path: Path) -> tuple[Any, int]:
     """
     import math
 
-    from policy.seeds import seed_dirs, summarise_seeds
+    from policy.seeds import SeedOutcome, seed_dirs, summarise_seeds
     from reliability import SuccessEstimate
 
-    confirmed: dict[int, Any] = {}
+    confirmed: dict[int, SuccessEstimate] = {}
     for seed, run_dir in seed_dirs(path).items():
         sel = run_dir / "selection.json"
         try:
@@ -424,7 +457,7 @@ def read_seeds(path: Path) -> tuple[Any, int]:
             ) from err
     summary = summarise_seeds(confirmed)
 
-    def rank(o: Any) -> tuple[float, float, int]:
+    def rank(o: SeedOutcome) -> tuple[float, float, int]:
         cqi = o.mean_cqi if math.isfinite(o.mean_cqi) else math.inf
         return (-o.p_success, cqi, o.seed)
 
@@ -432,7 +465,10 @@ def read_seeds(path: Path) -> tuple[Any, int]:
 
 
 def open_studies(
-    store: Any, plan: Plan, simulator: Any, scenario_source: Callable[[Any], dict[str, Any]]
+    store: ResultStore,
+    plan: Plan,
+    simulator: Simulator | None,
+    scenario_source: Callable[[Scenario | DoESampler], JsonObject],
 ) -> None:
     """Register (or check) both comparison studies in the store before any run, so a store
     holding another configuration is refused up front."""

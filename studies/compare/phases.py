@@ -6,29 +6,38 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Literal, TypedDict
 
+from capture.records import ClosingRule
 from studies.compare import inputs
-from studies.compare.records import Plan
+from studies.compare.jsontypes import JsonObject, JsonValue, as_object
+from studies.compare.plan import BaselineReport, Plan, StudyRun
+from studies.compare.result import PolicyInfo, PolicyTraining, RenderInfo, SensitivityResult
 from studies.outputs import dumps, json_ready, write_text
 
-__all__ = ["find_progress_csv", "read_progress"]
+if TYPE_CHECKING:
+    from capture.render import Backend
+    from reliability.runners import Runner, Simulator
+    from studies.compare.settings import CompareSettings
+
+__all__ = ["ProducedPolicy", "find_progress_csv", "read_progress"]
 
 
-def produce_baseline(
-    plan: Plan, store: Any, simulator: Any, progress: bool, say: Callable[[str], None]
-) -> dict[str, Any]:
+def produce_baseline(run: StudyRun) -> BaselineReport:
+    """Run the baseline study into ``plan.baseline_dir`` and read its report back (checked
+    as a given one is)."""
     from studies.baseline import run_baseline
 
-    say(f"no --baseline given: running the baseline study into {plan.baseline_dir}")
+    plan = run.plan
+    run.say(f"no --baseline given: running the baseline study into {plan.baseline_dir}")
     run_baseline(
         plan.baseline_settings,
         plan.baseline_dir,
-        simulator=simulator,
-        store=store,
-        verbose=progress,
+        simulator=run.simulator,
+        store=run.store,
+        verbose=run.progress,
     )
     summary = inputs._read_baseline_summary(plan.baseline_dir)
     inputs._check_baseline_summary(
@@ -37,46 +46,82 @@ def produce_baseline(
     return summary
 
 
-def produce_policy(
-    plan: Plan, runner: Any, store: Any, progress: bool, say: Callable[[str], None]
-) -> tuple[Any, dict[str, Any]]:
+@dataclass(frozen=True)
+class ProducedPolicy:
+    """A policy the study trained and selected.
+
+    :ivar plan: the plan with the policy's path (a multi-seed folder's chosen seed, and the
+        seeds' results) filled in.
+    :ivar rule: the selected policy, loaded and checked.
+    :ivar training: how it was trained and selected.
+    :ivar selection: the selection's own description (one seed; its ``selection.json`` is
+        shown instead where there is one).
+    """
+
+    plan: Plan
+    rule: ClosingRule
+    training: PolicyTraining
+    selection: JsonValue = None
+
+
+def produce_policy(run: StudyRun) -> ProducedPolicy:
+    """Train PPO into ``plan.policy_path`` (resumed where interrupted) and select its best
+    checkpoint; ``policy_seeds`` > 1 trains and selects every seed
+    (:func:`_produce_seeds`)."""
     import policy as policy_pkg
     import policy.train
 
+    plan = run.plan
     s = plan.settings
     if s.policy_seeds > 1:
-        return _produce_seeds(plan, runner, progress, say)
+        return _produce_seeds(run)
+    assert plan.policy_config is not None  # prepare() made it: no policy was given
     run_dir = plan.policy_path
-    info: dict[str, Any] = {"produced": True, "run_dir": str(run_dir)}
     resume = (run_dir / "state.json").is_file()
     total = plan.policy_config.train.total_steps
-    say(
+    run.say(
         f"no --policy given: training PPO for {total} steps into {run_dir}"
         + (" (resuming)" if resume else "")
     )
     t0 = time.perf_counter()
     res = policy.train.train(
-        plan.policy_config, run_dir=run_dir, resume=resume, progress_bar=progress
+        plan.policy_config, run_dir=run_dir, resume=resume, progress_bar=run.progress
     )
-    info["train_wall_time_s"] = time.perf_counter() - t0
-    info["global_step"] = getattr(res, "global_step", None)
-    info["checkpoints"] = [str(c) for c in getattr(res, "checkpoints", ()) or ()]
-    say(
+    train_s = time.perf_counter() - t0
+    run.say(
         f"selecting the best checkpoint ({s.select_n_eval} runs each, {s.select_n_confirm} "
         "confirmation runs)"
     )
     t0 = time.perf_counter()
     # Selection keeps its runs in run_dir/evaluation.sqlite (policy.select's own store).
-    sel = policy_pkg.select_checkpoint(run_dir, **_selection(s, runner, progress))
-    info["select_wall_time_s"] = time.perf_counter() - t0
+    sel = policy_pkg.select_checkpoint(run_dir, **_selection(s, run.runner, run.progress))
+    training = PolicyTraining(
+        run_dir=str(run_dir),
+        train_wall_time_s=train_s,
+        select_wall_time_s=time.perf_counter() - t0,
+        global_step=getattr(res, "global_step", None),
+        checkpoints=tuple(str(c) for c in getattr(res, "checkpoints", ()) or ()),
+    )
     to_dict = getattr(sel, "to_dict", None)
-    info["selection"] = to_dict() if callable(to_dict) else repr(sel)
+    selection = json_ready(to_dict()) if callable(to_dict) else repr(sel)
     rule = inputs._load_policy_rule(run_dir, s.policy_actions)
     inputs._check_policy_rule(rule, plan.config, run_dir)
-    return rule, info
+    return ProducedPolicy(plan, rule, training, selection)
 
 
-def _selection(s: Any, runner: Any, progress: bool) -> dict[str, Any]:
+class SelectionArgs(TypedDict):
+    """Keyword arguments of :func:`policy.select_checkpoint`."""
+
+    n_eval: int
+    n_confirm: int
+    eval_seed: int
+    confirm_seed: int
+    runner: Runner
+    actions: str
+    progress: bool
+
+
+def _selection(s: CompareSettings, runner: Runner, progress: bool) -> SelectionArgs:
     """Keyword arguments of :func:`policy.select_checkpoint` from the compare settings."""
     return {
         "n_eval": s.select_n_eval,
@@ -89,45 +134,62 @@ def _selection(s: Any, runner: Any, progress: bool) -> dict[str, Any]:
     }
 
 
-def _produce_seeds(
-    plan: Plan, runner: Any, progress: bool, say: Callable[[str], None]
-) -> tuple[Any, dict[str, Any]]:
+def _produce_seeds(run: StudyRun) -> ProducedPolicy:
     """``policy_seeds`` independent PPO seeds in ``OUT/policy/seed_<s>`` (one after another,
-    resumed where interrupted), each selected as one run; the best seed is evaluated (and
-    ``plan.policy_path``, ``plan.seeds``, ``plan.chosen_seed`` set to it)."""
+    resumed where interrupted), each selected as one run; the best seed is evaluated (the
+    plan's ``policy_path``, ``seeds`` and ``chosen_seed`` say which)."""
     from policy import seeds as policy_seeds
 
+    plan = run.plan
     s = plan.settings
     root = plan.policy_path
     k = s.policy_seeds
-    info: dict[str, Any] = {"produced": True, "run_dir": str(root), "seeds": k}
-    say(f"no --policy given: training {k} PPO seeds into {root}/seed_<s>")
+    run.say(f"no --policy given: training {k} PPO seeds into {root}/seed_<s>")
     t0 = time.perf_counter()
-    policy_seeds.train_seeds(plan.policy_config, root, k, resume=True, progress_bar=progress)
-    info["train_wall_time_s"] = time.perf_counter() - t0
-    say(f"selecting each seed's best checkpoint ({s.select_n_eval} runs each)")
+    policy_seeds.train_seeds(plan.policy_config, root, k, resume=True, progress_bar=run.progress)
+    train_s = time.perf_counter() - t0
+    run.say(f"selecting each seed's best checkpoint ({s.select_n_eval} runs each)")
     t0 = time.perf_counter()
-    policy_seeds.select_seeds(root, **_selection(s, runner, progress))
-    info["select_wall_time_s"] = time.perf_counter() - t0
-    plan.seeds, plan.chosen_seed = inputs.read_seeds(root)
-    plan.policy_path = root / f"seed_{plan.chosen_seed}"
-    info["chosen_seed"] = plan.chosen_seed
+    policy_seeds.select_seeds(root, **_selection(s, run.runner, run.progress))
+    select_s = time.perf_counter() - t0
+    seeds, chosen = inputs.read_seeds(root)
+    plan = replace(plan, seeds=seeds, chosen_seed=chosen, policy_path=root / f"seed_{chosen}")
     rule = inputs._load_policy_rule(plan.policy_path, s.policy_actions)
     inputs._check_policy_rule(rule, plan.config, plan.policy_path)
-    return rule, info
+    training = PolicyTraining(
+        run_dir=str(root),
+        train_wall_time_s=train_s,
+        select_wall_time_s=select_s,
+        n_seeds=k,
+        chosen_seed=chosen,
+    )
+    return ProducedPolicy(plan, rule, training)
 
 
-def policy_info(path: Path) -> dict[str, Any]:
-    """What a policy run directory says about itself: selection.json, training steps."""
+def read_selection(path: Path) -> JsonValue:
+    """The ``selection.json`` of a policy path's run directory (``"unreadable"``; None: there
+    is none)."""
     run_dir = path if path.is_dir() else path.parent
-    info: dict[str, Any] = {"path": str(path)}
     sel = run_dir / "selection.json"
-    if sel.is_file():
-        try:
-            info["selection"] = json.loads(sel.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
-            info["selection"] = "unreadable"
-    return info
+    if not sel.is_file():
+        return None
+    try:
+        selection: JsonValue = json.loads(sel.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return "unreadable"
+    return selection
+
+
+def policy_info(path: Path, produced: ProducedPolicy | None = None) -> PolicyInfo:
+    """What the report says of a given policy, or of one the study ``produced``: its path,
+    its ``selection.json`` (what the selection returned, where there is none) and how it was
+    trained."""
+    selection = read_selection(path)
+    if produced is None:
+        return PolicyInfo(str(path), selection, produced=False)
+    if selection is None:
+        selection = produced.selection
+    return PolicyInfo(str(path), selection, produced=True, training=produced.training)
 
 
 def find_progress_csv(path: Path) -> Path | None:
@@ -162,30 +224,31 @@ def read_progress(path: Path) -> list[dict[str, float]]:
     return rows
 
 
-def _cached(cache: Path, key: Any, field: str) -> dict[str, Any] | None:
+def _cached(cache: Path, key: JsonValue, field: str) -> JsonObject | None:
     """``field`` of the JSON file ``cache`` when it was stored under ``key``; None when the
     file is missing, unreadable or of other settings (the phase then runs again)."""
     if cache.is_file():
         try:
             stored = json.loads(cache.read_text(encoding="utf-8"))
             if stored.get("key") == key:
-                return dict(stored[field])
-        except (OSError, json.JSONDecodeError, AttributeError):
+                return dict(as_object(stored[field], f"{cache} {field}"))
+        except (OSError, json.JSONDecodeError, AttributeError, KeyError, ValueError):
             pass
     return None
 
 
-def sensitivity(
-    plan: Plan, rule: Any, runner: Any, simulator: Any, progress: bool
-) -> dict[str, Any]:
-    """SALib sensitivity of the policy, cached in ``OUT/sensitivity.json`` by its settings."""
+def sensitivity(run: StudyRun, rule: ClosingRule) -> SensitivityResult:
+    """SALib sensitivity of the policy ``rule``, cached in ``OUT/sensitivity.json`` by its
+    settings."""
+    plan, simulator = run.plan, run.simulator
     s = plan.settings
     if not s.sensitivity:
         why = "skipped in this REDUCED run" if s.reduced else "disabled in the config"
-        return {"skipped": why}
+        return SensitivityResult(skipped=why)
+    rule_id = str(getattr(rule, "rule_id", ""))
     key = json_ready(
         {
-            "rule_id": rule.rule_id,
+            "rule_id": rule_id,
             "method": s.sensitivity_method,
             "n_base": s.sensitivity_n_base,
             "num_levels": s.sensitivity_num_levels,
@@ -197,13 +260,14 @@ def sensitivity(
     cache = plan.out_dir / "sensitivity.json"
     cached = _cached(cache, key, "result")
     if cached is not None:
-        return cached
+        return SensitivityResult.from_json(cached, str(cache))
     try:
         from reliability import MonteCarlo, SensitivitySettings, sensitivity
     except ImportError as err:  # pragma: no cover - SALib is in the dev extra
-        return {"skipped": f"SALib is not installed ({err})"}
+        return SensitivityResult(skipped=f"SALib is not installed ({err})")
+    method: Literal["sobol", "morris"] = "sobol" if s.sensitivity_method == "sobol" else "morris"
     settings = SensitivitySettings(
-        method=s.sensitivity_method,
+        method=method,
         n_base=s.sensitivity_n_base,
         max_runs=100_000,
         seed=s.sensitivity_seed,
@@ -212,31 +276,35 @@ def sensitivity(
     res = sensitivity(
         rule,
         settings=settings,
-        mc=MonteCarlo(config=plan.config, runner=runner, simulator=simulator),
-        rule_id=rule.rule_id,
-        progress=progress,
+        mc=MonteCarlo(config=plan.config, runner=run.runner, simulator=simulator),
+        rule_id=rule_id,
+        progress=run.progress,
     )
     out = json_ready(res.to_dict())
     write_text(cache, dumps({"key": key, "result": out}, indent=2) + "\n")
-    return dict(out)
+    return SensitivityResult.from_json(out, str(cache))
 
 
-def render(plan: Plan, rule: Any, simulator: Any, fig_dir: Path) -> dict[str, Any]:
+#: :data:`capture.render.Backend` of each ``[render] backend`` setting.
+_BACKENDS: dict[str, Backend] = {"auto": "auto", "mujoco": "mujoco", "matplotlib": "matplotlib"}
+
+
+def render(plan: Plan, rule: ClosingRule, simulator: Simulator | None, fig_dir: Path) -> RenderInfo:
     """A frame strip of the policy's run 0 on the baseline scenario (``figures/frames.png``).
 
-    Uses :mod:`capture.render` when it exists (``render_frames`` + ``save_filmstrip``).
-    HOOK: until then, a matplotlib 3-D fallback of the recorded node positions
+    Uses :mod:`capture.render` (``render_frames`` + ``save_filmstrip``); where it lacks them,
+    a matplotlib 3-D drawing of the recorded node positions
     (:func:`studies.report.fallback_filmstrip`).  Cached in ``OUT/render.json``.
     """
     s = plan.settings
     if not s.render:
-        return {"skipped": "disabled in the config"}
+        return RenderInfo(skipped="disabled in the config")
     if simulator is not None:
-        return {"skipped": "the runs came from a synthetic simulator (no physics to render)"}
+        return RenderInfo(skipped="the runs came from a synthetic simulator (no physics to render)")
     path = fig_dir / "frames.png"
     key = json_ready(
         {
-            "rule_id": rule.rule_id,
+            "rule_id": getattr(rule, "rule_id", None),
             "seed": s.seed,
             "sample_index": 0,
             "scenario": plan.scenario.to_dict(),
@@ -249,50 +317,44 @@ def render(plan: Plan, rule: Any, simulator: Any, fig_dir: Path) -> dict[str, An
     cache = plan.out_dir / "render.json"
     cached = _cached(cache, key, "info") if path.is_file() else None
     if cached is not None:
-        return cached
-    info: dict[str, Any] = {
-        "path": "figures/frames.png",
-        "rule": "policy",
-        "seed": s.seed,
-        "sample_index": 0,
-    }
-    capture_render: Any
-    try:
-        from capture import render as capture_render
-    except ImportError:
-        capture_render = None
-    if capture_render is not None and hasattr(capture_render, "render_frames"):
+        try:
+            return RenderInfo.from_json(cached, str(cache))
+        except (KeyError, ValueError):
+            pass  # a cache of an older layout: render again
+    from capture import render as capture_render
+
+    if hasattr(capture_render, "render_frames"):
         from capture.runspec import RunSpec
 
         res = capture_render.render_frames(
             RunSpec(plan.scenario, rule, s.seed, 0, plan.config),
             n_frames=s.render_frames,
             size_px=(s.render_width, s.render_height),
-            backend=s.render_backend,
+            backend=_BACKENDS[s.render_backend],
         )
         capture_render.save_filmstrip(res.frames, res.times_s, path)
         out = getattr(res, "outcome", None)
-        info.update(
-            backend=str(getattr(res, "backend", s.render_backend)),
-            times_s=[float(t) for t in res.times_s],
-            success=None if out is None else bool(out.success),
-            cqi=None if out is None else json_ready(out.cqi),
-        )
+        backend = str(getattr(res, "backend", s.render_backend))
+        times_s = tuple(float(t) for t in res.times_s)
+        success = None if out is None else bool(out.success)
+        cqi = None if out is None else float(out.cqi)
     else:
         from studies.report import fallback_filmstrip
 
-        info.update(
-            fallback_filmstrip(
-                plan.scenario,
-                rule,
-                s.seed,
-                0,
-                config=plan.config,
-                n_frames=s.render_frames,
-                path=path,
-            )
+        strip = fallback_filmstrip(
+            plan.scenario, rule, s.seed, 0, config=plan.config, n_frames=s.render_frames, path=path
         )
-        info["backend"] = "matplotlib 3-D fallback (capture.render not available)"
-    info = json_ready(info)
-    write_text(cache, dumps({"key": key, "info": info}, indent=2) + "\n")
-    return dict(info)
+        backend = "matplotlib 3-D fallback (capture.render not available)"
+        times_s, success, cqi = strip.times_s, strip.success, strip.cqi
+    info = RenderInfo(
+        path="figures/frames.png",
+        rule="policy",
+        seed=s.seed,
+        sample_index=0,
+        backend=backend,
+        times_s=times_s,
+        success=success,
+        cqi=cqi,
+    )
+    write_text(cache, dumps({"key": key, "info": info.to_json()}, indent=2) + "\n")
+    return RenderInfo.from_json(json_ready(info.to_json()), str(cache))

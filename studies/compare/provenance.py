@@ -1,15 +1,34 @@
 """Provenance of a comparison report: what the capture model is, package versions, git state, the
-provenance section of ``summary.json``.
+provenance section of ``summary.json`` (:func:`collect`).
 """
 
 from __future__ import annotations
 
+import os
+import platform
 import subprocess
+import sys
+import time
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
-__all__ = ["PACKAGES", "config_difference", "describe_config", "git_state", "package_versions"]
+from studies.compare.result import GitState, Provenance, StudySeeds
+from studies.outputs import json_ready
+
+if TYPE_CHECKING:
+    from capture.config import CaptureConfig
+    from reliability.runners import Simulator
+    from studies.compare.plan import Plan
+
+__all__ = [
+    "PACKAGES",
+    "collect",
+    "config_difference",
+    "describe_config",
+    "git_state",
+    "package_versions",
+]
 
 _REPO_DIR = Path(__file__).resolve().parent.parent.parent
 
@@ -30,8 +49,8 @@ PACKAGES: tuple[str, ...] = (
 )
 
 
-def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
+def _flatten(d: Mapping[str, object], prefix: str = "") -> dict[str, object]:
+    out: dict[str, object] = {}
     for k, v in d.items():
         if isinstance(v, Mapping):
             out.update(_flatten(v, f"{prefix}{k}."))
@@ -40,7 +59,7 @@ def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def describe_config(config: Any) -> str:
+def describe_config(config: CaptureConfig) -> str:
     """``"preset 'small'"`` for a preset, else which fields differ from the nearest one."""
     from capture.config import PRESETS, preset
 
@@ -59,7 +78,7 @@ def describe_config(config: Any) -> str:
     return f"preset {best[1]!r} with {shown}{more}"
 
 
-def config_difference(a: Any, b: Any, limit: int = 3) -> str:
+def config_difference(a: CaptureConfig, b: CaptureConfig, limit: int = 3) -> str:
     """The first ``limit`` fields in which two CaptureConfigs differ (``net.x: 9 vs 17``)."""
     fa, fb = _flatten(a.to_dict()), _flatten(b.to_dict())
     diff = sorted(k for k in set(fa) | set(fb) if fa.get(k) != fb.get(k))
@@ -80,7 +99,7 @@ def package_versions() -> dict[str, str | None]:
     return out
 
 
-def git_state() -> dict[str, Any]:
+def git_state() -> GitState:
     """Commit of the source tree and whether tracked files differ from it (None: no git)."""
     try:
         commit = subprocess.run(
@@ -96,8 +115,40 @@ def git_state() -> dict[str, Any]:
             timeout=30,
         ).returncode
     except (OSError, subprocess.SubprocessError):
-        return {"commit": None, "dirty": None}
-    return {"commit": commit or None, "dirty": bool(dirty)}
+        return GitState(None, None)
+    return GitState(commit or None, bool(dirty))
+
+
+def collect(plan: Plan, simulator: Simulator | None) -> Provenance:
+    """The provenance of a report made now from ``plan`` (its settings, the baseline's and the
+    policy's), with ``simulator`` (None: the MuJoCo physics)."""
+    settings = plan.settings
+    return Provenance(
+        settings=json_ready(settings.to_dict()),
+        config_file=settings.source,
+        config_text=read_text(settings.source),
+        baseline_settings=json_ready(plan.baseline_settings.to_dict()),
+        policy_config=None
+        if plan.policy_config is None
+        else json_ready(plan.policy_config.to_dict()),
+        seeds=StudySeeds(
+            comparison=settings.seed,
+            baseline_search=plan.baseline_settings.seed,
+            policy_selection=settings.select_seed,
+            sensitivity=settings.sensitivity_seed,
+        ),
+        runs_per_rule={"scenario": settings.scenario_n, "doe": settings.doe_n},
+        simulator="capture.sim.simulate (MuJoCo)"
+        if simulator is None
+        else str(getattr(simulator, "simulator_id", repr(simulator))),
+        packages=package_versions(),
+        python=sys.version.split()[0],
+        platform=platform.platform(),
+        cpu_count=os.cpu_count(),
+        git=git_state(),
+        command=" ".join(sys.argv) if sys.argv else None,
+        created=time.strftime("%Y-%m-%d %H:%M:%S %z"),
+    )
 
 
 def read_text(path: str | None) -> str | None:

@@ -1,22 +1,27 @@
 """Typed records of the comparison study: its rules (:class:`reliability.rules.Rule`, keyed and
-labelled), their paired comparisons (:func:`family`), the checked inputs (:class:`Plan`),
-a DoE region's result (:class:`RegionCell`) and the study's result (:class:`CompareResult`).
+labelled), their paired comparisons (:func:`family`), a DoE region's result (:class:`RegionCell`)
+and a rule's close time against the scenario (:class:`DependenceRow`).  The study's result is
+:class:`studies.compare.result.CompareResult`.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from capture.records import ClosingRule
 from capture.validation import InputError
 from reliability.rules import Rule, RulePair, make_rule
+from studies.compare.jsontypes import JsonValue
 from studies.rules import POLICY_ACTIONS as _POLICY_ACTIONS
 
 if TYPE_CHECKING:
-    from reliability.outcomes import OutcomeTable
+    from reliability.compare import Comparison
+    from reliability.dependence import CloseTimeDependence
+    from reliability.estimate import SuccessEstimate
 
 __all__ = [
     "CONTROL_KEYS",
@@ -30,9 +35,8 @@ __all__ = [
     "SECOND_POLICY",
     "STUDY_DOE",
     "STUDY_SCENARIO",
-    "CompareResult",
+    "CellEstimate",
     "DependenceRow",
-    "Plan",
     "RegionCell",
     "ReportInputError",
     "control_rules",
@@ -108,7 +112,7 @@ def scenario_aware_rule(closing: ClosingRule, path: Path) -> Rule:
     return make_rule("scenario_aware", {"path": str(path)}, key=SCENARIO_AWARE, closing=closing)
 
 
-def control_rules(policy: Rule, close_times_s: Sequence[Any]) -> tuple[Rule, Rule]:
+def control_rules(policy: Rule, close_times_s: Sequence[float | None]) -> tuple[Rule, Rule]:
     """The two state-blind controls of ``policy`` from its DoE close times (None: never
     closed): the random one and the median one, keyed ``random_close`` / ``median_close`` for
     the first policy and ``<key>_random_close`` / ... for another.
@@ -119,7 +123,7 @@ def control_rules(policy: Rule, close_times_s: Sequence[Any]) -> tuple[Rule, Rul
 
     first = policy.key == POLICY
     prefix = "" if first else f"{policy.key}_"
-    median_s = median_close_time(close_times_s)
+    median_s = median_close_time([math.nan if t is None else t for t in close_times_s])
     random_label = (
         "random state-blind control (the policy's close times, drawn per run)"
         if first
@@ -182,64 +186,60 @@ class ReportInputError(InputError):
     """Bad input to the report (paths, settings, mismatched policy/baseline); one line."""
 
 
-@dataclass
-class Plan:
-    """What the validation found: every input the study needs, checked."""
+@dataclass(frozen=True)
+class CellEstimate:
+    """A rule's result in one DoE region (the numbers ``summary.json`` keeps of it).
 
-    settings: Any
-    config: Any
-    out_dir: Path
-    scenario: Any
-    baseline_settings: Any
-    baseline_dir: Path
-    baseline_given: bool
-    baseline_summary: dict[str, Any] | None
-    policy_path: Path
-    policy_given: bool
-    policy_rule: Any
-    policy_config: Any
-    seeds: Any = None
-    chosen_seed: int | None = None
-    second_policy_path: Path | None = None
-    second_policy_rule: Any = None
-    #: the checked output folder (:class:`capture.outputs.OutputDir`), claimed (``--force``'s
-    #: removals) only once the runner is up too
-    output: Any = None
+    :ivar n: runs in the cell; ``k`` successes, ``p_hat`` = k / n.
+    :ivar ci_exact: 95% Clopper–Pearson interval of the success probability.
+    :ivar mean_cqi: mean CQI of the cell's non-diverged runs (NaN: none).
+    """
+
+    n: int
+    k: int
+    p_hat: float
+    ci_exact: tuple[float, float]
+    mean_cqi: float
+
+    @classmethod
+    def of(cls, est: SuccessEstimate) -> CellEstimate:
+        return cls(est.n, est.k, est.p_hat, est.ci_exact, est.cqi["mean"].value)
+
+    def to_json(self) -> dict[str, JsonValue]:
+        mean = self.mean_cqi if math.isfinite(self.mean_cqi) else None
+        return {
+            "n": self.n,
+            "k": self.k,
+            "p_hat": self.p_hat,
+            "ci_exact": list(self.ci_exact),
+            "mean_cqi": mean,
+        }
 
 
-@dataclass
+@dataclass(frozen=True)
 class RegionCell:
     """One DoE region (a distance bin x an ``|angular velocity|`` bin) and its rules' results.
 
     :ivar distance_m: the bin's (low, high) target distance (m).
     :ivar omega_rad_s: the bin's (low, high) ``|angular velocity|`` (rad/s).
     :ivar n: DoE runs in the cell.
-    :ivar estimates: rule key -> :class:`reliability.SuccessEstimate` of the cell's runs.
+    :ivar estimates: rule key -> :class:`CellEstimate` of the cell's runs (none when empty).
     :ivar comparisons: comparison name -> :class:`reliability.Comparison`.
     """
 
-    distance_m: list[float]
-    omega_rad_s: list[float]
+    distance_m: tuple[float, float]
+    omega_rad_s: tuple[float, float]
     n: int
-    estimates: dict[str, Any] = field(default_factory=dict)
-    comparisons: dict[str, Any] = field(default_factory=dict)
+    estimates: Mapping[str, CellEstimate]
+    comparisons: Mapping[str, Comparison]
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, JsonValue]:
         """The cell as written in ``summary.json``."""
         return {
-            "distance_m": self.distance_m,
-            "omega_rad_s": self.omega_rad_s,
+            "distance_m": list(self.distance_m),
+            "omega_rad_s": list(self.omega_rad_s),
             "n": self.n,
-            "estimates": {
-                k: {
-                    "n": e.n,
-                    "k": e.k,
-                    "p_hat": e.p_hat,
-                    "ci_exact": list(e.ci_exact),
-                    "mean_cqi": e.cqi["mean"].value,
-                }
-                for k, e in self.estimates.items()
-            },
+            "estimates": {k: e.to_json() for k, e in self.estimates.items()},
             "comparisons": {k: v.to_dict() for k, v in self.comparisons.items()},
         }
 
@@ -254,83 +254,11 @@ class DependenceRow:
     """
 
     rule: str
-    result: Any
+    result: CloseTimeDependence | None
     note: str = ""
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, JsonValue]:
         """As written in ``summary.json``."""
         if self.result is None:
             return {"skipped": self.note}
         return dict(self.result.to_dict())
-
-
-@dataclass
-class CompareResult:
-    """What :func:`run` produced.
-
-    :ivar out_dir: the report directory.
-    :ivar summary: the content of ``summary.json``.
-    :ivar estimates: section (``"scenario"``, ``"doe"``) -> rule key (``rules``) ->
-        :class:`reliability.SuccessEstimate` (the scenario-aware rule only when available).
-    :ivar comparisons: section -> comparison name -> :class:`reliability.Comparison`.
-    :ivar regions: per DoE region, a :class:`RegionCell`.
-    :ivar rules: rule key -> :class:`reliability.rules.Rule` (kind, label, stored-run id,
-        parameters), in table order.
-    :ivar pairs: comparison name (:attr:`~reliability.rules.RulePair.name`, the key of
-        ``comparisons``) -> the :class:`~reliability.rules.RulePair` it compares.
-    :ivar reduced: REDUCED settings (``--quick`` or a small preset).
-    :ivar wall_time_s: wall time per phase (s).
-    :ivar holm: section -> comparison name -> Holm-adjusted McNemar p-value, adjusted across
-        every comparison of both sections (the report's family).
-    :ivar dependence: rule key -> :class:`DependenceRow` (close time against the scenario).
-    :ivar seeds: :class:`policy.seeds.SeedSummary` of a multi-seed policy (None: one seed).
-    """
-
-    out_dir: Path
-    summary: dict[str, Any]
-    estimates: dict[str, dict[str, Any]]
-    comparisons: dict[str, dict[str, Any]]
-    regions: list[RegionCell]
-    rules: dict[str, Rule]
-    pairs: dict[str, RulePair]
-    reduced: bool
-    wall_time_s: dict[str, float]
-    holm: dict[str, dict[str, float]] = field(default_factory=dict)
-    dependence: dict[str, DependenceRow] = field(default_factory=dict)
-    seeds: Any = None
-
-    @property
-    def rule_ids(self) -> dict[str, str]:
-        """Rule key -> the id its runs are stored under."""
-        return {key: rule.rule_id for key, rule in self.rules.items()}
-
-    def outcomes(self) -> OutcomeTable:
-        """Every run of the study, one row each (:class:`reliability.outcomes.OutcomeTable`):
-        the section's study name (:data:`STUDY_SCENARIO`, :data:`STUDY_DOE`), the rule's key,
-        kind and stored id, the run's identity, scenario and outcome."""
-        from reliability.outcomes import OutcomeTable
-
-        study = {"scenario": STUDY_SCENARIO, "doe": STUDY_DOE}
-        return OutcomeTable.concat(
-            OutcomeTable.from_records(
-                est.records,
-                rule_id=est.rule_id,
-                study=study.get(section, section),
-                rule_key=key,
-                rule_kind=self.rules[key].kind,
-            )
-            for section, ests in self.estimates.items()
-            for key, est in ests.items()
-        )
-
-    @property
-    def report_html(self) -> Path:
-        return self.out_dir / "report.html"
-
-    @property
-    def report_md(self) -> Path:
-        return self.out_dir / "report.md"
-
-    @property
-    def summary_json(self) -> Path:
-        return self.out_dir / "summary.json"

@@ -8,12 +8,12 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
 
 from capture.config import PRESETS, is_reduced_preset
 from capture.settings import apply_quick as apply_quick_overlay
 from capture.settings import check_settings, load_settings_file, setting
 from capture.validation import MAX_RUNS
+from studies.compare.jsontypes import JsonObject, JsonValue
 from studies.compare.records import (
     CONTROL_KEYS,
     POLICY_ACTIONS,
@@ -92,7 +92,7 @@ class CompareSettings(HasRunner):
     omega_bins: int = setting(2, toml="study.omega_bins", minimum=1, maximum=100)
     n_bootstrap: int = setting(2000, toml="study.n_bootstrap", minimum=0, maximum=MAX_RUNS)
     baseline_config: str | None = setting(None, toml="baseline.config", kind="", relative=True)
-    baseline_overrides: dict[str, Any] = setting(  # noqa: RUF009  (a dataclass field)
+    baseline_overrides: dict[str, JsonValue] = setting(  # noqa: RUF009  (a dataclass field)
         toml="baseline.overrides", kind="", default_factory=dict
     )
     policy_config: str | None = setting(None, toml="policy.config", kind="", relative=True)
@@ -144,10 +144,10 @@ class CompareSettings(HasRunner):
     workers: int = runner_setting("workers")
     scheduler: str | None = runner_setting("scheduler")
     scheduler_timeout_s: float = runner_setting("scheduler_timeout_s")
-    rules: tuple[dict[str, Any], ...] = setting((), toml="rules", kind="")
+    rules: tuple[JsonObject, ...] = setting((), toml="rules", kind="")
     reduced: bool = False
     quick_applied: bool = False
-    quick: dict[str, Any] = field(default_factory=dict, repr=False)
+    quick: dict[str, object] = field(default_factory=dict, repr=False)
     source: str | None = None
 
     def __post_init__(self) -> None:
@@ -177,7 +177,7 @@ class CompareSettings(HasRunner):
             object.__setattr__(self, "reduced", True)
         object.__setattr__(self, "rules", _checked_rules(self.rules))
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, object]:
         """Plain, JSON-serialisable dict of the effective settings (``quick`` left out, and
         ``rules`` when there are none, as before they existed)."""
         out = dataclasses.asdict(self)
@@ -194,14 +194,14 @@ _RESERVED_KEYS = (*RULE_KEYS, *CONTROL_KEYS, SECOND_POLICY)
 _RESERVED_PREFIXES = ("policy_", f"{SECOND_POLICY}_")
 
 
-def _checked_rules(entries: Any) -> tuple[dict[str, Any], ...]:
+def _checked_rules(entries: object) -> tuple[JsonObject, ...]:
     """The ``[[rules]]`` entries checked (key, kind, label, parameters) and normalised; a
     one-line :class:`ReportInputError` naming the entry and the field otherwise."""
     from reliability.rules import rule_kind
 
     if not isinstance(entries, list | tuple):
         raise ReportInputError(f"rules = {entries!r} must be a list of [[rules]] tables")
-    out: list[dict[str, Any]] = []
+    out: list[JsonObject] = []
     for i, entry in enumerate(entries):
         where = f"[[rules]] #{i + 1}"
         if not isinstance(entry, Mapping):
@@ -243,7 +243,7 @@ def _baseline_fields() -> set[str]:
     return {f.name for f in fields(BaselineSettings)} - {"quick", "reduced"}
 
 
-def _check_baseline_overrides(table: Any) -> dict[str, Any]:
+def _check_baseline_overrides(table: object) -> dict[str, JsonValue]:
     """``[baseline] overrides``: BaselineSettings fields (TOML arrays as tuples)."""
     where = "[baseline] overrides"
     if not isinstance(table, Mapping):
@@ -276,12 +276,14 @@ def load_settings(path: str | Path | None = None, *, quick: bool = False) -> Com
     )
 
 
-def _prepare(data: dict[str, Any], path: Path) -> dict[str, Any]:
-    """The parsed file with ``[[rules]]`` paths resolved and an older ``[quick.baseline]``
-    (baseline settings) moved to ``[quick.baseline.overrides]``."""
+def _prepare(data: dict[str, object], path: Path) -> dict[str, object]:
+    """The parsed file with the paths of ``[[rules]]`` and ``[[quick.rules]]`` resolved and an
+    older ``[quick.baseline]`` (baseline settings) moved to ``[quick.baseline.overrides]``."""
     if "rules" in data:
         data["rules"] = _rules_table(data["rules"], path)
     quick = data.get("quick")
+    if isinstance(quick, Mapping) and "rules" in quick:  # [[quick.rules]] replaces [[rules]]
+        quick = data["quick"] = {**quick, "rules": _rules_table(quick["rules"], path)}
     if isinstance(quick, Mapping) and isinstance(quick.get("baseline"), Mapping):
         table = quick["baseline"]
         if set(table) - {"config", "overrides"}:
@@ -289,12 +291,12 @@ def _prepare(data: dict[str, Any], path: Path) -> dict[str, Any]:
     return data
 
 
-def _rules_table(entries: Any, path: Path) -> list[Any]:
+def _rules_table(entries: object, path: Path) -> list[object]:
     """The ``[[rules]]`` tables of ``path`` with a relative ``parameters.path`` resolved
     against the file's folder (checked by :class:`CompareSettings`)."""
     if not isinstance(entries, list):
         raise ReportInputError(f"{path}: rules must be [[rules]] tables, got {entries!r}")
-    out: list[Any] = []
+    out: list[object] = []
     for entry in entries:
         params = entry.get("parameters") if isinstance(entry, Mapping) else None
         if isinstance(params, Mapping) and isinstance(params.get("path"), str):

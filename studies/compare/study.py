@@ -2,26 +2,25 @@
 
 from __future__ import annotations
 
-import functools
-import os
-import platform
-import sys
+import dataclasses
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-from reliability.rules import Rule, RulePair, make_rule, rule_kind
+from reliability.estimate import SuccessEstimate
+from reliability.rules import Rule, make_rule, rule_kind
 from studies.compare import controls, inputs, phases
 from studies.compare.analysis import (
     conventions,
-    estimate_dict,
     holm_family,
     region_edges,
     regions,
     state_dependence,
 )
-from studies.compare.provenance import describe_config, git_state, package_versions, read_text
+from studies.compare.jsontypes import JsonObject, as_object, as_str
+from studies.compare.plan import Plan, StudyRun
+from studies.compare.provenance import collect, describe_config
 from studies.compare.records import (
     FIXED,
     POLICY,
@@ -30,9 +29,7 @@ from studies.compare.records import (
     SECOND_POLICY,
     STUDY_DOE,
     STUDY_SCENARIO,
-    CompareResult,
     DependenceRow,
-    Plan,
     RegionCell,
     ReportInputError,
     family,
@@ -41,20 +38,26 @@ from studies.compare.records import (
     policy_rule,
     scenario_aware_rule,
 )
-from studies.compare.settings import CompareSettings, apply_quick, load_settings
-from studies.outputs import dumps, json_ready, progress_printer, write_text
-from studies.seed_reference import (
-    SEED_FIXED_MEAN_CQI,
-    SEED_FIXED_P_SUCCESS,
-    SEED_POLICY_MEAN_CQI,
-    SEED_POLICY_P_SUCCESS,
+from studies.compare.result import (
+    BaselineInfo,
+    CloseTimeStats,
+    CompareResult,
+    ControlsInfo,
+    PairedTest,
+    PolicyInfo,
+    RenderInfo,
+    SectionResult,
 )
+from studies.compare.settings import CompareSettings, apply_quick, load_settings
+from studies.outputs import dumps, progress_printer, write_text
 
 if TYPE_CHECKING:
-    from reliability.compare import Comparison
-    from reliability.estimate import SuccessEstimate
+    from reliability.runners import Simulator
 
-__all__ = ["run"]
+__all__ = ["run", "settings_rule"]
+
+#: section -> rule key -> estimate, as the evaluation fills it in
+Estimates = dict[str, dict[str, SuccessEstimate]]
 
 
 def run(
@@ -65,7 +68,7 @@ def run(
     baseline_dir: str | Path | None = None,
     out_dir: str | Path | None = None,
     progress: bool = True,
-    simulator: Any = None,
+    simulator: Simulator | None = None,
     force: bool = False,
     second_policy_dir: str | Path | None = None,
 ) -> CompareResult:
@@ -89,7 +92,8 @@ def run(
     :param second_policy_dir: a second trained policy (e.g. the other objective's), run on the
         same runs as every rule, with state-blind controls of its own, and compared with the
         fixed and scenario-aware rules, its controls and the first policy.
-    :return: :class:`CompareResult`.
+    :return: :class:`~studies.compare.result.CompareResult`; ``OUT/summary.json`` is its
+        :meth:`~studies.compare.result.CompareResult.to_json`.
     :raises ReportInputError: on bad input, before any long work starts.
     """
     from reliability import ResultStore
@@ -115,14 +119,7 @@ def run(
         second_policy_dir=None if second_policy_dir is None else Path(second_policy_dir),
     )
     # the settings file's [[rules]], built now: a bad one is refused before any long work
-    extra = {entry["key"]: settings_rule(entry) for entry in settings.rules}
-    for rule in extra.values():
-        if rule.kind == "policy":  # trained on the capture model every rule is judged on
-            inputs._check_policy_rule(rule.closing, plan.config, Path(rule.parameters["path"]))
-        try:
-            rule_kind(rule.kind).check_model(rule.closing, plan.config)
-        except ValueError as err:
-            raise ReportInputError(f"[[rules]] {rule.key}: {err}") from None
+    extra = _settings_rules(plan)
     wall: dict[str, float] = {}
     with settings.runner.make_runner() as runner:
         # every input and the runner are good: only now may --force remove anything
@@ -130,140 +127,152 @@ def run(
         store = ResultStore(out / "runs.sqlite")
         try:
             inputs.open_studies(store, plan, simulator, scenario_source)
+            study = StudyRun(plan, runner, store, simulator, progress, say)
             t0 = time.perf_counter()
-            summary_b = plan.baseline_summary
-            if summary_b is None:
-                summary_b = phases.produce_baseline(plan, store, simulator, progress, say)
+            baseline = plan.baseline_summary or phases.produce_baseline(study)
             wall["baseline_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            policy, policy_info = _policy(plan, runner, store, progress, say)
+            policy, policy_info, plan = _policy(study)
+            study = dataclasses.replace(study, plan=plan)
             wall["policy_s"] = time.perf_counter() - t0
 
-            fixed = float(summary_b["best_close_time_s"])
-            rules, sa_note = _rules(plan, policy, fixed, say)
+            rules, sa_note = _rules(plan, policy, baseline.best_close_time_s, say)
             rules.update(extra)
             t0 = time.perf_counter()
-            evaluate = functools.partial(
-                _evaluate,
-                plan,
-                runner=runner,
-                store=store,
-                simulator=simulator,
-                progress=progress,
-                say=say,
-            )
-            estimates = evaluate(rules)
-            alt_key = other_policy_key(settings.policy_actions)
-            extra, control_info, second_info = _evaluate_policy_extras(
-                plan, rules, estimates, evaluate, say
-            )
-            rules = {**rules, **extra}
+            estimates = _evaluate(study, rules)
+            more, control_info, second_info = _evaluate_policy_extras(study, rules, estimates)
+            rules = {**rules, **more}
             wall["evaluation_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            sens = phases.sensitivity(plan, policy.closing, runner, simulator, progress)
+            sens = phases.sensitivity(study, policy.closing)
             wall["sensitivity_s"] = time.perf_counter() - t0
         finally:
             store.close()
 
-    pairs, comparisons, holm, cells, dependence = _analysed(plan, rules, estimates, alt_key)
+    sections, cells, dependence = _analysed(plan, rules, estimates)
+    d_edges, w_edges = region_edges(settings.distance_bins, settings.omega_bins)
     t0 = time.perf_counter()
-    render_info = _rendered(plan, policy.closing, simulator, out / "figures")
+    render_info = _rendered(plan, policy, simulator, out / "figures")
     wall["render_s"] = time.perf_counter() - t0
     progress_csv = phases.find_progress_csv(plan.policy_path)
     training = phases.read_progress(progress_csv) if progress_csv is not None else None
     wall["total_s"] = time.perf_counter() - t_start
 
-    summary = _summary(
-        settings=settings,
-        plan=plan,
-        rules=rules,
-        fixed=fixed,
-        sa_note=sa_note,
-        estimates=estimates,
-        comparisons=comparisons,
-        holm=holm,
-        control_info=control_info,
-        dependence=dependence,
-        cells=cells,
-        summary_b=summary_b,
-        policy_info=policy_info,
-        second_info=second_info,
-        progress_csv=progress_csv,
-        sens=sens,
-        render_info=render_info,
-        simulator=simulator,
-        wall=wall,
-    )
-    summary = json_ready(summary)
-    write_text(out / "summary.json", dumps(summary, indent=2) + "\n")
     result = CompareResult(
         out_dir=out,
-        summary=summary,
-        estimates=estimates,
-        comparisons=comparisons,
-        regions=cells,
-        rules=rules,
-        pairs={p.name: p for p in pairs},
         reduced=settings.reduced,
-        wall_time_s=wall,
-        holm=holm,
+        rules=rules,
+        settings_rules=tuple(extra),
+        scenario_aware_note=sa_note,
+        scenario=plan.scenario,
+        capture_model=describe_config(plan.config),
+        sections=sections,
+        controls=control_info,
         dependence=dependence,
+        conventions=conventions(estimates),
+        region_edges=(tuple(d_edges), tuple(w_edges)),
+        regions=tuple(cells),
+        baseline=BaselineInfo(str(plan.baseline_dir), plan.baseline_given, baseline),
+        policy=policy_info,
+        second_policy=second_info,
         seeds=plan.seeds,
+        chosen_seed=plan.chosen_seed,
+        training_log=None if progress_csv is None else str(progress_csv),
+        sensitivity=sens,
+        render=render_info,
+        provenance=collect(plan, simulator),
+        wall_time_s=wall,
     )
+    write_text(out / "summary.json", dumps(result.to_json(), indent=2) + "\n")
     compare_report.write_report(result, training=training, config=plan.config)
     say(f"report written to {out / 'report.html'} ({wall['total_s']:.0f} s)")
     return result
 
 
-def _policy(
-    plan: Plan, runner: Any, store: Any, progress: bool, say: Callable[[str], None]
-) -> tuple[Rule, dict[str, Any]]:
-    """The policy given, or trained and selected now, and its summary entry."""
+def _settings_rules(plan: Plan) -> dict[str, Rule]:
+    """The rules of the settings file's ``[[rules]]``, built and checked against the capture
+    model every rule is judged on (a policy's: trained on it)."""
+    extra = {as_str(e["key"], "[[rules]] key"): settings_rule(e) for e in plan.settings.rules}
+    for rule in extra.values():
+        if rule.kind == "policy":  # trained on the capture model every rule is judged on
+            path = Path(str(rule.parameters["path"]))
+            inputs._check_policy_rule(rule.closing, plan.config, path)
+        try:
+            rule_kind(rule.kind).check_model(rule.closing, plan.config)
+        except ValueError as err:
+            raise ReportInputError(f"[[rules]] {rule.key}: {err}") from None
+    return extra
+
+
+def _policy(study: StudyRun) -> tuple[Rule, PolicyInfo, Plan]:
+    """The policy given, or trained and selected now (the plan then says where), and what
+    the report says of it."""
+    plan = study.plan
     if plan.policy_rule is None:
-        rule, info = phases.produce_policy(plan, runner, store, progress, say)
+        produced = phases.produce_policy(study)
+        plan, closing = produced.plan, produced.rule
+        info = phases.policy_info(plan.policy_path, produced)
     else:
-        rule, info = plan.policy_rule, {"produced": False}
-    info.update(phases.policy_info(plan.policy_path))
-    return policy_rule(rule, plan.policy_path, plan.settings.policy_actions), info
+        closing = plan.policy_rule
+        info = phases.policy_info(plan.policy_path)
+    return policy_rule(closing, plan.policy_path, plan.settings.policy_actions), info, plan
 
 
 def _analysed(
-    plan: Plan, rules: Mapping[str, Rule], estimates: dict[str, dict[str, Any]], alt_key: str
-) -> tuple[tuple[RulePair, ...], dict[str, dict[str, Any]], Any, Any, Any]:
-    """The report's pairs of rules, their paired comparisons in every section (where both
-    rules ran), their Holm adjustment, the DoE regions of the main rules and the close-time
-    dependence on the scenario."""
+    plan: Plan, rules: Mapping[str, Rule], estimates: Estimates
+) -> tuple[dict[str, SectionResult], list[RegionCell], dict[str, DependenceRow]]:
+    """Each section with the paired comparisons of the report's pairs of rules (where both
+    rules ran) and their Holm adjustment, the DoE regions of the main rules and the
+    close-time dependence on the scenario."""
     from reliability import compare
 
     settings = plan.settings
-    pairs = family(rules, settings.policy_actions, [r["key"] for r in settings.rules])
-    comparisons: dict[str, dict[str, Any]] = {}
-    for section, ests in estimates.items():
-        comparisons[section] = {
-            p.name: compare(
+    extra = [as_str(r["key"], "[[rules]] key") for r in settings.rules]
+    pairs = {p.name: p for p in family(rules, settings.policy_actions, extra)}
+    comparisons = {
+        section: {
+            name: compare(
                 ests[p.a.key], ests[p.b.key], n_bootstrap=settings.n_bootstrap, seed=settings.seed
             )
-            for p in pairs
+            for name, p in pairs.items()
             if p.a.key in ests and p.b.key in ests
         }
+        for section, ests in estimates.items()
+    }
+    holm = holm_family(comparisons)
+    sections = {
+        section: SectionResult(
+            name=section,
+            n=settings.scenario_n if section == "scenario" else settings.doe_n,
+            seed=settings.seed,
+            estimates=ests,
+            close_times={k: CloseTimeStats.of(e) for k, e in ests.items()},
+            tests={
+                name: PairedTest(pairs[name], c, holm[section][name])
+                for name, c in comparisons[section].items()
+            },
+        )
+        for section, ests in estimates.items()
+    }
     main = {k: r for k, r in rules.items() if k in RULE_KEYS}
     main_doe = {k: e for k, e in estimates["doe"].items() if k in main}
     cells = regions(
         main_doe, settings, plan.config.cqi.threshold, family(main, settings.policy_actions)
     )
+    alt_key = other_policy_key(settings.policy_actions)
     dependence = state_dependence(
         estimates["doe"], (POLICY, alt_key, SECOND_POLICY, SCENARIO_AWARE, "random_close")
     )
-    return pairs, comparisons, holm_family(comparisons), cells, dependence
+    return sections, cells, dependence
 
 
-def _rendered(plan: Plan, policy_rule: Any, simulator: Any, fig_dir: Path) -> dict[str, Any]:
+def _rendered(plan: Plan, policy: Rule, simulator: Simulator | None, fig_dir: Path) -> RenderInfo:
     """The frame strip of one capture; a failed rendering must not lose the study's results."""
     fig_dir.mkdir(exist_ok=True)
     try:
-        return phases.render(plan, policy_rule, simulator, fig_dir)
+        return phases.render(plan, policy.closing, simulator, fig_dir)
     except Exception as err:
-        return {"skipped": f"rendering failed: {type(err).__name__}: {err}"}
+        return RenderInfo(skipped=f"rendering failed: {type(err).__name__}: {err}")
 
 
 def _resolved_settings(
@@ -280,161 +289,36 @@ def _resolved_settings(
 
 
 def _evaluate_policy_extras(
-    plan: Plan,
-    rules: Mapping[str, Rule],
-    estimates: dict[str, dict[str, Any]],
-    evaluate: Callable[..., dict[str, dict[str, Any]]],
-    say: Callable[[str], None],
-) -> tuple[dict[str, Rule], dict[str, Any], dict[str, Any] | None]:
+    study: StudyRun, rules: Mapping[str, Rule], estimates: Estimates
+) -> tuple[dict[str, Rule], ControlsInfo, PolicyInfo | None]:
     """The policy's other action mode on the same runs of both sections, then its two
     state-blind controls (from its DoE close times) on the same DoE runs, and a second
     policy's controls; their estimates are merged into ``estimates``.  Returns the extra
-    rules, the controls' description and the second policy's summary entry (None without
-    one)."""
+    rules, the controls' description and the second policy's (None without one)."""
+    plan = study.plan
     alt = controls.other_mode_rule(plan, plan.policy_path)
     more = {alt.key: alt}
-    _merge(estimates, evaluate(more))
-    control, control_info = _evaluate_controls(rules[POLICY], estimates, evaluate, say)
+    _merge(estimates, _evaluate(study, more))
+    control, control_info = _evaluate_controls(study, rules[POLICY], estimates)
     second: dict[str, Rule] = {}
     second_info = None
     if plan.second_policy_path is not None:
-        second, info = _evaluate_controls(rules[SECOND_POLICY], estimates, evaluate, say)
-        second_info = {**phases.policy_info(plan.second_policy_path), "controls": info}
+        second, info = _evaluate_controls(study, rules[SECOND_POLICY], estimates)
+        given = phases.policy_info(plan.second_policy_path)
+        second_info = dataclasses.replace(given, produced=None, controls=info)
     return {**more, **control, **second}, control_info, second_info
 
 
 def _evaluate_controls(
-    policy: Rule,
-    estimates: dict[str, dict[str, Any]],
-    evaluate: Callable[..., dict[str, dict[str, Any]]],
-    say: Callable[[str], None],
-) -> tuple[dict[str, Rule], dict[str, Any]]:
+    study: StudyRun, policy: Rule, estimates: Estimates
+) -> tuple[dict[str, Rule], ControlsInfo]:
     """The two state-blind controls of ``policy`` (from its DoE close times) on the same DoE
     runs, merged into ``estimates``.  Returns the rules and their description."""
     control, info = controls.control_rules(policy, estimates["doe"][policy.key])
-    if "skipped" in info:
-        say(f"state-blind controls of {policy.label}: {info['skipped']}")
-    _merge(estimates, evaluate(control, sections=("doe",)))
+    if info.skipped:
+        study.say(f"state-blind controls of {policy.label}: {info.skipped}")
+    _merge(estimates, _evaluate(study, control, sections=("doe",)))
     return control, info
-
-
-def _summary(
-    *,
-    settings: CompareSettings,
-    plan: Plan,
-    rules: Mapping[str, Rule],
-    fixed: float,
-    sa_note: str,
-    estimates: Mapping[str, Mapping[str, SuccessEstimate]],
-    comparisons: Mapping[str, Mapping[str, Comparison]],
-    holm: Mapping[str, Mapping[str, float]],
-    control_info: dict[str, Any],
-    dependence: Mapping[str, DependenceRow],
-    cells: list[RegionCell],
-    summary_b: dict[str, Any],
-    policy_info: dict[str, Any],
-    second_info: dict[str, Any] | None,
-    progress_csv: Path | None,
-    sens: dict[str, Any],
-    render_info: dict[str, Any],
-    simulator: Any,
-    wall: dict[str, float],
-) -> dict[str, Any]:
-    """The content of ``summary.json`` (before :func:`json_ready`)."""
-    return {
-        "reduced": settings.reduced,
-        "note": (
-            "REDUCED settings (--quick or a small net): few runs and a short training; "
-            "not comparable with the seed's figures"
-            if settings.reduced
-            else "full settings"
-        ),
-        "rules": {
-            key: _rule_entry(rule, key in {r["key"] for r in settings.rules})
-            for key, rule in rules.items()
-        },
-        "scenario_aware_note": sa_note or None,
-        "scenario": plan.scenario.to_dict(),
-        "capture_config": describe_config(plan.config),
-        "sections": {
-            section: {
-                "n": settings.scenario_n if section == "scenario" else settings.doe_n,
-                "seed": settings.seed,
-                "estimates": {k: estimate_dict(e) for k, e in ests.items()},
-                "comparisons": {
-                    k: {**c.to_dict(), "mcnemar_pvalue_holm": holm[section][k]}
-                    for k, c in comparisons[section].items()
-                },
-            }
-            for section, ests in estimates.items()
-        },
-        "holm": {
-            "n_comparisons": sum(len(v) for v in holm.values()),
-            "method": "Holm (1979) step-down adjustment of the exact McNemar p-values across "
-            "every paired comparison of sections (a) and (b)",
-        },
-        "controls": control_info,
-        "state_dependence": {k: row.to_dict() for k, row in dependence.items()},
-        "conventions": conventions(estimates),
-        "regions": {
-            "distance_edges_m": region_edges(settings.distance_bins, settings.omega_bins)[0],
-            "omega_edges_rad_s": region_edges(settings.distance_bins, settings.omega_bins)[1],
-            "cells": [c.to_dict() for c in cells],
-        },
-        "seed_reference": {
-            "policy": {
-                "p_success": SEED_POLICY_P_SUCCESS,
-                "mean_cqi": SEED_POLICY_MEAN_CQI,
-                "where": "over the DoE, N = 100",
-            },
-            "fixed": {
-                "p_success": SEED_FIXED_P_SUCCESS,
-                "mean_cqi": SEED_FIXED_MEAN_CQI,
-                "where": "on its own scenario, N = 100",
-            },
-        },
-        "baseline": {
-            "dir": str(plan.baseline_dir),
-            "given": plan.baseline_given,
-            "best_close_time_s": fixed,
-            "reduced": bool(summary_b.get("reduced")),
-            "runs": summary_b.get("runs"),
-            "settings": summary_b.get("settings"),
-        },
-        "policy": policy_info,
-        "second_policy": second_info,
-        "seeds": None
-        if plan.seeds is None
-        else {**plan.seeds.to_dict(), "chosen_seed": plan.chosen_seed},
-        "training_log": None if progress_csv is None else str(progress_csv),
-        "sensitivity": sens,
-        "render": render_info,
-        "provenance": {
-            "settings": settings.to_dict(),
-            "config_file": settings.source,
-            "config_text": read_text(settings.source),
-            "baseline_settings": json_ready(plan.baseline_settings.to_dict()),
-            "policy_config": None if plan.policy_config is None else plan.policy_config.to_dict(),
-            "seeds": {
-                "comparison": settings.seed,
-                "baseline_search": plan.baseline_settings.seed,
-                "policy_selection": settings.select_seed,
-                "sensitivity": settings.sensitivity_seed,
-            },
-            "runs_per_rule": {"scenario": settings.scenario_n, "doe": settings.doe_n},
-            "simulator": "capture.sim.simulate (MuJoCo)"
-            if simulator is None
-            else str(getattr(simulator, "simulator_id", repr(simulator))),
-            "packages": package_versions(),
-            "python": sys.version.split()[0],
-            "platform": platform.platform(),
-            "cpu_count": os.cpu_count(),
-            "git": git_state(),
-            "command": " ".join(sys.argv) if sys.argv else None,
-            "created": time.strftime("%Y-%m-%d %H:%M:%S %z"),
-        },
-        "wall_time_s": wall,
-    }
 
 
 def _rules(
@@ -461,54 +345,40 @@ def _rules(
     return rules, sa_note
 
 
-def settings_rule(entry: Mapping[str, Any]) -> Rule:
+def settings_rule(entry: JsonObject) -> Rule:
     """The :class:`~reliability.rules.Rule` of one checked ``[[rules]]`` entry of the settings
     (:attr:`CompareSettings.rules`), built by its registered kind.
 
     :raises ReportInputError: when its kind cannot build it (e.g. a file it names is bad).
     """
+    key = as_str(entry["key"], "[[rules]] key")
+    label = entry.get("label")
     try:
         return make_rule(
-            entry["kind"], entry["parameters"], key=entry["key"], label=entry.get("label")
+            as_str(entry["kind"], f"[[rules]] {key} kind"),
+            as_object(entry["parameters"], f"[[rules]] {key} parameters"),
+            key=key,
+            label=None if label is None else as_str(label, f"[[rules]] {key} label"),
         )
     except (OSError, ValueError) as err:
-        raise ReportInputError(f"[[rules]] {entry['key']}: {err}") from None
+        raise ReportInputError(f"[[rules]] {key}: {err}") from None
 
 
-def _rule_entry(rule: Rule, from_settings: bool) -> dict[str, Any]:
-    """A rule's entry in ``summary.json``: label, stored-run id and, for the fixed time and the
-    first policy's median control, the close time (the second policy's median control has
-    none: the published summaries keep their keys); a rule of the settings' ``[[rules]]``
-    also has its kind and parameters."""
-    entry: dict[str, Any] = {"label": rule.label, "rule_id": rule.rule_id}
-    if rule.key in (FIXED, "median_close"):
-        entry["close_time_s"] = rule.parameters["close_time_s"]
-    if from_settings:
-        entry.update(kind=rule.kind, parameters=dict(rule.parameters))
-    return entry
-
-
-def _merge(into: dict[str, dict[str, Any]], more: Mapping[str, Mapping[str, Any]]) -> None:
+def _merge(into: Estimates, more: Mapping[str, Mapping[str, SuccessEstimate]]) -> None:
     for section, ests in more.items():
         into.setdefault(section, {}).update(ests)
 
 
 def _evaluate(
-    plan: Plan,
-    rules: Mapping[str, Rule],
-    runner: Any,
-    store: Any,
-    simulator: Any,
-    progress: bool,
-    say: Callable[[str], None],
-    sections: tuple[str, ...] = ("scenario", "doe"),
-) -> dict[str, dict[str, Any]]:
+    study: StudyRun, rules: Mapping[str, Rule], sections: tuple[str, ...] = ("scenario", "doe")
+) -> Estimates:
     """section -> rule key -> SuccessEstimate: every rule on the same runs of each section
     (the sections are run sets of :func:`reliability.evaluation.evaluate`)."""
     from capture.scenario import DoESampler
     from reliability import MonteCarlo
     from reliability.evaluation import RunSet, evaluate
 
+    plan = study.plan
     settings = plan.settings
     run_sets = [
         rs
@@ -520,13 +390,15 @@ def _evaluate(
     ]
     if not rules:
         return {}
-    mc = MonteCarlo(config=plan.config, runner=runner, store=store, simulator=simulator)
+    mc = MonteCarlo(
+        config=plan.config, runner=study.runner, store=study.store, simulator=study.simulator
+    )
     done = evaluate(
         list(rules.values()),
         run_sets,
         mc=mc,
         n_bootstrap=settings.n_bootstrap,
-        progress=progress,
-        say=say,
+        progress=study.progress,
+        say=study.say,
     )
     return {name: dict(ests) for name, ests in done.estimates.items()}

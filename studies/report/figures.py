@@ -6,15 +6,34 @@ from __future__ import annotations
 import math
 import textwrap
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING
 
+import numpy as np
+from numpy.typing import NDArray
+
+from capture.records import ClosingRule
 from studies.compare.analysis import region_edges, scenario_coordinates
+from studies.compare.jsontypes import JsonObject
 from studies.compare.records import CONTROL_KEYS, RULE_KEYS
 from studies.report.format import SECTION_TITLES
 from studies.seed_reference import SEED_FIXED_P_SUCCESS, SEED_POLICY_P_SUCCESS
 
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from sklearn.pipeline import Pipeline
+
+    from capture.config import CaptureConfig
+    from capture.scenario import Scenario
+    from reliability.dependence import CloseTimeDependence
+    from reliability.estimate import SuccessEstimate
+    from studies.compare.result import CompareResult, SensitivityResult
+
 __all__ = [
+    "Filmstrip",
     "fallback_filmstrip",
     "fig_close_times",
     "fig_cqi",
@@ -38,12 +57,13 @@ _COLOURS = {
 }
 
 
-def _without_controls(ests: Mapping[str, Any]) -> dict[str, Any]:
+def _without_controls(ests: Mapping[str, SuccessEstimate]) -> dict[str, SuccessEstimate]:
     """The rules evaluated in both sections (the controls run over the DoE only)."""
     return {k: e for k, e in ests.items() if k not in CONTROL_KEYS}
 
 
-def _plt() -> Any:
+def _plt() -> ModuleType:
+    """:mod:`matplotlib.pyplot` on the Agg backend."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -56,13 +76,13 @@ def _tag(reduced: bool) -> str:
     return "REDUCED: " if reduced else ""
 
 
-def _save(fig: Any, path: Path) -> None:
+def _save(fig: Figure, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     _plt().close(fig)
 
 
-def fig_headline(result: Any, labels: Mapping[str, str], path: Path) -> None:
+def fig_headline(result: CompareResult, labels: Mapping[str, str], path: Path) -> None:
     plt = _plt()
 
     widths = [len(result.estimates[s]) for s in ("scenario", "doe")]
@@ -138,14 +158,21 @@ def fig_training(rows: list[dict[str, float]], reduced: bool, path: Path) -> boo
     return True
 
 
-def _rule_hist(ax: Any, key: str, values: Any, bins: Any, label: str) -> None:
+def _rule_hist(
+    ax: Axes, key: str, values: NDArray[np.float64], bins: NDArray[np.float64], label: str
+) -> None:
     """One rule's values as a step histogram in the rule's colour."""
-    ax.hist(values, bins=bins, histtype="step", lw=1.8, color=_COLOURS.get(key, "k"), label=label)
+    ax.hist(
+        values,
+        bins=bins.tolist(),
+        histtype="step",
+        lw=1.8,
+        color=_COLOURS.get(key, "k"),
+        label=label,
+    )
 
 
-def fig_cqi(result: Any, labels: Mapping[str, str], threshold: float, path: Path) -> None:
-    import numpy as np
-
+def fig_cqi(result: CompareResult, labels: Mapping[str, str], threshold: float, path: Path) -> None:
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     for ax, section in zip(axes, ("scenario", "doe"), strict=True):
@@ -165,13 +192,12 @@ def fig_cqi(result: Any, labels: Mapping[str, str], threshold: float, path: Path
     _save(fig, path)
 
 
-def success_map_model(records: Sequence[Mapping[str, Any]]) -> tuple[Any, str]:
+def success_map_model(records: Sequence[JsonObject]) -> tuple[Pipeline | None, str]:
     """A scikit-learn classifier of success from (distance m, ``|angular velocity|`` rad/s) fitted
     to run records: standardised quadratic features, L2 logistic regression (C = 1).
 
     :return: (fitted pipeline or None when all runs share one verdict, a note).
     """
-    import numpy as np
     from sklearn.linear_model import LogisticRegression
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import PolynomialFeatures, StandardScaler
@@ -188,9 +214,7 @@ def success_map_model(records: Sequence[Mapping[str, Any]]) -> tuple[Any, str]:
     return model, "logistic regression on quadratic features of (distance, |ω|)"
 
 
-def fig_success_maps(result: Any, labels: Mapping[str, str], path: Path) -> list[str]:
-    import numpy as np
-
+def fig_success_maps(result: CompareResult, labels: Mapping[str, str], path: Path) -> list[str]:
     plt = _plt()
     ests = {k: e for k, e in result.estimates["doe"].items() if k in RULE_KEYS}
     d_edges, w_edges = region_edges(1, 1)
@@ -226,12 +250,10 @@ def fig_success_maps(result: Any, labels: Mapping[str, str], path: Path) -> list
     return notes
 
 
-def fig_close_times(result: Any, labels: Mapping[str, str], path: Path) -> None:
-    import numpy as np
-
+def fig_close_times(result: CompareResult, labels: Mapping[str, str], path: Path) -> None:
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    fixed = result.summary["rules"]["fixed"]["close_time_s"]
+    fixed = result.fixed_close_time_s
     for ax, section in zip(axes, ("scenario", "doe"), strict=True):
         ests = result.estimates[section]
         series = {
@@ -252,7 +274,7 @@ def fig_close_times(result: Any, labels: Mapping[str, str], path: Path) -> None:
     _save(fig, path)
 
 
-def fig_dependence(results: Mapping[str, Any], reduced: bool, path: Path) -> bool:
+def fig_dependence(results: Mapping[str, CloseTimeDependence], reduced: bool, path: Path) -> bool:
     """Close time against distance and ``|ω|`` per rule (:func:`reliability.dependence.
     plot_close_time_dependence`); ``results``: label -> CloseTimeDependence."""
     from reliability.dependence import plot_close_time_dependence
@@ -268,18 +290,16 @@ def fig_dependence(results: Mapping[str, Any], reduced: bool, path: Path) -> boo
     return True
 
 
-def fig_sensitivity(sens: Mapping[str, Any], reduced: bool, path: Path) -> bool:
-    import numpy as np
-
-    idx = sens.get("indices")
-    if not isinstance(idx, Mapping) or not idx:
+def fig_sensitivity(sens: SensitivityResult, reduced: bool, path: Path) -> bool:
+    idx = sens.indices
+    if not idx:
         return False
-    names = [f["name"] for f in sens.get("factors", [])]
+    names = sens.factor_names
     plt = _plt()
     fig, axes = plt.subplots(1, len(idx), figsize=(5.5 * len(idx), 3.8), squeeze=False)
     x = np.arange(len(names))
     for ax, (output, ind) in zip(axes[0], idx.items(), strict=True):
-        if sens.get("method") == "sobol":
+        if sens.method == "sobol":
             s1 = np.array(ind["S1"], dtype=float)
             st = np.array(ind["ST"], dtype=float)
             ax.bar(x - 0.2, s1, 0.4, yerr=np.array(ind["S1_conf"], dtype=float), label="S1")
@@ -292,30 +312,40 @@ def fig_sensitivity(sens: Mapping[str, Any], reduced: bool, path: Path) -> bool:
             ax.bar(x, mu, 0.6, yerr=conf, capsize=3)
             ax.set_ylabel("Morris mu*")
         ax.set_xticks(x, names, rotation=35, ha="right", fontsize="small")
-        ax.set_title(
-            f"{_tag(reduced)}{sens.get('method')} sensitivity of {output}", fontsize="medium"
-        )
+        ax.set_title(f"{_tag(reduced)}{sens.method} sensitivity of {output}", fontsize="medium")
     _save(fig, path)
     return True
 
 
+@dataclass(frozen=True)
+class Filmstrip:
+    """What :func:`fallback_filmstrip` drew.
+
+    :ivar times_s: the frames' times (s).
+    :ivar success: the run's verdict; ``cqi`` its CQI (None: diverged).
+    """
+
+    times_s: tuple[float, ...]
+    success: bool
+    cqi: float | None
+
+
 def fallback_filmstrip(
-    scenario: Any,
-    closing_rule: Any,
+    scenario: Scenario,
+    closing_rule: ClosingRule,
     seed: int,
     sample_index: int,
     *,
-    config: Any,
+    config: CaptureConfig,
     n_frames: int,
     path: Path,
-) -> dict[str, Any]:
+) -> Filmstrip:
     """FALLBACK until :mod:`capture.render` exists: one recorded run
     (:func:`capture.sim.simulate_recorded`), ``n_frames`` 3-D matplotlib snapshots of the net's
     nodes and the target's axis at evenly spaced times, saved as one PNG strip at ``path``.
 
     :return: times (s), outcome success and CQI of the run.
     """
-    import numpy as np
     from scipy.spatial.transform import Rotation
 
     from capture.sim import simulate_recorded
@@ -351,8 +381,8 @@ def fallback_filmstrip(
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
-    return {
-        "times_s": [float(t[i]) for i in picks],
-        "success": bool(outcome.success),
-        "cqi": float(outcome.cqi) if math.isfinite(outcome.cqi) else None,
-    }
+    return Filmstrip(
+        times_s=tuple(float(t[i]) for i in picks),
+        success=bool(outcome.success),
+        cqi=float(outcome.cqi) if math.isfinite(outcome.cqi) else None,
+    )

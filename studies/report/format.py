@@ -3,13 +3,23 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Protocol, SupportsFloat
 
 if TYPE_CHECKING:
     from reliability import SuccessEstimate
+    from studies.compare.result import CloseTimeStats
 
-__all__ = ["SECTION_TITLES", "ci_text", "close_cell", "cqi_cell", "number", "p_cell", "signed"]
+__all__ = [
+    "SECTION_TITLES",
+    "Proportion",
+    "ci_text",
+    "close_cell",
+    "cqi_cell",
+    "number",
+    "p_cell",
+    "signed",
+]
 
 #: Titles of the two evaluation sections.
 SECTION_TITLES = {
@@ -18,26 +28,56 @@ SECTION_TITLES = {
 }
 
 
-def number(x: Any, digits: int = 3) -> str:
+class Proportion(Protocol):
+    """Successes of a rule's runs: a :class:`reliability.SuccessEstimate`, or a DoE region's
+    :class:`~studies.compare.records.CellEstimate`."""
+
+    @property
+    def n(self) -> int: ...
+    @property
+    def k(self) -> int: ...
+    @property
+    def p_hat(self) -> float: ...
+    @property
+    def ci_exact(self) -> tuple[float, float]: ...
+
+
+#: A number of a table cell (None, NaN: "n/a").
+Number = float | int | None
+
+
+def _finite(x: object) -> float | None:
+    """``x`` as a float (None: None or not finite); a ``TypeError`` for a non-number."""
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "n/a"
-    return f"{float(x):.{digits}f}"
+        return None
+    if not isinstance(x, SupportsFloat | str):
+        raise TypeError(f"{x!r} is not a number")
+    return float(x)
 
 
-def signed(x: Any, digits: int = 3) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "n/a"
-    return f"{float(x):+.{digits}f}"
+def number(x: object, digits: int = 3) -> str:
+    """``x`` with ``digits`` decimals (``n/a``: None or not finite)."""
+    v = _finite(x)
+    return "n/a" if v is None else f"{v:.{digits}f}"
 
 
-def ci_text(ci: Sequence[Any], digits: int = 3, signed: bool = False) -> str:
-    if ci is None or any(v is None or not math.isfinite(float(v)) for v in ci):
+def signed(x: object, digits: int = 3) -> str:
+    """``x`` with its sign and ``digits`` decimals (``n/a``: None or not finite)."""
+    v = _finite(x)
+    return "n/a" if v is None else f"{v:+.{digits}f}"
+
+
+def ci_text(ci: Sequence[Number] | None, digits: int = 3, signed: bool = False) -> str:
+    if ci is None:
+        return "[n/a]"
+    lo, hi = ci[0], ci[1]
+    if lo is None or hi is None or not (math.isfinite(lo) and math.isfinite(hi)):
         return "[n/a]"
     fmt = f"{{:+.{digits}f}}" if signed else f"{{:.{digits}f}}"
-    return f"[{fmt.format(float(ci[0]))}, {fmt.format(float(ci[1]))}]"
+    return f"[{fmt.format(float(lo))}, {fmt.format(float(hi))}]"
 
 
-def p_cell(est: SuccessEstimate) -> str:
+def p_cell(est: Proportion) -> str:
     """``0.900 [0.555, 0.997] (9/10)``: p-hat, 95% Clopper–Pearson interval, k/n."""
     return f"{number(est.p_hat)} {ci_text(est.ci_exact)} ({est.k}/{est.n})"
 
@@ -48,11 +88,12 @@ def cqi_cell(est: SuccessEstimate) -> str:
     return f"{number(m.value)} {ci_text([m.low, m.high])}"
 
 
-def close_cell(est: Mapping[str, Any]) -> str:
-    t = est.get("mean_close_time_s")
+def close_cell(stats: CloseTimeStats) -> str:
+    """Mean close time with its range and the runs that never closed."""
+    t = stats.mean_close_time_s
     if t is None:
         return "never closed"
-    lo, hi = est.get("min_close_time_s"), est.get("max_close_time_s")
+    lo, hi = stats.min_close_time_s, stats.max_close_time_s
     spread = "" if lo == hi else f" ({number(lo, 1)}–{number(hi, 1)})"
-    never = est.get("n_never_closed") or 0
+    never = stats.n_never_closed
     return f"{number(t, 2)} s{spread}" + (f"; {never} never closed" if never else "")

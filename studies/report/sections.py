@@ -7,16 +7,16 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
-from studies.compare.analysis import close_time_stats
 from studies.compare.records import (
     CONTROL_KINDS,
     POLICY,
     RULE_KEYS,
+    SCENARIO_AWARE,
     SECOND_POLICY,
-    CompareResult,
 )
+from studies.compare.result import SEED_REFERENCE, CompareResult, ControlsInfo
 from studies.report.figures import (
     fig_close_times,
     fig_cqi,
@@ -36,6 +36,10 @@ from studies.report.format import (
     signed,
 )
 from studies.report.page import Block
+
+if TYPE_CHECKING:
+    from capture.config import CaptureConfig
+    from reliability.compare import Comparison
 
 __all__ = ["SECTIONS", "ReportContext", "beats_sentence", "build"]
 
@@ -70,8 +74,9 @@ def _figure_if(drawn: bool, name: str, caption: str, missing: str) -> Block:
 
 
 def _introduction(ctx: ReportContext) -> list[Block]:
-    s = ctx.result.summary
-    reduced = bool(ctx.result.reduced)
+    result = ctx.result
+    rules = result.rules
+    reduced = bool(result.reduced)
     threshold = ctx.threshold
     b: list[Block] = []
     if reduced:
@@ -88,22 +93,18 @@ def _introduction(ctx: ReportContext) -> list[Block]:
             "p",
             "Three closing rules on the same common-random-number runs (run i has the same "
             "scenario and noise draws for every rule): the learned PPO policy "
-            f"({s['rules']['policy']['rule_id']}), the single fixed close time optimised by "
-            f"reliability-based BO for one scenario ({s['rules']['fixed']['close_time_s']:.3f} s)"
+            f"({rules[POLICY].rule_id}), the single fixed close time optimised by "
+            f"reliability-based BO for one scenario ({result.fixed_close_time_s:.3f} s)"
             + (
-                f", and the scenario-aware close time ({s['rules']['scenario_aware']['rule_id']})"
-                if "scenario_aware" in s["rules"]
-                else f". Scenario-aware close time: {s.get('scenario_aware_note')}"
+                f", and the scenario-aware close time ({rules[SCENARIO_AWARE].rule_id})"
+                if SCENARIO_AWARE in rules
+                else f". Scenario-aware close time: {result.scenario_aware_note or None}"
             )
-            + f". Capture model: {s['capture_config']}. Success = CQI < {threshold:g} at the "
+            + f". Capture model: {result.capture_model}. Success = CQI < {threshold:g} at the "
             "end of the capture window with the target enclosed by the net.",
         )
     )
-    alt = [
-        r
-        for r in ctx.result.rules.values()
-        if r.kind == "policy" and r.key not in (POLICY, SECOND_POLICY)
-    ]
+    alt = [r for r in rules.values() if r.kind == "policy" and r.key not in (POLICY, SECOND_POLICY)]
     b.append(
         Block(
             "p",
@@ -113,14 +114,13 @@ def _introduction(ctx: ReportContext) -> list[Block]:
             + (
                 ", and over the DoE its two state-blind controls, which close at the policy's "
                 "own close times without reading the state (see 'State-blind controls')."
-                if "skipped" not in (s.get("controls") or {})
+                if not result.controls.skipped
                 else "; its state-blind controls were not evaluated (see 'State-blind controls')."
             ),
         )
     )
-    extra = [e["key"] for e in (s.get("provenance") or {}).get("settings", {}).get("rules", [])]
+    extra = result.settings_rules
     if extra:
-        rules = ctx.result.rules
         b.append(
             Block(
                 "p",
@@ -136,35 +136,32 @@ def _introduction(ctx: ReportContext) -> list[Block]:
 
 
 def _headline(ctx: ReportContext) -> list[Block]:
-    s, labels, fig_dir, result = ctx.result.summary, ctx.labels, ctx.fig_dir, ctx.result
+    labels, fig_dir, result = ctx.labels, ctx.fig_dir, ctx.result
     b: list[Block] = [Block("h2", "Headline")]
-    seed_ref = s["seed_reference"]
     seed_cells = {
-        "policy": f"{seed_ref['policy']['p_success']:.0%} / {seed_ref['policy']['mean_cqi']:.3f}"
-        f" ({seed_ref['policy']['where']})",
-        "fixed": f"{seed_ref['fixed']['p_success']:.0%} / {seed_ref['fixed']['mean_cqi']:.3f}"
-        f" ({seed_ref['fixed']['where']})",
-        "scenario_aware": "—",
+        key: f"{ref.p_success:.0%} / {ref.mean_cqi:.3f} ({ref.where})"
+        for key, ref in SEED_REFERENCE.items()
     }
+    scenario = result.scenario.to_dict()
     for section in ("scenario", "doe"):
-        sec = s["sections"][section]
+        sec = result.sections[section]
         where = (
-            f"scenario {s['scenario']['distance_m']:g} m, orientation "
-            f"{s['scenario']['orientation_rad']}, ω {s['scenario']['angular_velocity_rad_s']}"
+            f"scenario {scenario['distance_m']:g} m, orientation "
+            f"{scenario['orientation_rad']}, ω {scenario['angular_velocity_rad_s']}"
             if section == "scenario"
             else "scenarios drawn uniformly over seed Table 4"
         )
-        b.append(Block("h3", f"{SECTION_TITLES[section]} — {where}, {sec['n']} runs per rule"))
+        b.append(Block("h3", f"{SECTION_TITLES[section]} — {where}, {sec.n} runs per rule"))
         rows: list[tuple[str, ...]] = []
-        for key, est in result.estimates[section].items():
-            stats = close_time_stats(est)
+        for key, est in sec.estimates.items():
+            stats = sec.close_times[key]
             rows.append(
                 (
                     labels[key],
                     p_cell(est),
                     cqi_cell(est),
                     close_cell(stats),
-                    number(stats["mean_n_locked"], 2),
+                    number(stats.mean_n_locked, 2),
                     str(est.n_diverged),
                     seed_cells.get(key, "—"),
                 )
@@ -197,7 +194,7 @@ def _headline(ctx: ReportContext) -> list[Block]:
 def _paired(ctx: ReportContext) -> list[Block]:
     labels = ctx.labels
     result = ctx.result
-    n_family = sum(len(v) for v in result.comparisons.values())
+    n_family = result.n_comparisons
     b: list[Block] = []
     b.append(Block("h2", "Paired comparisons"))
     b.append(
@@ -213,9 +210,9 @@ def _paired(ctx: ReportContext) -> list[Block]:
     rows = []
     disagree = []
     for section in ("scenario", "doe"):
-        for name, c in result.comparisons[section].items():
-            pair = result.pairs[name]
-            a, bb = pair.a.key, pair.b.key
+        for test in result.sections[section].tests.values():
+            c = test.comparison
+            a, bb = test.pair.a.key, test.pair.b.key
             rows.append(
                 (
                     section,
@@ -223,7 +220,7 @@ def _paired(ctx: ReportContext) -> list[Block]:
                     str(c.n),
                     f"{c.n_a_only} / {c.n_b_only}",
                     f"{c.mcnemar_pvalue:.4g}",
-                    f"{result.holm[section][name]:.4g}",
+                    f"{test.holm_pvalue:.4g}",
                     f"{c.diff_success:+.3f} {ci_text(c.diff_success_ci, signed=True)}",
                     f"{signed(c.diff_cqi_mean)} {ci_text(c.diff_cqi_ci, signed=True)}",
                 )
@@ -261,7 +258,7 @@ def _paired(ctx: ReportContext) -> list[Block]:
 
 
 def beats_sentence(
-    policy_label: str, control_label: str, c: Any, p_holm: float, alpha: float = 0.05
+    policy_label: str, control_label: str, c: Comparison, p_holm: float, alpha: float = 0.05
 ) -> str:
     """In words: does the policy beat a control on the same runs (Holm-adjusted exact McNemar
     p below ``alpha`` and ΔP > 0), with the numbers."""
@@ -290,42 +287,41 @@ def beats_sentence(
 
 
 def _controls(ctx: ReportContext) -> list[Block]:
-    s = ctx.result.summary
-    second = s.get("second_policy") or {}
+    second = ctx.result.second_policy
     b: list[Block] = [Block("h2", "State-blind controls")]
-    b += _controls_of(ctx, POLICY, s.get("controls") or {})
-    if second:
-        b += _controls_of(ctx, SECOND_POLICY, second.get("controls") or {})
+    b += _controls_of(ctx, POLICY, ctx.result.controls)
+    if second is not None and second.controls is not None:
+        b += _controls_of(ctx, SECOND_POLICY, second.controls)
     return b
 
 
-def _controls_of(ctx: ReportContext, key: str, info: dict[str, Any]) -> list[Block]:
+def _controls_of(ctx: ReportContext, key: str, info: ControlsInfo) -> list[Block]:
     """The paragraphs on the state-blind controls of the policy ``key``."""
     labels = ctx.labels
-    if "skipped" in info:
+    if info.skipped:
         whose = "" if key == "policy" else f"{labels[key]}: "
-        return [Block("p", f"{whose}Not evaluated: {info['skipped']}.")]
+        return [Block("p", f"{whose}Not evaluated: {info.skipped}.")]
     b = [
         Block(
             "p",
             f"Does the {labels[key]} read the state, or does it only close at a good spread "
             f"of times? Two rules blind to the state, built from the policy's own "
-            f"{info.get('n_close_times')} close times over the DoE runs above "
-            f"({info.get('n_never_closed')} never closed), run on the same DoE runs: "
+            f"{info.n_close_times} close times over the DoE runs above "
+            f"({info.n_never_closed} never closed), run on the same DoE runs: "
             "(1) close at a time drawn per run (seeded by the run, so on the same common random "
             "numbers) from those close times; (2) close at their median, "
-            f"{number(info.get('median_close_time_s'), 2)} s, in every run.",
+            f"{number(info.median_close_time_s, 2)} s, in every run.",
         )
     ]
-    doe = ctx.result.comparisons.get("doe", {})
-    for name, c in doe.items():
-        pair = ctx.result.pairs[name]
+    doe = ctx.result.sections.get("doe")
+    for test in () if doe is None else doe.tests.values():
+        pair = test.pair
         if pair.a.key == key and pair.b.kind in CONTROL_KINDS:
             b.append(
                 Block(
                     "p",
                     beats_sentence(
-                        labels[key], labels[pair.b.key], c, ctx.result.holm["doe"][name]
+                        labels[key], labels[pair.b.key], test.comparison, test.holm_pvalue
                     ),
                 )
             )
@@ -333,10 +329,9 @@ def _controls_of(ctx: ReportContext, key: str, info: dict[str, Any]) -> list[Blo
 
 
 def _seeds(ctx: ReportContext) -> list[Block]:
-    s = ctx.result.summary
-    seeds = s.get("seeds")
+    seeds = ctx.result.seeds
     b: list[Block] = [Block("h2", "Training seeds")]
-    if not seeds:
+    if seeds is None:
         b.append(
             Block(
                 "p",
@@ -347,12 +342,12 @@ def _seeds(ctx: ReportContext) -> list[Block]:
         return b
     rows = tuple(
         (
-            str(o["seed"]),
-            f"{number(o['p_success'])} {ci_text(o['p_success_ci'])} (n = {o['n']})",
-            number(o["mean_cqi"]),
-            "yes" if o["seed"] == seeds.get("chosen_seed") else "",
+            str(o.seed),
+            f"{number(o.p_success)} {ci_text(o.p_success_ci)} (n = {o.n})",
+            number(o.mean_cqi),
+            "yes" if o.seed == ctx.result.chosen_seed else "",
         )
-        for o in seeds["seeds"]
+        for o in seeds.seeds
     )
     b.append(
         Block(
@@ -360,9 +355,9 @@ def _seeds(ctx: ReportContext) -> list[Block]:
             f"{len(rows)} independent training seeds of one config, each selected as one run "
             "(best checkpoint, confirmed on fresh runs); the report evaluates the seed with the "
             "best confirmed P[success] (ties: lower mean CQI). Spread over the seeds: "
-            f"P[success] {number(seeds['p_success_mean'])} ± {number(seeds['p_success_sd'])} "
-            f"(range {number(seeds['p_success_range'][0])}–{number(seeds['p_success_range'][1])}"
-            f"), mean CQI {number(seeds['mean_cqi_mean'])} ± {number(seeds['mean_cqi_sd'])} "
+            f"P[success] {number(seeds.p_success_mean)} ± {number(seeds.p_success_sd)} "
+            f"(range {number(seeds.p_success_range[0])}–{number(seeds.p_success_range[1])}"
+            f"), mean CQI {number(seeds.mean_cqi_mean)} ± {number(seeds.mean_cqi_sd)} "
             "(mean ± SD).",
         )
     )
@@ -442,7 +437,7 @@ def _dependence(ctx: ReportContext) -> list[Block]:
 
 
 def _regions(ctx: ReportContext) -> list[Block]:
-    s, labels, fig_dir, result = ctx.result.summary, ctx.labels, ctx.fig_dir, ctx.result
+    labels, fig_dir, result = ctx.labels, ctx.fig_dir, ctx.result
     b: list[Block] = [Block("h2", "(c) Per region of the DoE")]
     b.append(
         Block(
@@ -451,7 +446,7 @@ def _regions(ctx: ReportContext) -> list[Block]:
             "runs); each cell's intervals are reliability's SuccessEstimate of that cell's runs.",
         )
     )
-    keys = [k for k in s["rules"] if k in RULE_KEYS]
+    keys = [k for k in result.rules if k in RULE_KEYS]
     rows = []
     for cell in result.regions:
         d, w = cell.distance_m, cell.omega_rad_s
@@ -497,7 +492,7 @@ def _training(ctx: ReportContext) -> list[Block]:
     drawn = bool(rows) and fig_training(rows or [], bool(ctx.result.reduced), path)
     caption = (
         "Episodic reward R_A (the seed's mean reward per episode) and its 10-episode running "
-        f"mean per episode (as seed Fig. 4), from {ctx.result.summary.get('training_log')}."
+        f"mean per episode (as seed Fig. 4), from {ctx.result.training_log}."
     )
     missing = "No training log (progress.csv) was found for this policy."
     return [Block("h2", "Training curve"), _figure_if(drawn, "training.png", caption, missing)]
@@ -527,104 +522,101 @@ def _distributions(ctx: ReportContext) -> list[Block]:
 
 
 def _sensitivity(ctx: ReportContext) -> list[Block]:
-    sens = ctx.result.summary.get("sensitivity") or {}
+    sens = ctx.result.sensitivity
     b: list[Block] = [Block("h2", "Sensitivity")]
-    if "skipped" in sens:
-        b.append(Block("p", f"Sensitivity study {sens['skipped']}."))
+    if sens.skipped:
+        b.append(Block("p", f"Sensitivity study {sens.skipped}."))
         return b
     path = ctx.fig_dir / "sensitivity.png"
     drawn = fig_sensitivity(sens, bool(ctx.result.reduced), path)
     caption = (
-        f"{sens.get('method')} indices (SALib) of the policy's CQI and success to the seed "
-        f"Table 4 scenario variables and Table 5 noise margins ({sens.get('n_runs')} runs, "
-        f"{sens.get('n_base')} base samples)."
+        f"{sens.method} indices (SALib) of the policy's CQI and success to the seed "
+        f"Table 4 scenario variables and Table 5 noise margins ({sens.n_runs} runs, "
+        f"{sens.n_base} base samples)."
     )
     b.append(_figure_if(drawn, "sensitivity.png", caption, "No sensitivity indices."))
     return b
 
 
 def _render(ctx: ReportContext) -> list[Block]:
-    s, fig_dir = ctx.result.summary, ctx.fig_dir
+    ren, fig_dir = ctx.result.render, ctx.fig_dir
     b: list[Block] = [Block("h2", "One capture")]
-    ren = s.get("render") or {}
-    if "skipped" in ren or not (fig_dir / "frames.png").is_file():
-        b.append(Block("p", f"Frame strip not produced: {ren.get('skipped', 'no frames')}."))
+    if ren.skipped or not (fig_dir / "frames.png").is_file():
+        b.append(Block("p", f"Frame strip not produced: {ren.skipped or 'no frames'}."))
     else:
         verdict = (
             ""
-            if ren.get("success") is None
-            else f"; outcome {'success' if ren['success'] else 'failure'}, CQI {number(ren['cqi'])}"
+            if ren.success is None
+            else f"; outcome {'success' if ren.success else 'failure'}, CQI {number(ren.cqi)}"
         )
         b.append(
             _figure(
                 "frames.png",
-                f"The policy's run {ren.get('sample_index')} (seed {ren.get('seed')}) on the "
-                f"baseline scenario, rendered with {ren.get('backend')}{verdict}.",
+                f"The policy's run {ren.sample_index} (seed {ren.seed}) on the "
+                f"baseline scenario, rendered with {ren.backend}{verdict}.",
             )
         )
     return b
 
 
 def _provenance(ctx: ReportContext) -> list[Block]:
-    s, reduced = ctx.result.summary, bool(ctx.result.reduced)
+    result, reduced = ctx.result, bool(ctx.result.reduced)
     b: list[Block] = [Block("h2", "How this was produced")]
-    prov = s["provenance"]
-    git = prov.get("git") or {}
-    pol = s.get("policy") or {}
-    base = s.get("baseline") or {}
-    wall = s.get("wall_time_s") or {}
+    prov = result.provenance
+    pol, base = result.policy, result.baseline
+    steps = None if pol.training is None else pol.training.global_step
     items: tuple[tuple[str, str], ...] = (
         ("reduced", "YES (REDUCED)" if reduced else "no (full settings)"),
-        ("config file", str(prov.get("config_file"))),
-        ("command", str(prov.get("command"))),
-        ("capture model", s["capture_config"]),
-        ("simulator", str(prov.get("simulator"))),
-        ("seeds", json.dumps(prov.get("seeds"))),
-        ("runs per rule", json.dumps(prov.get("runs_per_rule"))),
+        ("config file", str(prov.config_file)),
+        ("command", str(prov.command)),
+        ("capture model", result.capture_model),
+        ("simulator", prov.simulator),
+        ("seeds", json.dumps(prov.seeds.to_json())),
+        ("runs per rule", json.dumps(dict(prov.runs_per_rule))),
         (
             "baseline",
-            f"{'given' if base.get('given') else 'produced'}: {base.get('dir')}; BO/grid runs "
-            f"{json.dumps(base.get('runs'))}",
+            f"{'given' if base.given else 'produced'}: {base.dir}; BO/grid runs "
+            f"{json.dumps(base.report.runs)}",
         ),
         (
             "policy",
-            f"{'produced' if pol.get('produced') else 'given'}: {pol.get('path')}"
-            + (f"; {pol.get('global_step')} training steps" if pol.get("global_step") else ""),
+            f"{'produced' if pol.produced else 'given'}: {pol.path}"
+            + (f"; {steps} training steps" if steps else ""),
         ),
-        ("wall time (s)", ", ".join(f"{k} {float(v):.1f}" for k, v in wall.items())),
+        (
+            "wall time (s)",
+            ", ".join(f"{k} {float(v):.1f}" for k, v in result.wall_time_s.items()),
+        ),
         (
             "git commit",
-            f"{git.get('commit')}" + (" (with local changes)" if git.get("dirty") else ""),
+            f"{prov.git.commit}" + (" (with local changes)" if prov.git.dirty else ""),
         ),
-        (
-            "python / platform",
-            f"{prov.get('python')} / {prov.get('platform')}, {prov.get('cpu_count')} CPUs",
-        ),
-        ("created", str(prov.get("created"))),
+        ("python / platform", f"{prov.python} / {prov.platform}, {prov.cpu_count} CPUs"),
+        ("created", prov.created),
     )
     b.append(Block("table", header=("item", "value"), rows=items))
     b.append(
         Block(
             "table",
             header=("package", "version"),
-            rows=tuple((k, str(v)) for k, v in (prov.get("packages") or {}).items()),
+            rows=tuple((k, str(v)) for k, v in prov.packages.items()),
         )
     )
     b.append(Block("h3", "Settings"))
-    b.append(Block("pre", json.dumps(prov.get("settings"), indent=2)))
-    if prov.get("config_text"):
+    b.append(Block("pre", json.dumps(prov.settings, indent=2)))
+    if prov.config_text:
         b.append(Block("h3", "Config file"))
-        b.append(Block("pre", str(prov["config_text"])))
+        b.append(Block("pre", prov.config_text))
     b.append(Block("h3", "Baseline settings"))
-    b.append(Block("pre", json.dumps(prov.get("baseline_settings"), indent=2)))
-    if prov.get("policy_config"):
+    b.append(Block("pre", json.dumps(prov.baseline_settings, indent=2)))
+    if prov.policy_config:
         b.append(Block("h3", "Policy training config"))
-        b.append(Block("pre", json.dumps(prov.get("policy_config"), indent=2)))
+        b.append(Block("pre", json.dumps(prov.policy_config, indent=2)))
     return b
 
 
 def _conventions(ctx: ReportContext) -> list[Block]:
-    table = ctx.result.summary.get("conventions") or {}
+    table = ctx.result.conventions
     labels = ctx.labels
     b: list[Block] = [Block("h2", "Under other success conventions")]
     b.append(
@@ -647,8 +639,8 @@ def _conventions(ctx: ReportContext) -> list[Block]:
                 name,
                 *(
                     "n/a"
-                    if "skipped" in cells[k]
-                    else f"{number(cells[k]['p_hat'])} ({cells[k]['k']}/{cells[k]['n']})"
+                    if cells[k].skipped
+                    else f"{number(cells[k].p_hat)} ({cells[k].k}/{cells[k].n})"
                     for k in keys
                 ),
             )
@@ -678,9 +670,25 @@ SECTIONS = (
 
 
 def build(
-    result: Any, training: list[dict[str, float]] | None, config: Any, fig_dir: Path
+    result: CompareResult,
+    training: list[dict[str, float]] | None,
+    config: CaptureConfig | None,
+    fig_dir: Path,
 ) -> list[Block]:
-    """Every section's blocks, in order (figures written to ``fig_dir`` on the way)."""
+    """Every section's blocks, in order (figures written to ``fig_dir`` on the way).
+
+    :param config: the capture model of the runs, for its CQI threshold (None: the
+        threshold the estimates were made with).
+    """
     labels = {key: rule.label for key, rule in result.rules.items()}
-    ctx = ReportContext(result, labels, float(config.cqi.threshold), fig_dir, training)
+    ctx = ReportContext(result, labels, cqi_threshold(result, config), fig_dir, training)
     return [blk for section in SECTIONS for blk in section(ctx)]
+
+
+def cqi_threshold(result: CompareResult, config: CaptureConfig | None) -> float:
+    """The CQI success threshold of the report: the capture model's, or (a result read from
+    a ``summary.json``) the one its estimates were made with."""
+    if config is not None:
+        return float(config.cqi.threshold)
+    first = next(iter(result.sections["doe"].estimates.values()))
+    return float(first.cqi_threshold)

@@ -323,8 +323,8 @@ def test_policy_seeds_trains_and_selects_every_seed_then_reuses_them(
 def test_paired_section_says_where_the_interval_and_mcnemar_disagree(tmp_path: Path) -> None:
     from reliability.compare import Comparison, paired_difference_ci
     from reliability.rules import RulePair, make_rule
-    from studies.compare.records import CompareResult
     from studies.report.sections import ReportContext, _paired
+    from tests.studies.typed_results import typed_result
 
     # 4 vs 0 discordant pairs: Tango's interval excludes 0, exact McNemar p = 0.125
     ci = paired_difference_ci(96, 4, 0, 0, method="tango")
@@ -335,17 +335,11 @@ def test_paired_section_says_where_the_interval_and_mcnemar_disagree(tmp_path: P
     )
     policy = make_rule("fixed", {"close_time_s": 14.0}, key="policy", label="policy")
     fixed = make_rule("fixed", {"close_time_s": 20.0}, label="fixed")
-    result = CompareResult(
-        out_dir=tmp_path,
-        summary={},
-        estimates={},
-        comparisons={"scenario": {"policy_vs_fixed": agree}, "doe": {"policy_vs_fixed": c}},
-        regions=[],
-        rules={"policy": policy, "fixed": fixed},
-        pairs={"policy_vs_fixed": RulePair(policy, fixed)},
-        reduced=False,
-        wall_time_s={},
-        holm={"scenario": {"policy_vs_fixed": 1.0}, "doe": {"policy_vs_fixed": 0.25}},
+    pair = RulePair(policy, fixed)
+    result = typed_result(
+        tmp_path,
+        {"policy": policy, "fixed": fixed},
+        {"scenario": {pair.name: (pair, agree, 1.0)}, "doe": {pair.name: (pair, c, 0.25)}},
     )
     labels = {"policy": "policy", "fixed": "fixed"}
     blocks = _paired(ReportContext(result, labels, 2.0, tmp_path, None))

@@ -183,3 +183,48 @@ def test_a_settings_policy_of_another_capture_model_is_refused_before_any_run(
             simulator=sim,
         )
     assert calls == []
+
+
+QUICK_RULES = """
+[quick.study]
+doe_n = 4
+
+[[quick.rules]]
+key = "far"
+kind = "distance_below"
+parameters = { distance_m = 2.0 }
+
+[[quick.rules]]
+key = "sa"
+kind = "scenario_aware"
+parameters = { path = "sa.json" }
+"""
+
+
+def test_quick_rules_replace_the_rules_with_paths_relative_to_the_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``[[quick.rules]]`` replaces the ``[[rules]]`` list (as any ``[quick]`` value replaces
+    the full one); a relative ``path`` in it is the file's folder's, as in ``[[rules]]``."""
+    from studies.compare import apply_quick
+
+    sa = tmp_path / "sa.json"
+    sa.write_text("{}", encoding="utf-8")  # the kind checks that the file exists
+    path = _toml(tmp_path, TOY + QUICK_RULES)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    full = load_settings(path)
+    assert [r["key"] for r in full.rules] == ["near"] and full.doe_n == 30
+    reduced = load_settings(path, quick=True)
+    assert reduced.reduced and reduced.doe_n == 4
+    assert [r["key"] for r in reduced.rules] == ["far", "sa"]
+    assert reduced.rules[0]["parameters"] == {"distance_m": 2.0, "min_time_s": 0.0}
+    assert reduced.rules[1]["parameters"] == {"path": str(sa.resolve())}
+    assert apply_quick(full).rules == reduced.rules  # run(settings, quick=True) applies it later
+    # an empty list drops the rules in a quick run
+    assert load_settings(_toml(tmp_path, TOY + "\n[quick]\nrules = []\n"), quick=True).rules == ()
+    # a bad [[quick.rules]] entry is refused when the file is read, with or without --quick
+    bad = _toml(tmp_path, TOY + '\n[[quick.rules]]\nkey = "fixed"\nkind = "fixed"\n')
+    with pytest.raises(ReportInputError, match=r"\(with \[quick\]\).*key = 'fixed' is the report"):
+        load_settings(bad)

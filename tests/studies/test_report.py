@@ -24,7 +24,16 @@ from capture.validation import InputError
 from reliability import ResultStore, SuccessEstimate, compare
 from reliability.synthetic import BernoulliSimulator
 from studies.cli import main as cli_main
-from studies.compare import CompareSettings, ReportInputError, inputs, load_settings, phases, run
+from studies.compare import (
+    CompareResult,
+    CompareSettings,
+    ReportInputError,
+    inputs,
+    load_settings,
+    phases,
+    run,
+)
+from studies.outputs import dumps
 from tests.helpers import FIXED_S, FakePolicy, compare_settings, patch_compare_loaders
 from tests.helpers import write_baseline_dir as _baseline_dir
 
@@ -145,8 +154,16 @@ def test_report_files_and_numbers_come_from_the_store(
     assert page.count('src="data:image/png;base64,') == len(figures)
     assert 'src="figures/' not in page  # self-contained
     # REDUCED (small preset) in every output
-    summary = json.loads((out / "summary.json").read_text())
+    text = (out / "summary.json").read_text()
+    summary = json.loads(text)
     assert summary["reduced"] is True and "REDUCED" in summary["note"]
+    # summary.json is the serialisation of the typed result, and parses back to it
+    assert summary == res.to_json()
+    back = CompareResult.read(out)
+    assert dumps(back.to_json(), indent=2) + "\n" == text
+    assert back.estimates["doe"]["policy"].ci_exact == res.estimates["doe"]["policy"].ci_exact
+    pair, again = res.pairs["policy_vs_fixed"], back.pairs["policy_vs_fixed"]
+    assert (again.a.rule_id, again.b.kind) == (pair.a.rule_id, pair.b.kind)
     assert "REDUCED" in md.splitlines()[0] and 'class="banner"' in page
     assert summary["sections"]["doe"]["n"] == 8
 
@@ -511,7 +528,7 @@ def test_render_hook_uses_capture_render(
     assert seen["n_frames"] == 3 and seen["size_px"] == (40, 30)
     assert seen["run"].config == config and seen["run"].seed == settings.seed
     assert seen["run"].sample_index == 0
-    assert info["backend"] == "matplotlib" and info["success"] is True and info["cqi"] == 1.25
+    assert info.backend == "matplotlib" and info.success is True and info.cqi == 1.25
     assert (fig_dir / "frames.png").is_file()
     # cached: a second call does not render again
     seen.clear()
@@ -529,6 +546,34 @@ def test_fallback_filmstrip_draws_one_recorded_run(
     path = tmp_path / "frames.png"
     info = fallback_filmstrip(Scenario(), 8.0, 0, 0, config=small_config, n_frames=3, path=path)
     assert path.stat().st_size > 5000
-    assert len(info["times_s"]) == 3 and info["times_s"][0] == 0.0
-    assert info["times_s"][-1] == pytest.approx(8.0 + 3.0, abs=0.3)  # close + capture window
-    assert isinstance(info["success"], bool)
+    assert len(info.times_s) == 3 and info.times_s[0] == 0.0
+    assert info.times_s[-1] == pytest.approx(8.0 + 3.0, abs=0.3)  # close + capture window
+    assert isinstance(info.success, bool)
+
+
+PUBLISHED = Path(__file__).parents[2] / "docs" / "results" / "full" / "report" / "summary.json"
+
+
+@pytest.mark.skipif(not PUBLISHED.is_file(), reason="the full-model report is not committed")
+def test_the_published_summary_parses_into_the_typed_result_and_back_exactly() -> None:
+    """``summary.json`` is one serialisation of the typed result: the published full-model
+    report's file parses into a CompareResult whose serialisation is the same text."""
+    text = PUBLISHED.read_text(encoding="utf-8")
+    result = CompareResult.from_json(json.loads(text), out_dir=PUBLISHED.parent)
+    assert dumps(result.to_json(), indent=2) + "\n" == text
+    doe = result.sections["doe"]
+    assert doe.estimates["policy"].k == 83 and doe.estimates["policy"].records == ()
+    test = doe.tests["second_policy_vs_second_policy_random_close"]
+    assert test.pair.b.kind == "random_close" and test.holm_pvalue < 0.05
+    assert result.second_policy is not None and result.second_policy.controls is not None
+    assert result.policy.produced is False and result.seeds is not None
+
+
+@pytest.mark.skipif(not PUBLISHED.is_file(), reason="the full-model report is not committed")
+def test_a_bad_summary_is_refused_naming_the_entry(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"summary\.json has no entry 'rules'"):
+        CompareResult.from_json({"reduced": False}, out_dir=tmp_path)
+    data = json.loads(PUBLISHED.read_text(encoding="utf-8"))
+    data["sections"]["doe"]["n"] = "100"
+    with pytest.raises(ValueError, match=r"sections\.doe\.n = '100' must be an integer"):
+        CompareResult.from_json(data, out_dir=tmp_path)
