@@ -327,12 +327,12 @@ def add_runner_options(
         "(worker processes), 'dask' (a dask.distributed cluster; a local one without "
         "--scheduler) or 'serial'" + default_help,
     )
+    from_file = " (default: the config's)" if from_config else ""
     p.add_argument(
         "--workers",
         type=int,
         default=None if from_config else 1,
-        help="threads (batch), processes (loky) or local Dask workers; 1 for serial"
-        + (" (default: the config's)" if from_config else ""),
+        help="threads (batch), processes (loky) or local Dask workers; 1 for serial" + from_file,
     )
     p.add_argument(
         "--scheduler",
