@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -111,7 +111,7 @@ class SeedFigure:
     where: str
 
     def to_json(self) -> dict[str, JsonValue]:
-        return {"p_success": self.p_success, "mean_cqi": self.mean_cqi, "where": self.where}
+        return asdict(self)
 
 
 #: The seed's figures of its policy and of its fixed close time (``seed_reference``).
@@ -164,14 +164,7 @@ class CloseTimeStats:
         )
 
     def to_json(self) -> dict[str, JsonValue]:
-        return {
-            "mean_close_time_s": self.mean_close_time_s,
-            "min_close_time_s": self.min_close_time_s,
-            "max_close_time_s": self.max_close_time_s,
-            "n_closed": self.n_closed,
-            "n_never_closed": self.n_never_closed,
-            "mean_n_locked": self.mean_n_locked,
-        }
+        return asdict(self)
 
     @classmethod
     def from_json(cls, d: JsonObject, where: str) -> CloseTimeStats:
@@ -570,12 +563,7 @@ class StudySeeds:
     sensitivity: int
 
     def to_json(self) -> dict[str, JsonValue]:
-        return {
-            "comparison": self.comparison,
-            "baseline_search": self.baseline_search,
-            "policy_selection": self.policy_selection,
-            "sensitivity": self.sensitivity,
-        }
+        return asdict(self)
 
 
 @dataclass(frozen=True)
@@ -586,7 +574,7 @@ class GitState:
     dirty: bool | None
 
     def to_json(self) -> dict[str, JsonValue]:
-        return {"commit": self.commit, "dirty": self.dirty}
+        return asdict(self)
 
 
 @dataclass(frozen=True)
