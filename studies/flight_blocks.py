@@ -36,13 +36,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Block", "build", "main", "plan_blocks", "refresh", "snapshot", "unpack"]
+__all__ = ["FlightBlock", "build", "main", "plan_blocks", "refresh", "snapshot", "unpack"]
 
 _NAME = re.compile(r"^runs-(\d{3,})-(\d{3,})\.sqlite$")
 
 
 @dataclass(frozen=True)
-class Block:
+class FlightBlock:
     """DoE runs ``start .. start + n - 1`` of a table, stored at ``path`` (a ``.sqlite``)."""
 
     start: int
@@ -65,9 +65,9 @@ def block_path(directory: Path, start: int, n: int) -> Path:
     return directory / f"runs-{start:03d}-{start + n - 1:03d}.sqlite"
 
 
-def _present(directory: Path) -> list[Block]:
+def _present(directory: Path) -> list[FlightBlock]:
     """The blocks in ``directory`` (a store or its ``.xz``), by first run."""
-    found: dict[int, Block] = {}
+    found: dict[int, FlightBlock] = {}
     for path in directory.iterdir():
         name = path.name.removesuffix(".xz")
         match = _NAME.match(name)
@@ -76,11 +76,11 @@ def _present(directory: Path) -> list[Block]:
         start, stop = int(match[1]), int(match[2])
         if stop < start:
             raise ValueError(f"block {path.name}: its last run {stop} is before its first {start}")
-        found[start] = Block(start, stop - start + 1, directory / name)
+        found[start] = FlightBlock(start, stop - start + 1, directory / name)
     return [found[k] for k in sorted(found)]
 
 
-def plan_blocks(directory: Path, n: int, block_size: int) -> list[Block]:
+def plan_blocks(directory: Path, n: int, block_size: int) -> list[FlightBlock]:
     """The blocks that tile DoE runs ``0 .. n - 1``: those in ``directory``, then new ones of
     ``block_size`` runs (the last one shorter where ``n`` ends it).
 
@@ -99,12 +99,12 @@ def plan_blocks(directory: Path, n: int, block_size: int) -> list[Block]:
         raise ValueError(f"the blocks in {directory} reach run {end - 1}, past n - 1 = {n - 1}")
     while end < n:
         size = min(block_size, n - end)
-        blocks.append(Block(end, size, block_path(directory, end, size)))
+        blocks.append(FlightBlock(end, size, block_path(directory, end, size)))
         end += size
     return blocks
 
 
-def unpack(blocks: Sequence[Block]) -> list[Block]:
+def unpack(blocks: Sequence[FlightBlock]) -> list[FlightBlock]:
     """Decompress each block's ``.xz`` that has no store beside it; returns those unpacked."""
     done = []
     for block in blocks:
@@ -131,7 +131,7 @@ def flights_stored(path: Path) -> int:
         conn.close()
 
 
-def snapshot(block: Block, preset: int = 9) -> int:
+def snapshot(block: FlightBlock, preset: int = 9) -> int:
     """Compress the block's store into its ``.xz`` (replaced atomically), consistent even while
     another process writes to the store; returns the number of flights in the snapshot."""
     copy = block.path.with_name(block.path.name + ".snapshot")
@@ -153,7 +153,7 @@ def snapshot(block: Block, preset: int = 9) -> int:
     return n_flights
 
 
-def archived_flights(block: Block) -> int:
+def archived_flights(block: FlightBlock) -> int:
     """How many flights the block's ``.xz`` holds (0: no archive)."""
     if not block.archive.is_file():
         return 0
@@ -166,7 +166,7 @@ def archived_flights(block: Block) -> int:
         copy.unlink()
 
 
-def refresh(block: Block) -> int | None:
+def refresh(block: FlightBlock) -> int | None:
     """Snapshot the block's store where it holds more flights than its ``.xz`` (so an archive
     already up to date is not rewritten); returns the flights snapshot, or None."""
     if flights_stored(block.path) > archived_flights(block):
@@ -175,7 +175,7 @@ def refresh(block: Block) -> int | None:
 
 
 def _flights_argv(
-    block: Block, others: Sequence[Block], seed: int, workers: int, extra: Sequence[str]
+    block: FlightBlock, others: Sequence[FlightBlock], seed: int, workers: int, extra: Sequence[str]
 ) -> list[str]:
     argv = ["flights", "--start", str(block.start), "--n", str(block.n), "--seed", str(seed)]
     argv += ["--store", str(block.path), "--workers", str(workers), "--no-progress", *extra]
@@ -220,7 +220,7 @@ def build(
         others = [b for b in blocks if b is not block]
         stop = threading.Event()
 
-        def every(b: Block = block, halt: threading.Event = stop) -> None:
+        def every(b: FlightBlock = block, halt: threading.Event = stop) -> None:
             while not halt.wait(snapshot_every_s):
                 if b.path.is_file():
                     print(f"snapshot {b.archive.name}: {snapshot(b)} flights", file=sys.stderr)
@@ -238,7 +238,7 @@ def build(
             return status
     if summary is None:
         return 0
-    whole = Block(0, n, blocks[-1].path)
+    whole = FlightBlock(0, n, blocks[-1].path)
     argv = _flights_argv(whole, blocks[:-1], seed, 1, [*extra, "--summary", str(summary)])
     return tethernet(argv)
 

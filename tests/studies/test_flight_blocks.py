@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from studies.flight_blocks import (
-    Block,
+    FlightBlock,
     build,
     flights_stored,
     plan_blocks,
@@ -65,7 +65,7 @@ def _store(path: Path, n_flights: int) -> None:
 
 
 def test_a_snapshot_is_a_consistent_store_taken_while_it_is_written(tmp_path: Path) -> None:
-    block = Block(0, 5, tmp_path / "runs-000-004.sqlite")
+    block = FlightBlock(0, 5, tmp_path / "runs-000-004.sqlite")
     _store(block.path, 3)
     writer = sqlite3.connect(block.path)  # an open writer with uncheckpointed WAL pages
     writer.execute("INSERT INTO flights VALUES (3, x'00')")
