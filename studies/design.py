@@ -459,6 +459,9 @@ def run_design_study(
     force: bool = False,
 ) -> JSONObject:
     """Run the study and write the report to ``out_dir``; returns the summary dict.
+    ``store`` (default ``out_dir / "runs.sqlite"``: resumable), ``verbose`` and ``force``
+    (write into a non-empty folder that is not a previous ``tethernet design`` output) are as
+    :func:`studies.baseline.run_baseline`'s.
 
     :param simulators: per fidelity name (``settings.high``/``settings.low``) a stand-in
         simulator (tests: :class:`surrogates.synthetic_design.DesignBumpSimulator`); default
@@ -466,10 +469,6 @@ def run_design_study(
     :param costs_per_run_s: per fidelity name a given cost (s of a core per run), over
         ``settings.cost_per_run_s``; a fidelity given neither has its cost measured from the
         CPU time of its initial-design runs.
-    ``store`` (default ``out_dir / "runs.sqlite"``: resumable), ``verbose`` and ``force``
-    (write into a non-empty folder that is not a previous ``tethernet design`` output) are as
-    :func:`studies.baseline.run_baseline`'s.
-
     :raises InputError: on an output folder that is not a previous design output.
     """
     from reliability.context import MonteCarlo

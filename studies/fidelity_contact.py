@@ -49,7 +49,12 @@ from capture.config import CaptureConfig, contact_preset, preset
 from capture.scenario import DoESampler, Scenario
 from capture.validation import MAX_RUNS, InputError, check_choice, check_float, check_int
 from reliability.synthetic import RunSimulator
-from studies.fidelity_records import CurvePoint, Paired, PairedPoint, Point
+from studies.fidelity_records import (
+    FidelityCurvePoint,
+    FidelityPaired,
+    FidelityPairedPoint,
+    FidelityPoint,
+)
 from studies.runner import MAX_WORKERS, RunnerSettings
 
 if TYPE_CHECKING:
@@ -228,7 +233,7 @@ def _mean(records: Sequence[Mapping[str, object]], key: str) -> float | None:
     return float(np.mean(vals)) if vals else None
 
 
-def _point(est: SuccessEstimate) -> Point:
+def _point(est: SuccessEstimate) -> FidelityPoint:
     """One close time's summary: successes with the Wilson interval, means of the verdict's
     quantities, and the successes under the seed's CQI-only and the centre-guard verdicts."""
     recs = est.records
@@ -247,7 +252,7 @@ def _point(est: SuccessEstimate) -> Point:
     }
 
 
-def _paired(a: SuccessEstimate, b: SuccessEstimate) -> Paired:
+def _paired(a: SuccessEstimate, b: SuccessEstimate) -> FidelityPaired:
     """``a - b`` over their common runs (:func:`reliability.compare`)."""
     from reliability import compare
 
@@ -325,13 +330,13 @@ def _curves(
         if EXTRA_CURVE_TIMES_S.get(where):
             ests.update(_grown(study, group, args.n, curve_times_s(where)))
     out: Summary = {
-        name: [CurvePoint(close_time_s=t, **_point(e)) for t, e in ests[name].items()]
+        name: [FidelityCurvePoint(close_time_s=t, **_point(e)) for t, e in ests[name].items()]
         for name, *_ in models
     }
     if "default" in args.presets:  # the same runs under each other preset, paired
         out["paired_minus_default"] = {
             f"fid-{where}-{name}": [
-                PairedPoint(close_time_s=t, **_paired(e, ests[f"fid-{where}-default"][t]))
+                FidelityPairedPoint(close_time_s=t, **_paired(e, ests[f"fid-{where}-default"][t]))
                 for t, e in ests[f"fid-{where}-{name}"].items()
             ]
             for where in scenarios

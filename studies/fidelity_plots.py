@@ -12,7 +12,7 @@ from studies.plots import save_figure, use_agg
 from studies.report.format import ci_text, number, signed
 
 if TYPE_CHECKING:
-    from studies.fidelity_records import CurvePoint, Paired, Point
+    from studies.fidelity_records import FidelityCurvePoint, FidelityPaired, FidelityPoint
 
 __all__ = ["curve_panels", "curve_tables_markdown", "plot_curves"]
 
@@ -24,11 +24,11 @@ SCENARIO_TITLES = {
 }
 
 
-def curve_panels(summary: Mapping[str, object]) -> dict[str, dict[str, list[CurvePoint]]]:
+def curve_panels(summary: Mapping[str, object]) -> dict[str, dict[str, list[FidelityCurvePoint]]]:
     """Scenario -> contact preset -> points, from a ``window`` / ``corners`` summary whose
     curve keys read ``fid-<scenario>-<preset>`` (other keys, such as the paired differences,
     are skipped)."""
-    panels: dict[str, dict[str, list[CurvePoint]]] = {}
+    panels: dict[str, dict[str, list[FidelityCurvePoint]]] = {}
     for key, points in summary.items():
         if not (key.startswith("fid-") and isinstance(points, list)):
             continue
@@ -44,7 +44,7 @@ def curve_panels(summary: Mapping[str, object]) -> dict[str, dict[str, list[Curv
 _INITIAL = {"default": "d", "mujoco-default": "m", "bouncy": "b"}
 
 
-def _rate(point: Point) -> str:
+def _rate(point: FidelityPoint) -> str:
     return f"{point['successes']}/{point['n']} {ci_text(point['wilson95'], 2)}"
 
 
@@ -54,7 +54,7 @@ def _pvalue(p: float | None) -> str:
     return "1" if p >= 0.995 else f"{p:.2g}"
 
 
-def _diff(pair: Paired) -> str:
+def _diff(pair: FidelityPaired) -> str:
     interval = ci_text(pair["dP_ci95"], 2, signed=True)
     return f"{signed(pair['dP'], 2)} {interval}, p = {_pvalue(pair['mcnemar_p'])}"
 

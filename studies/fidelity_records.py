@@ -5,10 +5,10 @@ from __future__ import annotations
 
 from typing import TypedDict
 
-__all__ = ["CurvePoint", "Paired", "PairedPoint", "Point"]
+__all__ = ["FidelityCurvePoint", "FidelityPaired", "FidelityPairedPoint", "FidelityPoint"]
 
 
-class Point(TypedDict):
+class FidelityPoint(TypedDict):
     """One close time's runs: successes with the 95% Wilson interval, the means of the
     verdict's quantities (None without a finite value), and the successes under the seed's
     CQI-only verdict and the centre-guard verdict (CQI-only and the target's centre held)."""
@@ -24,13 +24,13 @@ class Point(TypedDict):
     centre_guard_successes: int
 
 
-class CurvePoint(Point):
-    """A :class:`Point` of a close-time curve."""
+class FidelityCurvePoint(FidelityPoint):
+    """A :class:`FidelityPoint` of a close-time curve."""
 
     close_time_s: float
 
 
-class Paired(TypedDict):
+class FidelityPaired(TypedDict):
     """``a - b`` over their common runs (:func:`reliability.compare`): success rates, ΔP with
     its 95% interval (method named) and the exact McNemar p, ΔCQI with its paired-bootstrap
     interval over the runs where neither diverged."""
@@ -47,7 +47,7 @@ class Paired(TypedDict):
     dCQI_ci95: list[float]
 
 
-class PairedPoint(Paired):
-    """A :class:`Paired` difference at one close time of a curve."""
+class FidelityPairedPoint(FidelityPaired):
+    """A :class:`FidelityPaired` difference at one close time of a curve."""
 
     close_time_s: float
