@@ -314,7 +314,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "time drawn per run from its own close times, and their median as a fixed time) and "
         "print the paired tests (on by default with --select)",
     )
-    p.add_argument("--n-eval", type=int, default=50, help="runs per checkpoint for --select")
+    options.add_runs_option(p, 50, "runs per checkpoint for --select", option="--n-eval")
     p.add_argument(
         "--from-step",
         type=int,

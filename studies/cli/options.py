@@ -359,9 +359,9 @@ def add_close_time_option(p: Options) -> None:
     )
 
 
-def add_runs_option(p: Options, default: int, help: str) -> None:
-    """--n: how many runs (:func:`check_count` checks it is in [1, MAX_RUNS])."""
-    p.add_argument("--n", type=int, default=default, help=help)
+def add_runs_option(p: Options, default: int, help: str, option: str = "--n") -> None:
+    """``option`` (--n): how many runs (:func:`check_count` checks it is in [1, MAX_RUNS])."""
+    p.add_argument(option, type=int, default=default, help=help)
 
 
 def add_seed_option(
