@@ -64,11 +64,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     options.add_progress_option(p)
 
 
-def keeps_runs(args: argparse.Namespace) -> bool:
-    """Every flight is stored as it finishes: a rerun continues."""
-    return True
-
-
 def grid(start_s: float, stop_s: float, step_s: float) -> list[float]:
     """The close times ``start, start + step, ..., stop`` (s), refused with one line when not
     a finite, increasing grid of at most :data:`MAX_GRID` points."""
@@ -181,5 +176,5 @@ COMMAND = options.Command(
     ),
     add_arguments=add_arguments,
     run=run,
-    keeps_runs=True,
+    keeps_runs=True,  # every flight is stored as it finishes: a rerun continues
 )

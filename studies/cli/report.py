@@ -15,11 +15,6 @@ if TYPE_CHECKING:
 __all__ = ["COMMAND"]
 
 
-def keeps_runs(args: argparse.Namespace) -> bool:
-    """Every run is stored in OUT/runs.sqlite as it finishes: a rerun continues."""
-    return True
-
-
 def run(args: argparse.Namespace) -> int:
     """``tethernet report``; returns the exit status."""
     from studies.compare import load_settings
@@ -123,5 +118,5 @@ COMMAND = options.Command(
     ),
     add_arguments=add_arguments,
     run=run,
-    keeps_runs=True,
+    keeps_runs=True,  # every run is stored as it finishes: a rerun continues
 )
