@@ -159,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-#: ``tethernet flights``.
+#: ``tethernet flights``: every flight is stored as it finishes, so a rerun continues.
 COMMAND = options.Command(
     "flights",
     help="build a dense close-time table of DoE flights (every close time on every run)",
@@ -176,5 +176,5 @@ COMMAND = options.Command(
     ),
     add_arguments=add_arguments,
     run=run,
-    keeps_runs=True,  # every flight is stored as it finishes: a rerun continues
+    keeps_runs=True,
 )

@@ -103,7 +103,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-#: ``tethernet report``.
+#: ``tethernet report``: every run is stored in OUT/runs.sqlite as it finishes (a rerun continues).
 COMMAND = options.Command(
     "report",
     help="compare the learned policy with the fixed and scenario-aware close times; write the "
@@ -118,5 +118,5 @@ COMMAND = options.Command(
     ),
     add_arguments=add_arguments,
     run=run,
-    keeps_runs=True,  # every run is stored as it finishes: a rerun continues
+    keeps_runs=True,
 )
