@@ -14,12 +14,12 @@ from typing import TYPE_CHECKING, Any, SupportsFloat
 
 from capture.records import ClosingRule
 from capture.validation import InputError
-from studies.compare.jsontypes import JsonObject, JsonValue
+from studies.compare.jsontypes import JsonObject
 from studies.compare.plan import BaselineReport, Plan
 from studies.compare.provenance import config_difference, describe_config
 from studies.compare.records import STUDY_DOE, STUDY_SCENARIO, ReportInputError
 from studies.compare.settings import CompareSettings
-from studies.outputs import check_output_dir, claim_output_dir, json_ready
+from studies.outputs import JSONValue, check_output_dir, claim_output_dir, json_ready
 from studies.runner import RUNNER_KEYS
 
 if TYPE_CHECKING:
@@ -54,7 +54,7 @@ def _capture_config(settings: CompareSettings) -> CaptureConfig:
     return CaptureConfig.from_toml(settings.model_config, base)
 
 
-def _without_runner(settings: JsonObject) -> dict[str, JsonValue]:
+def _without_runner(settings: JsonObject) -> dict[str, JSONValue]:
     return {k: v for k, v in settings.items() if k not in RUNNER_KEYS}
 
 

@@ -12,10 +12,10 @@ from typing import TYPE_CHECKING, Literal, TypedDict
 
 from capture.records import ClosingRule
 from studies.compare import inputs
-from studies.compare.jsontypes import JsonObject, JsonValue, as_object
+from studies.compare.jsontypes import JsonObject, as_object
 from studies.compare.plan import BaselineReport, Plan, StudyRun
 from studies.compare.result import PolicyInfo, PolicyTraining, RenderInfo, SensitivityResult
-from studies.outputs import dumps, json_ready, write_text
+from studies.outputs import JSONValue, dumps, json_ready, write_text
 
 if TYPE_CHECKING:
     from capture.render import Backend
@@ -61,7 +61,7 @@ class ProducedPolicy:
     plan: Plan
     rule: ClosingRule
     training: PolicyTraining
-    selection: JsonValue = None
+    selection: JSONValue = None
 
 
 def produce_policy(run: StudyRun) -> ProducedPolicy:
@@ -166,7 +166,7 @@ def _produce_seeds(run: StudyRun) -> ProducedPolicy:
     return ProducedPolicy(plan, rule, training)
 
 
-def read_selection(path: Path) -> JsonValue:
+def read_selection(path: Path) -> JSONValue:
     """The ``selection.json`` of a policy path's run directory (``"unreadable"``; None: there
     is none)."""
     run_dir = path if path.is_dir() else path.parent
@@ -174,7 +174,7 @@ def read_selection(path: Path) -> JsonValue:
     if not sel.is_file():
         return None
     try:
-        selection: JsonValue = json.loads(sel.read_text(encoding="utf-8"))
+        selection: JSONValue = json.loads(sel.read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError):
         return "unreadable"
     return selection
@@ -224,7 +224,7 @@ def read_progress(path: Path) -> list[dict[str, float]]:
     return rows
 
 
-def _cached(cache: Path, key: JsonValue, field: str) -> JsonObject | None:
+def _cached(cache: Path, key: JSONValue, field: str) -> JsonObject | None:
     """``field`` of the JSON file ``cache`` when it was stored under ``key``; None when the
     file is missing, unreadable or of other settings (the phase then runs again)."""
     if cache.is_file():

@@ -11,7 +11,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from capture.records import ClosingRule
-from studies.compare.jsontypes import JsonObject, JsonValue
+from studies.compare.jsontypes import JsonObject
+from studies.outputs import JSONValue
 
 if TYPE_CHECKING:
     from capture.config import CaptureConfig
@@ -39,7 +40,7 @@ class BaselineReport:
 
     best_close_time_s: float
     reduced: bool
-    runs: JsonValue
+    runs: JSONValue
     settings: JsonObject
 
 

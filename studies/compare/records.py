@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 from capture.records import ClosingRule
 from capture.validation import InputError
 from reliability.rules import Rule, RulePair, make_rule
-from studies.compare.jsontypes import JsonValue
+from studies.outputs import JSONValue
 from studies.rules import POLICY_ACTIONS as _POLICY_ACTIONS
 
 if TYPE_CHECKING:
@@ -205,7 +205,7 @@ class CellEstimate:
     def of(cls, est: SuccessEstimate) -> CellEstimate:
         return cls(est.n, est.k, est.p_hat, est.ci_exact, est.cqi["mean"].value)
 
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         mean = self.mean_cqi if math.isfinite(self.mean_cqi) else None
         return {
             "n": self.n,
@@ -233,7 +233,7 @@ class RegionCell:
     estimates: Mapping[str, CellEstimate]
     comparisons: Mapping[str, Comparison]
 
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         """The cell as written in ``summary.json``."""
         return {
             "distance_m": list(self.distance_m),
@@ -257,7 +257,7 @@ class DependenceRow:
     result: CloseTimeDependence | None
     note: str = ""
 
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         """As written in ``summary.json``."""
         if self.result is None:
             return {"skipped": self.note}

@@ -23,10 +23,10 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable, Collection, Mapping, Sequence
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 from capture.scenario import Scenario
 from reliability.compare import Comparison
@@ -35,12 +35,12 @@ from reliability.estimate import Statistic, SuccessEstimate
 from reliability.rules import Rule, RulePair
 from studies.compare.jsontypes import (
     JsonObject,
-    JsonValue,
     as_bool,
     as_float,
     as_int,
     as_list,
     as_object,
+    as_opt_bool,
     as_opt_float,
     as_opt_int,
     as_opt_str,
@@ -59,7 +59,7 @@ from studies.compare.records import (
     DependenceRow,
     RegionCell,
 )
-from studies.outputs import json_ready
+from studies.outputs import JSONValue, json_ready
 from studies.seed_reference import (
     SEED_FIXED_MEAN_CQI,
     SEED_FIXED_P_SUCCESS,
@@ -68,6 +68,8 @@ from studies.seed_reference import (
 )
 
 if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
     from policy.seeds import SeedSummary
     from reliability.outcomes import OutcomeTable
 
@@ -110,7 +112,7 @@ class SeedFigure:
     mean_cqi: float
     where: str
 
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         return asdict(self)
 
 
@@ -126,6 +128,59 @@ _STUDY_OF = {"scenario": STUDY_SCENARIO, "doe": STUDY_DOE}
 
 def _finite_or_none(x: float | None) -> float | None:
     return None if x is None or not math.isfinite(x) else x
+
+
+def _floats(value: JSONValue, where: str) -> tuple[float, ...]:
+    return tuple(as_float(x, where) for x in as_list(value, where))
+
+
+def _ints(value: JSONValue, where: str) -> tuple[int, ...]:
+    return tuple(as_int(x, where) for x in as_list(value, where))
+
+
+def _strs(value: JSONValue, where: str) -> tuple[str, ...]:
+    return tuple(as_str(x, where) for x in as_list(value, where))
+
+
+#: How a field of a record is read back from ``summary.json``, by its annotated type.
+_READERS: Mapping[str, Callable[[JSONValue, str], object]] = {
+    "str": as_str,
+    "str | None": as_opt_str,
+    "int": as_int,
+    "int | None": as_opt_int,
+    "float": as_float,
+    "float | None": as_opt_float,
+    "bool | None": as_opt_bool,
+    "tuple[float, float]": as_pair,
+    "tuple[float, ...]": _floats,
+    "tuple[int, ...]": _ints,
+    "tuple[str, ...]": _strs,
+}
+
+_Record = TypeVar("_Record", bound="DataclassInstance")
+
+
+def _record_from_json(
+    cls: type[_Record],
+    entry: JSONValue,
+    where: str,
+    *,
+    may_lack: Collection[str] = (),
+    **given: object,
+) -> _Record:
+    """A record whose ``summary.json`` entry is its fields (:func:`dataclasses.asdict`), each
+    read back by its annotated type (``_READERS``) but those ``given`` (read by the
+    caller); a field named in ``may_lack`` that the entry lacks takes its default."""
+    d = as_object(entry, where)
+    values = dict(given)
+    for f in fields(cls):
+        if f.name in given or (f.name in may_lack and f.name not in d):
+            continue
+        read = _READERS.get(str(f.type))
+        if read is None:
+            raise TypeError(f"{cls.__name__}.{f.name}: no reader of a {f.type} in summary.json")
+        values[f.name] = read(d[f.name], f"{where}.{f.name}")
+    return cls(**values)
 
 
 # ---- per rule and section ---------------------------------------------------------------
@@ -163,19 +218,12 @@ class CloseTimeStats:
             mean_n_locked=sum(i * c for i, c in enumerate(hist)) / n if n else None,
         )
 
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         return asdict(self)
 
     @classmethod
     def from_json(cls, d: JsonObject, where: str) -> CloseTimeStats:
-        return cls(
-            as_opt_float(d["mean_close_time_s"], f"{where}.mean_close_time_s"),
-            as_opt_float(d["min_close_time_s"], f"{where}.min_close_time_s"),
-            as_opt_float(d["max_close_time_s"], f"{where}.max_close_time_s"),
-            as_int(d["n_closed"], f"{where}.n_closed"),
-            as_int(d["n_never_closed"], f"{where}.n_never_closed"),
-            as_opt_float(d["mean_n_locked"], f"{where}.mean_n_locked"),
-        )
+        return _record_from_json(cls, d, where)
 
 
 @dataclass(frozen=True)
@@ -192,7 +240,7 @@ class PairedTest:
     comparison: Comparison
     holm_pvalue: float
 
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         return {**self.comparison.to_dict(), "mcnemar_pvalue_holm": self.holm_pvalue}
 
 
@@ -216,7 +264,7 @@ class SectionResult:
     close_times: Mapping[str, CloseTimeStats]
     tests: Mapping[str, PairedTest]
 
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         return {
             "n": self.n,
             "seed": self.seed,
@@ -246,8 +294,8 @@ class ControlsInfo:
     median_close_time_s: float | None = None
     skipped: str = ""
 
-    def to_json(self) -> dict[str, JsonValue]:
-        out: dict[str, JsonValue] = {
+    def to_json(self) -> dict[str, JSONValue]:
+        out: dict[str, JSONValue] = {
             "from_rule_id": self.from_rule_id,
             "n_close_times": self.n_close_times,
             "n_never_closed": self.n_never_closed,
@@ -261,14 +309,8 @@ class ControlsInfo:
 
     @classmethod
     def from_json(cls, d: JsonObject, where: str) -> ControlsInfo:
-        return cls(
-            as_str(d["from_rule_id"], f"{where}.from_rule_id"),
-            as_int(d["n_close_times"], f"{where}.n_close_times"),
-            as_int(d["n_never_closed"], f"{where}.n_never_closed"),
-            as_opt_str(d.get("random_close_rule_id"), f"{where}.random_close_rule_id"),
-            as_opt_float(d.get("median_close_time_s"), f"{where}.median_close_time_s"),
-            as_str(d.get("skipped", ""), f"{where}.skipped"),
-        )
+        optional = ("random_close_rule_id", "median_close_time_s", "skipped")
+        return _record_from_json(cls, d, where, may_lack=optional)
 
 
 @dataclass(frozen=True)
@@ -284,7 +326,7 @@ class ConventionScore:
     p_hat: float | None
     skipped: str = ""
 
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         if self.skipped:
             return {"skipped": self.skipped}
         return {"k": self.k, "n": self.n, "p_hat": self.p_hat}
@@ -316,7 +358,7 @@ class BaselineInfo:
     given: bool
     report: BaselineReport
 
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         return {
             "dir": self.dir,
             "given": self.given,
@@ -373,13 +415,13 @@ class PolicyInfo:
     """
 
     path: str
-    selection: JsonValue = None
+    selection: JSONValue = None
     produced: bool | None = False
     training: PolicyTraining | None = None
     controls: ControlsInfo | None = None
 
-    def to_json(self) -> dict[str, JsonValue]:
-        out: dict[str, JsonValue] = {}
+    def to_json(self) -> dict[str, JSONValue]:
+        out: dict[str, JSONValue] = {}
         if self.produced is not None:
             out["produced"] = self.produced
         t = self.training
@@ -454,11 +496,11 @@ class SensitivityResult:
         return str(self.result.get("method"))
 
     @property
-    def n_runs(self) -> JsonValue:
+    def n_runs(self) -> JSONValue:
         return self.result.get("n_runs")
 
     @property
-    def n_base(self) -> JsonValue:
+    def n_base(self) -> JSONValue:
         return self.result.get("n_base")
 
     @property
@@ -485,7 +527,7 @@ class SensitivityResult:
                 }
         return out
 
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         return {"skipped": self.skipped} if self.skipped else dict(self.result)
 
     @classmethod
@@ -518,7 +560,7 @@ class RenderInfo:
     cqi: float | None = None
     skipped: str = ""
 
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         if self.skipped:
             return {"skipped": self.skipped}
         return {
@@ -536,17 +578,7 @@ class RenderInfo:
     def from_json(cls, d: JsonObject, where: str) -> RenderInfo:
         if "skipped" in d:
             return cls(skipped=as_str(d["skipped"], f"{where}.skipped"))
-        success = d.get("success")
-        return cls(
-            path=as_str(d["path"], f"{where}.path"),
-            rule=as_str(d["rule"], f"{where}.rule"),
-            seed=as_int(d["seed"], f"{where}.seed"),
-            sample_index=as_int(d["sample_index"], f"{where}.sample_index"),
-            backend=as_str(d["backend"], f"{where}.backend"),
-            times_s=tuple(as_float(t, f"{where}.times_s") for t in as_list(d["times_s"], where)),
-            success=None if success is None else as_bool(success, f"{where}.success"),
-            cqi=as_opt_float(d.get("cqi"), f"{where}.cqi"),
-        )
+        return _record_from_json(cls, d, where, may_lack=("success", "cqi", "skipped"))
 
 
 # ---- provenance -------------------------------------------------------------------------
@@ -562,7 +594,7 @@ class StudySeeds:
     policy_selection: int
     sensitivity: int
 
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         return asdict(self)
 
 
@@ -573,7 +605,7 @@ class GitState:
     commit: str | None
     dirty: bool | None
 
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         return asdict(self)
 
 
@@ -611,28 +643,11 @@ class Provenance:
     command: str | None
     created: str
 
-    def to_json(self) -> dict[str, JsonValue]:
-        return {
-            "settings": self.settings,
-            "config_file": self.config_file,
-            "config_text": self.config_text,
-            "baseline_settings": self.baseline_settings,
-            "policy_config": self.policy_config,
-            "seeds": self.seeds.to_json(),
-            "runs_per_rule": dict(self.runs_per_rule),
-            "simulator": self.simulator,
-            "packages": dict(self.packages),
-            "python": self.python,
-            "platform": self.platform,
-            "cpu_count": self.cpu_count,
-            "git": self.git.to_json(),
-            "command": self.command,
-            "created": self.created,
-        }
+    def to_json(self) -> dict[str, JSONValue]:
+        return asdict(self)
 
     @classmethod
     def from_json(cls, d: JsonObject, where: str) -> Provenance:
-        seeds = as_object(d["seeds"], f"{where}.seeds")
         git = as_object(d["git"], f"{where}.git")
         runs = as_object(d["runs_per_rule"], f"{where}.runs_per_rule")
         packages = as_object(d["packages"], f"{where}.packages")
@@ -646,12 +661,7 @@ class Provenance:
             policy_config=None
             if policy_config is None
             else as_object(policy_config, f"{where}.policy_config"),
-            seeds=StudySeeds(
-                *(
-                    as_int(seeds[k], f"{where}.seeds.{k}")
-                    for k in ("comparison", "baseline_search", "policy_selection", "sensitivity")
-                )
-            ),
+            seeds=_record_from_json(StudySeeds, d["seeds"], f"{where}.seeds"),
             runs_per_rule={k: as_int(v, f"{where}.runs_per_rule.{k}") for k, v in runs.items()},
             simulator=as_str(d["simulator"], f"{where}.simulator"),
             packages={k: as_opt_str(v, f"{where}.packages.{k}") for k, v in packages.items()},
@@ -770,7 +780,7 @@ class CompareResult:
         return self.baseline.report.best_close_time_s
 
     @property
-    def summary(self) -> dict[str, JsonValue]:
+    def summary(self) -> dict[str, JSONValue]:
         """The content of ``summary.json`` (:meth:`to_json`)."""
         return self.to_json()
 
@@ -806,10 +816,10 @@ class CompareResult:
         return self.out_dir / "summary.json"
 
     # ---- summary.json ---------------------------------------------------------------------
-    def to_json(self) -> dict[str, JsonValue]:
+    def to_json(self) -> dict[str, JSONValue]:
         """The content of ``summary.json``: strict JSON (NaN as null), every key in the order
         it has always had."""
-        out: dict[str, JsonValue] = {
+        out: dict[str, JSONValue] = {
             "reduced": self.reduced,
             "note": (
                 "REDUCED settings (--quick or a small net): few runs and a short training; "
@@ -850,15 +860,15 @@ class CompareResult:
             "provenance": self.provenance.to_json(),
             "wall_time_s": dict(self.wall_time_s),
         }
-        ready: dict[str, JsonValue] = json_ready(out)
+        ready: dict[str, JSONValue] = json_ready(out)
         return ready
 
-    def _rule_json(self, rule: Rule) -> dict[str, JsonValue]:
+    def _rule_json(self, rule: Rule) -> dict[str, JSONValue]:
         """A rule's entry: label, stored-run id and, for the fixed time and the first policy's
         median control, the close time (the second policy's median control has none: the
         published summaries keep their keys); a rule of the settings' ``[[rules]]`` also has
         its kind and parameters."""
-        entry: dict[str, JsonValue] = {"label": rule.label, "rule_id": rule.rule_id}
+        entry: dict[str, JSONValue] = {"label": rule.label, "rule_id": rule.rule_id}
         if rule.key in (FIXED, "median_close"):
             entry["close_time_s"] = rule.parameters["close_time_s"]
         if rule.key in self.settings_rules:
@@ -866,7 +876,7 @@ class CompareResult:
         return entry
 
     @classmethod
-    def from_json(cls, data: JsonValue, *, out_dir: Path) -> CompareResult:
+    def from_json(cls, data: JSONValue, *, out_dir: Path) -> CompareResult:
         """The result a ``summary.json`` holds (parsed with :func:`json.loads`), without the
         run records (each estimate's ``records`` is empty: the runs are in the store) and with
         the report's own rules' parameters only where ``summary.json`` writes them (a close
@@ -906,7 +916,7 @@ def _rule_from_json(key: str, d: JsonObject) -> Rule:
     where = f"summary.json rules.{key}"
     if "kind" in d:
         kind = as_str(d["kind"], f"{where}.kind")
-        parameters: dict[str, JsonValue] = dict(as_object(d["parameters"], f"{where}.parameters"))
+        parameters: dict[str, JSONValue] = dict(as_object(d["parameters"], f"{where}.parameters"))
     else:
         kind = _own_kind(key)
         parameters = {}
@@ -919,79 +929,11 @@ def _rule_from_json(key: str, d: JsonObject) -> Rule:
 
 
 def _estimate_from_json(d: JsonObject, where: str) -> SuccessEstimate:
-    def num(name: str) -> float:
-        return as_float(d[name], f"{where}.{name}")
-
-    def whole(name: str) -> int:
-        return as_int(d[name], f"{where}.{name}")
-
-    def pair(name: str) -> tuple[float, float]:
-        return as_pair(d[name], f"{where}.{name}")
-
-    def ints(name: str) -> tuple[int, ...]:
-        return tuple(as_int(v, f"{where}.{name}") for v in as_list(d[name], f"{where}.{name}"))
-
-    cqi: dict[str, Statistic] = {}
-    for name, stat in as_object(d["cqi"], f"{where}.cqi").items():
-        s = as_object(stat, f"{where}.cqi.{name}")
-        at = f"{where}.cqi.{name}"
-        cqi[name] = Statistic(
-            as_float(s["value"], at), as_float(s["low"], at), as_float(s["high"], at)
-        )
-    return SuccessEstimate(
-        rule_id=as_str(d["rule_id"], f"{where}.rule_id"),
-        n=whole("n"),
-        k=whole("k"),
-        p_hat=num("p_hat"),
-        ci_exact=pair("ci_exact"),
-        ci_wilson=pair("ci_wilson"),
-        k_cqi_only=whole("k_cqi_only"),
-        p_cqi_only=num("p_cqi_only"),
-        ci_cqi_only_exact=pair("ci_cqi_only_exact"),
-        ci_cqi_only_wilson=pair("ci_cqi_only_wilson"),
-        n_diverged=whole("n_diverged"),
-        n_cqi=whole("n_cqi"),
-        cqi=cqi,
-        n_locked_hist=ints("n_locked_hist"),
-        wall_time_s=num("wall_time_s"),
-        cpu_time_s=num("cpu_time_s"),
-        sim_time_s=num("sim_time_s"),
-        sample_indices=ints("sample_indices"),
-        records=(),
-        confidence_level=num("confidence_level"),
-        cqi_threshold=num("cqi_threshold"),
-        stop_reason=as_str(d["stop_reason"], f"{where}.stop_reason"),
-    )
-
-
-def _comparison_from_json(d: JsonObject, where: str) -> Comparison:
-    def num(name: str) -> float:
-        return as_float(d[name], f"{where}.{name}")
-
-    def whole(name: str) -> int:
-        return as_int(d[name], f"{where}.{name}")
-
-    return Comparison(
-        rule_a=as_str(d["rule_a"], f"{where}.rule_a"),
-        rule_b=as_str(d["rule_b"], f"{where}.rule_b"),
-        n=whole("n"),
-        n_both=whole("n_both"),
-        n_a_only=whole("n_a_only"),
-        n_b_only=whole("n_b_only"),
-        n_neither=whole("n_neither"),
-        p_a=num("p_a"),
-        p_b=num("p_b"),
-        diff_success=num("diff_success"),
-        diff_success_ci=as_pair(d["diff_success_ci"], f"{where}.diff_success_ci"),
-        mcnemar_pvalue=num("mcnemar_pvalue"),
-        n_cqi_pairs=whole("n_cqi_pairs"),
-        diff_cqi_mean=num("diff_cqi_mean"),
-        diff_cqi_ci=as_pair(d["diff_cqi_ci"], f"{where}.diff_cqi_ci"),
-        confidence_level=num("confidence_level"),
-        diff_success_ci_method=as_str(
-            d["diff_success_ci_method"], f"{where}.diff_success_ci_method"
-        ),
-    )
+    cqi = {
+        name: _record_from_json(Statistic, stat, f"{where}.cqi.{name}")
+        for name, stat in as_object(d["cqi"], f"{where}.cqi").items()
+    }
+    return _record_from_json(SuccessEstimate, d, where, cqi=cqi, records=())
 
 
 def _pair_of(name: str, rules: Mapping[str, Rule], where: str) -> RulePair:
@@ -1017,7 +959,7 @@ def _section_from_json(name: str, d: JsonObject, rules: Mapping[str, Rule]) -> S
         obj = as_object(c, at)
         tests[cname] = PairedTest(
             _pair_of(cname, rules, at),
-            _comparison_from_json(obj, at),
+            _record_from_json(Comparison, obj, at),
             as_float(obj["mcnemar_pvalue_holm"], f"{at}.mcnemar_pvalue_holm"),
         )
     return SectionResult(
@@ -1034,88 +976,42 @@ def _dependence_from_json(key: str, d: JsonObject) -> DependenceRow:
     where = f"summary.json state_dependence.{key}"
     if "skipped" in d:
         return DependenceRow(key, None, as_str(d["skipped"], f"{where}.skipped"))
-
-    def floats(v: JsonValue, at: str) -> tuple[float, ...]:
-        return tuple(as_float(x, at) for x in as_list(v, at))
-
-    curves: dict[str, DependenceCurve] = {}
-    for name, c in as_object(d["curves"], f"{where}.curves").items():
-        at = f"{where}.curves.{name}"
-        obj = as_object(c, at)
-        curves[name] = DependenceCurve(
-            feature=as_str(obj["feature"], f"{at}.feature"),
-            grid=floats(obj["grid"], f"{at}.grid"),
-            linear_pd_s=floats(obj["linear_pd_s"], f"{at}.linear_pd_s"),
-            bin_centers=floats(obj["bin_centers"], f"{at}.bin_centers"),
-            bin_mean_s=floats(obj["bin_mean_s"], f"{at}.bin_mean_s"),
-            bin_sem_s=floats(obj["bin_sem_s"], f"{at}.bin_sem_s"),
-            bin_count=tuple(as_int(x, at) for x in as_list(obj["bin_count"], at)),
-        )
+    curves = {
+        name: _record_from_json(DependenceCurve, c, f"{where}.curves.{name}")
+        for name, c in as_object(d["curves"], f"{where}.curves").items()
+    }
     coef = as_object(d["coef"], f"{where}.coef")
-    result = CloseTimeDependence(
-        n=as_int(d["n"], f"{where}.n"),
-        n_never_closed=as_int(d["n_never_closed"], f"{where}.n_never_closed"),
-        features=tuple(as_str(f, where) for f in as_list(d["features"], f"{where}.features")),
-        intercept_s=as_float(d["intercept_s"], f"{where}.intercept_s"),
+    result = _record_from_json(
+        CloseTimeDependence,
+        d,
+        where,
         coef={k: as_float(v, f"{where}.coef.{k}") for k, v in coef.items()},
-        r2=as_float(d["r2"], f"{where}.r2"),
-        close_time_sd_s=as_float(d["close_time_sd_s"], f"{where}.close_time_sd_s"),
         curves=curves,
     )
     return DependenceRow(key, result)
 
 
 def _cell_from_json(d: JsonObject, where: str) -> RegionCell:
-    estimates: dict[str, CellEstimate] = {}
-    for key, e in as_object(d["estimates"], f"{where}.estimates").items():
-        at = f"{where}.estimates.{key}"
-        obj = as_object(e, at)
-        estimates[key] = CellEstimate(
-            as_int(obj["n"], f"{at}.n"),
-            as_int(obj["k"], f"{at}.k"),
-            as_float(obj["p_hat"], f"{at}.p_hat"),
-            as_pair(obj["ci_exact"], f"{at}.ci_exact"),
-            as_float(obj["mean_cqi"], f"{at}.mean_cqi"),
-        )
+    estimates = {
+        key: _record_from_json(CellEstimate, e, f"{where}.estimates.{key}")
+        for key, e in as_object(d["estimates"], f"{where}.estimates").items()
+    }
     comparisons = {
-        name: _comparison_from_json(as_object(c, f"{where}.comparisons.{name}"), where)
+        name: _record_from_json(Comparison, c, f"{where}.comparisons.{name}")
         for name, c in as_object(d["comparisons"], f"{where}.comparisons").items()
     }
-    return RegionCell(
-        as_pair(d["distance_m"], f"{where}.distance_m"),
-        as_pair(d["omega_rad_s"], f"{where}.omega_rad_s"),
-        as_int(d["n"], f"{where}.n"),
-        estimates,
-        comparisons,
-    )
+    return _record_from_json(RegionCell, d, where, estimates=estimates, comparisons=comparisons)
 
 
 def _seeds_from_json(d: JsonObject) -> SeedSummary:
     from policy.seeds import SeedOutcome, SeedSummary
 
     where = "summary.json seeds"
-    outcomes = []
-    for i, o in enumerate(as_list(d["seeds"], f"{where}.seeds")):
-        at = f"{where}.seeds[{i}]"
-        obj = as_object(o, at)
-        outcomes.append(
-            SeedOutcome(
-                as_int(obj["seed"], f"{at}.seed"),
-                as_int(obj["n"], f"{at}.n"),
-                as_float(obj["p_success"], f"{at}.p_success"),
-                as_pair(obj["p_success_ci"], f"{at}.p_success_ci"),
-                as_float(obj["mean_cqi"], f"{at}.mean_cqi"),
-            )
-        )
-    return SeedSummary(
-        seeds=tuple(outcomes),
-        p_success_mean=as_float(d["p_success_mean"], f"{where}.p_success_mean"),
-        p_success_sd=as_float(d["p_success_sd"], f"{where}.p_success_sd"),
-        p_success_range=as_pair(d["p_success_range"], f"{where}.p_success_range"),
-        mean_cqi_mean=as_float(d["mean_cqi_mean"], f"{where}.mean_cqi_mean"),
-        mean_cqi_sd=as_float(d["mean_cqi_sd"], f"{where}.mean_cqi_sd"),
-        mean_cqi_range=as_pair(d["mean_cqi_range"], f"{where}.mean_cqi_range"),
+    outcomes = tuple(
+        _record_from_json(SeedOutcome, o, f"{where}.seeds[{i}]")
+        for i, o in enumerate(as_list(d["seeds"], f"{where}.seeds"))
     )
+    return _record_from_json(SeedSummary, d, where, seeds=outcomes)
 
 
 def _result_from_json(s: JsonObject, out_dir: Path) -> CompareResult:

@@ -13,7 +13,7 @@ from capture.config import PRESETS, is_reduced_preset
 from capture.settings import apply_quick as apply_quick_overlay
 from capture.settings import check_settings, load_settings_file, setting
 from capture.validation import MAX_RUNS
-from studies.compare.jsontypes import JsonObject, JsonValue
+from studies.compare.jsontypes import JsonObject
 from studies.compare.records import (
     CONTROL_KEYS,
     POLICY_ACTIONS,
@@ -21,6 +21,7 @@ from studies.compare.records import (
     SECOND_POLICY,
     ReportInputError,
 )
+from studies.outputs import JSONValue
 from studies.runner import HasRunner, runner_setting
 
 __all__ = ["CompareSettings", "apply_quick", "load_settings"]
@@ -92,7 +93,7 @@ class CompareSettings(HasRunner):
     omega_bins: int = setting(2, toml="study.omega_bins", minimum=1, maximum=100)
     n_bootstrap: int = setting(2000, toml="study.n_bootstrap", minimum=0, maximum=MAX_RUNS)
     baseline_config: str | None = setting(None, toml="baseline.config", kind="", relative=True)
-    baseline_overrides: dict[str, JsonValue] = setting(  # noqa: RUF009  (a dataclass field)
+    baseline_overrides: dict[str, JSONValue] = setting(  # noqa: RUF009  (a dataclass field)
         toml="baseline.overrides", kind="", default_factory=dict
     )
     policy_config: str | None = setting(None, toml="policy.config", kind="", relative=True)
@@ -243,7 +244,7 @@ def _baseline_fields() -> set[str]:
     return {f.name for f in fields(BaselineSettings)} - {"quick", "reduced"}
 
 
-def _check_baseline_overrides(table: object) -> dict[str, JsonValue]:
+def _check_baseline_overrides(table: object) -> dict[str, JSONValue]:
     """``[baseline] overrides``: BaselineSettings fields (TOML arrays as tuples)."""
     where = "[baseline] overrides"
     if not isinstance(table, Mapping):

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Protocol, SupportsFloat
+from typing import TYPE_CHECKING, SupportsFloat, TypeAlias
 
 if TYPE_CHECKING:
     from reliability import SuccessEstimate
+    from studies.compare.records import CellEstimate
     from studies.compare.result import CloseTimeStats
 
 __all__ = [
@@ -28,18 +29,10 @@ SECTION_TITLES = {
 }
 
 
-class Proportion(Protocol):
-    """Successes of a rule's runs: a :class:`reliability.SuccessEstimate`, or a DoE region's
-    :class:`~studies.compare.records.CellEstimate`."""
-
-    @property
-    def n(self) -> int: ...
-    @property
-    def k(self) -> int: ...
-    @property
-    def p_hat(self) -> float: ...
-    @property
-    def ci_exact(self) -> tuple[float, float]: ...
+#: Successes of a rule's runs (``n``, ``k``, ``p_hat``, ``ci_exact``): a
+#: :class:`reliability.SuccessEstimate`, or a DoE region's
+#: :class:`~studies.compare.records.CellEstimate`.
+Proportion: TypeAlias = "SuccessEstimate | CellEstimate"
 
 
 #: A number of a table cell (None, NaN: "n/a").

@@ -88,17 +88,21 @@ def _md(res: Any) -> str:
     return (res.out_dir / "report.md").read_text(encoding="utf-8")
 
 
-@pytest.mark.slow  # a whole comparison study
-def test_a_policy_that_reads_the_state_beats_its_random_control(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+@pytest.mark.slow  # a whole comparison study each
+@pytest.mark.parametrize(
+    ("policy_cls", "beats"),
+    [pytest.param(StateReadingPolicy, True, id="reads-the-state"), (ClockPolicy, False)],
+)
+def test_the_report_says_whether_the_policy_beats_its_random_control(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, policy_cls: type, beats: bool
 ) -> None:
-    res = _study(tmp_path, monkeypatch, StateReadingPolicy)
+    """A policy that reads the state beats its random state-blind control and its close time
+    follows distance; a clock does neither.  Either way the controls run on the policy's own
+    close times, on the same runs."""
+    res = _study(tmp_path, monkeypatch, policy_cls)
     md = _md(res)
     c = res.comparisons["doe"]["policy_vs_random_close"]
-    assert c.n == 40 and c.n_a_only > c.n_b_only
-    assert res.holm["doe"]["policy_vs_random_close"] < 0.05
-    assert "beats the random state-blind control" in md
-    # the controls ran on the policy's own close times, on the same runs
+    assert c.n == 40
     random_rule = res.summary["controls"]["random_close_rule_id"]
     assert res.estimates["doe"]["random_close"].rule_id == random_rule
     policy_times = sorted(r["close_time_s"] for r in res.estimates["doe"]["policy"].records)
@@ -106,25 +110,22 @@ def test_a_policy_that_reads_the_state_beats_its_random_control(
     assert median == policy_times[19]  # the lower median of 40 observed close times
     ctrl_times = [r["close_time_s"] for r in res.estimates["doe"]["random_close"].records]
     assert set(ctrl_times) <= set(policy_times)
-    # close time against the scenario: the policy follows distance, the random control not
+    # close time against the scenario, in the report and its summary
     dep = res.dependence
-    assert dep["policy"].result.r2 > 0.9
-    assert dep["policy"].result.coef["distance_m"] == pytest.approx(0.6, abs=0.1)
     assert dep["random_close"].result.r2 < 0.3
     assert "What the policy learned" in md and "dependence.png" in md
     assert (res.out_dir / "figures" / "dependence.png").stat().st_size > 1000
     assert res.summary["state_dependence"]["policy"]["r2"] == dep["policy"].result.r2
-
-
-@pytest.mark.slow  # a whole comparison study
-def test_a_clock_does_not_beat_its_random_control(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    res = _study(tmp_path, monkeypatch, ClockPolicy)
-    md = _md(res)
-    assert res.holm["doe"]["policy_vs_random_close"] >= 0.05
-    assert "does not beat the random state-blind control" in md
-    assert res.dependence["policy"].result.r2 < 0.3
+    if beats:
+        assert c.n_a_only > c.n_b_only
+        assert res.holm["doe"]["policy_vs_random_close"] < 0.05
+        assert "beats the random state-blind control" in md
+        assert dep["policy"].result.r2 > 0.9  # the policy follows distance
+        assert dep["policy"].result.coef["distance_m"] == pytest.approx(0.6, abs=0.1)
+    else:
+        assert res.holm["doe"]["policy_vs_random_close"] >= 0.05
+        assert "does not beat the random state-blind control" in md
+        assert dep["policy"].result.r2 < 0.3
 
 
 @pytest.mark.slow  # a whole comparison study
