@@ -936,13 +936,25 @@ def _estimate_from_json(d: JsonObject, where: str) -> SuccessEstimate:
     return _record_from_json(SuccessEstimate, d, where, cqi=cqi, records=())
 
 
-def _pair_of(name: str, rules: Mapping[str, Rule], where: str) -> RulePair:
-    """The pair of rules a comparison name ``<key a>_vs_<key b>`` compares."""
-    for a in rules:
-        b = name.removeprefix(f"{a}_vs_")
-        if b != name and b in rules:
-            return RulePair(rules[a], rules[b])
-    raise ValueError(f"{where}: {name!r} does not name a pair of the summary's rules")
+def _pair_of(name: str, d: JsonObject, rules: Mapping[str, Rule], where: str) -> RulePair:
+    """The pair of rules a comparison entry compares: the rules whose ids are its ``rule_a``
+    and ``rule_b`` (where two rules share an id, the pair whose :attr:`RulePair.key` is the
+    entry's name)."""
+    ids = as_str(d["rule_a"], f"{where}.rule_a"), as_str(d["rule_b"], f"{where}.rule_b")
+    pairs = [
+        RulePair(a, b)
+        for a in rules.values()
+        for b in rules.values()
+        if (a.rule_id, b.rule_id) == ids and a.key != b.key
+    ]
+    if len(pairs) > 1:
+        pairs = [p for p in pairs if p.name == name]
+    if len(pairs) != 1:
+        raise ValueError(
+            f"{where}: rule_a {ids[0]!r} and rule_b {ids[1]!r} are not one pair of the "
+            "summary's rules"
+        )
+    return pairs[0]
 
 
 def _section_from_json(name: str, d: JsonObject, rules: Mapping[str, Rule]) -> SectionResult:
@@ -958,7 +970,7 @@ def _section_from_json(name: str, d: JsonObject, rules: Mapping[str, Rule]) -> S
         at = f"{where}.comparisons.{cname}"
         obj = as_object(c, at)
         tests[cname] = PairedTest(
-            _pair_of(cname, rules, at),
+            _pair_of(cname, obj, rules, at),
             _record_from_json(Comparison, obj, at),
             as_float(obj["mcnemar_pvalue_holm"], f"{at}.mcnemar_pvalue_holm"),
         )
