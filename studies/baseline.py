@@ -6,8 +6,9 @@ Optimises the close time for one scenario by reliability-based Bayesian optimisa
 the optimised time over the whole DoE (seed Table 4), fits the scenario-aware baseline
 (:func:`surrogates.fit_scenario_aware`: BO on a Latin hypercube of DoE scenarios, then a GP map
 from the launch-time scenario estimate to the close time), evaluates the single fixed time and
-the scenario-aware rule over the DoE on the same common-random-number runs with the paired
-test, and writes a report directory:
+the scenario-aware rule over the DoE on the same common-random-number runs (each run flown once
+for both, :func:`reliability.rule_flights.estimate_rules`) with the paired test, and writes a
+report directory:
 
 - ``history.json``: every evaluated close time (k, n, p-hat, mean CQI) and the incumbent per
   iteration;
@@ -64,6 +65,7 @@ if TYPE_CHECKING:
     from studies.outputs import JSONObject
     from surrogates.grid import GridResult
     from surrogates.optimise import BOSettings, OptimisationResult
+    from surrogates.scenario_aware import LeaveOneOutError, ScenarioAwareFit
 
 __all__ = ["BaselineSettings", "load_settings", "run_baseline"]
 
@@ -335,7 +337,8 @@ def run_baseline(
 
     from capture.config import CaptureConfig, preset
     from capture.scenario import DoESampler, Scenario
-    from reliability import MonteCarlo, estimate
+    from reliability import MonteCarlo
+    from reliability.rule_flights import estimate_rules
     from surrogates.grid import grid_search
     from surrogates.optimise import optimise_close_time
 
@@ -384,19 +387,20 @@ def run_baseline(
         )
         wall["grid_s"] = time.perf_counter() - t0
         say(f"  grid optimum {grid.best_close_time_s:.2f} s, p-hat {grid.best.p_hat:.3f}")
+        ctx = _Context(settings, mc, say, label, wall, out_dir)
+        fitted = _fit_scenario_aware(ctx) if settings.sa_enabled else None
+        # the optimised time and the scenario-aware rule over the same DoE runs, each run flown
+        # once for both (reliability.rule_flights: outcomes bit-identical to one at a time)
         t0 = time.perf_counter()
-        doe = estimate(
-            result.best_close_time_s,
+        doe, *sa_doe = estimate_rules(
+            [result.best_close_time_s, *([] if fitted is None else [fitted[0].rule])],
             DoESampler(),
-            n=settings.doe_n,
-            seed=settings.seed,
+            settings.doe_n,
+            settings.seed,
             mc=mc.replace(study="baseline:doe"),
         )
         wall["doe_s"] = time.perf_counter() - t0
-        sa = None
-        if settings.sa_enabled:
-            ctx = _Context(settings, mc, say, label, wall, out_dir)
-            sa = _scenario_aware(ctx, doe, result)
+        sa = None if fitted is None else _scenario_aware(ctx, fitted, doe, sa_doe[0], result)
     conf = result.confirmation
     summary = _summary(settings, result, grid, doe, sa, wall)
     best_on_bound = bool(summary["best_on_bound"])
@@ -431,15 +435,12 @@ def run_baseline(
     return summary
 
 
-def _scenario_aware(ctx: _Context, doe: SuccessEstimate, result: OptimisationResult) -> JSONObject:
-    """Fit the scenario-aware rule, save it, and compare it with the fixed time over the DoE on
-    the same runs; the ``scenario_aware`` section of ``summary.json``."""
-    from capture.scenario import DoESampler
-    from reliability import compare, estimate
+def _fit_scenario_aware(ctx: _Context) -> tuple[ScenarioAwareFit, LeaveOneOutError]:
+    """Fit the scenario-aware rule (BO on a Latin hypercube of DoE scenarios, then the GP map),
+    save it as ``scenario_aware.json``; the fit and its leave-one-out error."""
     from surrogates.scenario_aware import fit_scenario_aware
 
-    settings, mc = ctx.settings, ctx.mc
-    say, label, wall, out_dir = ctx.say, ctx.label, ctx.wall, ctx.out_dir
+    settings, mc, say, label = ctx.settings, ctx.mc, ctx.say, ctx.label
     lo, hi = settings.bounds_s
     say(
         f"{label}scenario-aware baseline: BO for {settings.sa_n_scenarios} DoE scenarios "
@@ -460,28 +461,37 @@ def _scenario_aware(ctx: _Context, doe: SuccessEstimate, result: OptimisationRes
             + (" (on a bound)" if _on_bound(r.best_close_time_s, (lo, hi)) else "")
         ),
     )
-    wall["scenario_aware_fit_s"] = time.perf_counter() - t0
-    rule = fit.rule
-    rule.provenance = {
+    ctx.wall["scenario_aware_fit_s"] = time.perf_counter() - t0
+    fit.rule.provenance = {
         "training": fit.settings,
         "model_preset": settings.preset,
         "reduced": settings.reduced,
     }
-    rule.save(out_dir / "scenario_aware.json")
+    rule = fit.rule
+    rule.save(ctx.out_dir / "scenario_aware.json")
     loo = rule.cross_validated_error()
     say(
         f"  {rule.rule_id}: leave-one-out RMSE {loo.rmse_s:.2f} s, MAE {loo.mae_s:.2f} s "
         f"(predict-the-mean RMSE {loo.mean_predictor_rmse_s:.2f} s)"
     )
-    t0 = time.perf_counter()
-    sa_doe = estimate(
-        rule,
-        DoESampler(),
-        n=settings.doe_n,
-        seed=settings.seed,
-        mc=mc.replace(study="baseline:doe"),
-    )
-    wall["scenario_aware_doe_s"] = time.perf_counter() - t0
+    return fit, loo
+
+
+def _scenario_aware(
+    ctx: _Context,
+    fitted: tuple[ScenarioAwareFit, LeaveOneOutError],
+    doe: SuccessEstimate,
+    sa_doe: SuccessEstimate,
+    result: OptimisationResult,
+) -> JSONObject:
+    """The scenario-aware rule (``fitted``: :func:`_fit_scenario_aware`'s) against the fixed
+    time over the DoE on the same runs (``doe`` and ``sa_doe``); the ``scenario_aware``
+    section of ``summary.json`` (and ``scenario_aware.png``)."""
+    from reliability import compare
+
+    settings, say, label, out_dir = ctx.settings, ctx.say, ctx.label, ctx.out_dir
+    fit, loo = fitted
+    rule = fit.rule
     comp = compare(sa_doe, doe, seed=settings.seed)
     on_bound = fit.on_bound()
     sa: JSONObject = {
