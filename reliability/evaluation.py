@@ -3,11 +3,13 @@
 (:func:`evaluate`, :class:`Evaluation`).
 
 A run set is runs ``0 .. n-1`` of a study seed over a scenario source (one
-:class:`~capture.scenario.Scenario`, or a :class:`~capture.scenario.DoESampler`), kept under a
+:class:`~capture.scenario.Scenario`, or a :class:`~capture.scenario.DoESampler`) on a capture
+model (its own :class:`~capture.config.CaptureConfig`, or the evaluation's), kept under a
 study name in the result store; every rule runs on the same runs of each set (common random
 numbers), so any two rules of a set can be compared pairwise.  The comparison study's two
-sections are two run sets; later run sets (counterfactual flights) and rules (learned kinds)
-are more data, not more code::
+sections are two run sets, a fidelity study's nets one run set each (one scenario, each net's
+config); later run sets (counterfactual flights) and rules (learned kinds) are more data, not
+more code::
 
     sets = (RunSet("doe", "compare:doe", DoESampler(), n=100, seed=100),)
     ev = evaluate([make_rule("fixed", {"close_time_s": 24.15})], sets, mc=MonteCarlo(...))
@@ -16,10 +18,10 @@ are more data, not more code::
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
+from capture.config import CaptureConfig
 from capture.scenario import DoESampler, Scenario
 from reliability.context import MonteCarlo
 from reliability.estimate import SuccessEstimate
@@ -32,13 +34,17 @@ __all__ = ["Evaluation", "RunSet", "evaluate"]
 
 @dataclass(frozen=True)
 class RunSet:
-    """Runs ``0 .. n-1`` of ``seed`` over ``scenarios``, stored under the study ``study``.
+    """Runs ``0 .. n-1`` of ``seed`` over ``scenarios`` on the capture model ``config``, stored
+    under the study ``study``.
 
     :ivar name: its name in the evaluation (e.g. ``"doe"``), unique there.
     :ivar study: the study name of its runs in the result store (e.g. ``"compare:doe"``).
     :ivar scenarios: one scenario for every run, or a DoE sampler (run ``i`` draws its own).
     :ivar n: runs per rule (>= 1).
     :ivar seed: the study seed (>= 0): run ``i`` has the same scenario and noise for every rule.
+    :ivar config: the capture model of its runs (None: the evaluation's ``mc.config``); its
+        noise is ``config.uncertainty`` unless the evaluation's ``mc.uncertainty`` is given.
+        Run sets of different models (a fidelity study's nets) are one evaluation.
     """
 
     name: str
@@ -46,6 +52,7 @@ class RunSet:
     scenarios: Scenario | DoESampler
     n: int
     seed: int
+    config: CaptureConfig | None = None
 
     def __post_init__(self) -> None:
         for field_name in ("name", "study"):
@@ -56,6 +63,10 @@ class RunSet:
             raise ValueError(
                 f"RunSet.scenarios must be a Scenario or a DoESampler, got "
                 f"{type(self.scenarios).__name__}"
+            )
+        if self.config is not None and not isinstance(self.config, CaptureConfig):
+            raise ValueError(
+                f"RunSet.config must be a CaptureConfig or None, got {type(self.config).__name__}"
             )
         for field_name, lo in (("n", 1), ("seed", 0)):
             value = getattr(self, field_name)
@@ -108,7 +119,7 @@ def evaluate(
     :param rules: the rules, keys unique.
     :param run_sets: the run sets, names unique.
     :param mc: the capture model, runner, store and simulator of every run (its ``study`` is
-        replaced by each run set's).
+        replaced by each run set's, its ``config`` by a run set's own where it has one).
     :param n_bootstrap: bootstrap resamples of the CQI intervals.
     :param progress: progress bars.
     :param say: called with one line before each (run set, rule) starts (None: quiet).
@@ -127,7 +138,9 @@ def evaluate(
     for rule in rules:
         distinct.setdefault(rule.rule_id, rule)
     for run_set in run_sets:
-        set_mc = dataclasses.replace(mc, study=run_set.study)
+        set_mc = mc.replace(study=run_set.study)
+        if run_set.config is not None:
+            set_mc = set_mc.replace(config=run_set.config)
         if say is not None:
             for rule in distinct.values():
                 say(f"{run_set.name}: {rule.label} ({rule.rule_id}), {run_set.n} runs")

@@ -81,3 +81,47 @@ def test_capture_rules_share_flights_and_equal_their_own_estimates(
         alone = estimate(t, DoESampler(), 2, 5, mc=MonteCarlo(config=tiny_config), n_bootstrap=0)
         assert [r["cqi"] for r in got[key].records] == [r["cqi"] for r in alone.records]
     assert len(ev.table().to_pandas()) == 6  # one row a run and rule key
+
+
+def test_a_run_set_with_its_own_config_is_that_configs_estimate(
+    tiny_config: CaptureConfig, tmp_path: Path
+) -> None:
+    import dataclasses
+
+    stiff = dataclasses.replace(
+        tiny_config, net=dataclasses.replace(tiny_config.net, thread_stiffness_n_per_m=2.0e5)
+    )
+    rules = [make_rule("fixed", {"close_time_s": t}, key=f"at_{t:g}") for t in (0.3, 0.45)]
+    nominal = Scenario.nominal()
+    sets = [
+        RunSet("stiff", "ev:stiff", nominal, 2, 3, config=stiff),
+        RunSet("default", "ev:default", nominal, 2, 3),  # None: the evaluation's config
+    ]
+    shared, alone = tmp_path / "shared.sqlite", tmp_path / "alone.sqlite"
+    ev = evaluate(rules, sets, mc=MonteCarlo(config=tiny_config, store=shared), n_bootstrap=0)
+    assert ev.run_sets["stiff"].config is stiff and ev.run_sets["default"].config is None
+
+    def outcome(record: dict[str, object]) -> dict[str, object]:  # all but the timings
+        return {k: v for k, v in record.items() if "wall" not in k and "cpu" not in k}
+
+    for rs, config in ((sets[0], stiff), (sets[1], tiny_config)):
+        for rule in rules:
+            mc = MonteCarlo(config=config, store=alone, study=rs.study)
+            own = estimate(rule, rs.scenarios, rs.n, rs.seed, mc=mc, n_bootstrap=0)
+            got = ev.estimates[rs.name][rule.key]
+            assert got.rule_id == own.rule_id == rule.rule_id
+            assert [outcome(r) for r in got.records] == [outcome(r) for r in own.records]
+    stiff_cqi = [r["cqi"] for r in ev.estimates["stiff"]["at_0.45"].records]
+    assert stiff_cqi != [r["cqi"] for r in ev.estimates["default"]["at_0.45"].records]
+    # the same studies (ids hash the config) and rule ids in both stores
+    stored = []
+    for path in (shared, alone):
+        with ResultStore(path) as db:
+            stored.append(
+                sorted(
+                    (s["name"], s["study_id"], tuple(db.rules(s["study_id"]))) for s in db.studies()
+                )
+            )
+    assert stored[0] == stored[1] and len(stored[0]) == 2
+    with pytest.raises(ValueError, match=r"RunSet\.config must be a CaptureConfig or None, got"):
+        RunSet("a", "s", DoESampler(), 3, 1, config=30.0)  # type: ignore[arg-type]
