@@ -3,11 +3,13 @@
 Runs the nominal scenario (30 m, no spin) with seed Table 5 noise for a set of close times under
 the default thread stiffness / timestep and under stiffer, smaller-timestep references up to the
 Kevlar-like EA/L of the seed's threads, then writes ``docs/fidelity.md`` with mean CQI and
-success rate per model and the paired difference to the default.  Every model and close time is
-a :func:`reliability.estimate` on the same runs (study seed, sample indices 0..n-1: the same
-noise draws for every model), stored in one :class:`reliability.ResultStore`; intervals are
-reliability's (Wilson for success, bootstrap for the mean CQI, :func:`reliability.compare` for
-the paired differences).
+success rate per model and the paired difference to the default.  The study is one
+:func:`reliability.evaluation.evaluate` a round: the close times are its rules and the models
+its run sets (each with its own config), on the same runs (study seed, sample indices 0..n-1:
+the same noise draws for every model and close time; a model's run is flown once for all the
+close times); every model and close time is the :func:`reliability.estimate` of it alone,
+stored in one :class:`reliability.ResultStore`; intervals are reliability's (Wilson for
+success, bootstrap for the mean CQI, :func:`reliability.compare` for the paired differences).
 
 Resumable: the store keeps every finished run; a rerun only simulates what is missing.  Runs are
 added in steps of a few indices across all models, so an interrupted study stays balanced.
@@ -83,33 +85,46 @@ def run(
 ) -> None:
     """Run (or resume) the study: ``n`` runs per model and close time into ``store``.
 
+    Each round of :func:`plan` is one :func:`reliability.evaluation.evaluate`: the close times
+    (s) are its rules, the models its run sets (the nominal scenario, runs ``0 .. n_k-1`` of
+    :data:`SEED`, each model's config, stored under :func:`study_name`), so each run of a
+    model is flown once for all the close times, every outcome the one
+    :func:`reliability.estimate` of that model and close time gives alone, under the same
+    study and rule ids (``fixed:<t>``).
+
+    :param close_times_s: the close times (s); a repeated one is run once.
     :param simulator: stand-in simulator (tests); default :func:`capture.simulate`.
     """
-    from reliability import MonteCarlo, ResultStore, estimate
+    from reliability import MonteCarlo, ResultStore
+    from reliability.evaluation import RunSet, evaluate
+    from reliability.rules import make_rule
 
     wanted = [m for m in MODELS if m[0] in set(models)]
-    times = [float(t) for t in close_times_s]
+    times = list(dict.fromkeys(float(t) for t in close_times_s))
+    rules = [make_rule("fixed", {"close_time_s": t}, key=f"fixed:{t!r}") for t in times]
     store.parent.mkdir(parents=True, exist_ok=True)
+    if not (wanted and times):
+        return
     settings = runner if runner is not None else RunnerSettings("serial", 1)
     with ResultStore(store) as db, settings.make_runner() as pool:
+        mc = MonteCarlo(runner=pool, store=db, simulator=simulator)
         for n_k in plan(n):
-            for label, k, dt in wanted:
-                for t in times:
-                    est = estimate(
-                        t,
-                        Scenario.nominal(),
-                        n=n_k,
-                        seed=SEED,
-                        mc=MonteCarlo(
-                            config=model_config(k, dt),
-                            runner=pool,
-                            store=db,
-                            study=study_name(label),
-                            simulator=simulator,
-                        ),
-                        n_bootstrap=0,
-                    )
-                    if progress:
+            sets = [
+                RunSet(
+                    label,
+                    study_name(label),
+                    Scenario.nominal(),
+                    n_k,
+                    SEED,
+                    config=model_config(k, dt),
+                )
+                for label, k, dt in wanted
+            ]
+            ev = evaluate(rules, sets, mc=mc, n_bootstrap=0)
+            if progress:
+                for label, _, _ in wanted:
+                    for t, rule in zip(times, rules, strict=True):
+                        est = ev.estimates[label][rule.key]
                         print(f"[{n_k}/{n}] {label} T={t:g}: {est.k}/{est.n} success", flush=True)
 
 

@@ -1,5 +1,6 @@
-"""Study scripts: the fidelity study on reliability.estimate and the result store, with a
-synthetic simulator whose per-model outcomes are known exactly."""
+"""Study scripts: the fidelity study (one reliability.evaluation.evaluate a round: close times x
+models) and the result store, with a synthetic simulator whose per-model outcomes are known
+exactly, and on the tiny net's physics against reliability.estimate of each model alone."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from typing import Any
 
 import pytest
 
+from capture.config import CaptureConfig
 from capture.runspec import RunSpec
 from reliability.synthetic import RunSimulator, synthetic_outcome
 from studies import fidelity
@@ -56,6 +58,57 @@ def test_fidelity_report_pairs_runs_by_index(tmp_path: Path) -> None:
     fidelity.run(store, [16.0], 6, ["default"], simulator=sim, progress=False)
     est = fidelity.load_estimates(store)[("default", 16.0)]
     assert est.n == 6 and sorted(est.sample_indices) == list(range(6))
+
+
+def test_fidelity_runs_are_each_models_own_estimate_on_the_physics(
+    tiny_config: CaptureConfig, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Each model's runs, flown once for all close times, are bit for bit the
+    reliability.estimate of that model's config and close time alone, in the same studies
+    under the same rule ids (the tiny net standing in for the full one)."""
+    from dataclasses import replace
+
+    from capture.scenario import Scenario
+    from reliability import MonteCarlo, ResultStore, estimate
+
+    def tiny_model(stiffness_n_per_m: float, timestep_s: float) -> CaptureConfig:
+        return replace(
+            tiny_config,
+            net=replace(tiny_config.net, thread_stiffness_n_per_m=stiffness_n_per_m),
+            sim=replace(tiny_config.sim, timestep_s=timestep_s),
+        )
+
+    monkeypatch.setattr(fidelity, "model_config", tiny_model)
+    models = {m[0]: m for m in fidelity.MODELS if m[0] in ("default", "soft-1ms")}
+    shared, alone = tmp_path / "shared.sqlite", tmp_path / "alone.sqlite"
+    fidelity.run(shared, [0.3, 0.45, 0.3], 2, list(models), progress=False)
+
+    def outcome(record: dict[str, Any]) -> dict[str, Any]:  # all but the timings
+        return {k: v for k, v in record.items() if "wall" not in k and "cpu" not in k}
+
+    got = fidelity.load_estimates(shared)
+    assert sorted(got) == [(m, t) for m in ("default", "soft-1ms") for t in (0.3, 0.45)]
+    for label, k, dt in models.values():
+        for t in (0.3, 0.45):
+            mc = MonteCarlo(config=tiny_model(k, dt), store=alone, study=fidelity.study_name(label))
+            own = estimate(t, Scenario.nominal(), 2, fidelity.SEED, mc=mc, n_bootstrap=0)
+            assert got[(label, t)].rule_id == own.rule_id == f"fixed:{t!r}"
+            assert [outcome(r) for r in got[(label, t)].records] == [
+                outcome(r) for r in own.records
+            ]
+    stored = []
+    for path in (shared, alone):
+        with ResultStore(path) as db:
+            stored.append(
+                sorted(
+                    (s["name"], s["study_id"], sorted(db.rules(s["study_id"])))
+                    for s in db.studies()
+                )
+            )
+    assert stored[0] == stored[1] and [s[0] for s in stored[0]] == [
+        "fidelity:default",
+        "fidelity:soft-1ms",
+    ]
 
 
 def test_fidelity_plan_grows_in_steps(tmp_path: Path) -> None:
