@@ -13,7 +13,9 @@ Prints:
 - functions (and methods) over 150 lines (``def`` line to last line, docstring included);
 - the 10 longest parameter lists of public functions and methods (name without a leading
   underscore, in a public module and class; ``__init__`` of a public class counts), counting
-  every named parameter but ``self``/``cls`` and not ``*args``/``**kwargs``.
+  every named parameter but ``self``/``cls`` and not ``*args``/``**kwargs``;
+- the ``Any`` names of each package (``ast.Name`` / ``ast.Attribute`` nodes named ``Any``:
+  the architecture issue's measure of untyped code), with the files that hold them.
 
 Usage::
 
@@ -233,6 +235,22 @@ def _defs(tree: ast.Module, module: str, rel: str, module_public: bool) -> list[
     return out
 
 
+def any_names(root: Path) -> dict[str, int]:
+    """``Any`` names (``ast.Name`` / ``ast.Attribute`` nodes) per module file under ``root``
+    (paths relative to it), files without one left out."""
+    counts: dict[str, int] = {}
+    for path in module_files(root).values():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        n = sum(
+            (isinstance(node, ast.Name) and node.id == "Any")
+            or (isinstance(node, ast.Attribute) and node.attr == "Any")
+            for node in ast.walk(tree)
+        )
+        if n:
+            counts[str(path.relative_to(root))] = n
+    return counts
+
+
 def _public(name: str) -> bool:
     return not name.startswith("_")
 
@@ -277,6 +295,13 @@ def main() -> None:
     print("longest public parameter lists (top 10; *args/**kwargs not counted):")
     for f in public[:10]:
         print(f"  {f.n_params:3d}  {f.qualname}  ({f.path}:{f.line})")
+
+    names = any_names(root)
+    for package in PACKAGES:
+        held = {file: n for file, n in names.items() if Path(file).parts[0] == package}
+        most = sorted(held.items(), key=lambda item: -item[1])[:5]
+        where = ", ".join(f"{file} {n}" for file, n in most)
+        print(f"Any names in {package}/: {sum(held.values())}" + (f" ({where})" if where else ""))
 
 
 if __name__ == "__main__":
