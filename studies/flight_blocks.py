@@ -117,11 +117,13 @@ def unpack(blocks: Sequence[FlightBlock]) -> list[FlightBlock]:
     return done
 
 
-def flights_stored(path: Path) -> int:
-    """How many flights (observation sequences) the store at ``path`` holds (0: no store)."""
+def flights_stored(path: Path, *, immutable: bool = False) -> int:
+    """How many flights (observation sequences) the store at ``path`` holds (0: no store);
+    ``immutable``: a copy nobody writes to, read without the ``-shm``/``-wal`` files SQLite
+    would otherwise create beside a store in WAL mode."""
     if not path.is_file():
         return 0
-    conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    conn = sqlite3.connect(f"file:{path}?{'immutable=1' if immutable else 'mode=ro'}", uri=True)
     try:
         has = conn.execute(
             "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'flights'"
@@ -144,7 +146,7 @@ def snapshot(block: FlightBlock, preset: int = 9) -> int:
     finally:
         dst.close()
         src.close()
-    n_flights = flights_stored(copy)
+    n_flights = flights_stored(copy, immutable=True)
     tmp = block.archive.with_name(block.archive.name + ".part")
     with copy.open("rb") as src_file, lzma.open(tmp, "wb", preset=preset) as out:
         shutil.copyfileobj(src_file, out, 1 << 20)
@@ -161,7 +163,7 @@ def archived_flights(block: FlightBlock) -> int:
     with lzma.open(block.archive) as src, copy.open("wb") as dst:
         shutil.copyfileobj(src, dst, 1 << 20)
     try:
-        return flights_stored(copy)
+        return flights_stored(copy, immutable=True)
     finally:
         copy.unlink()
 

@@ -83,7 +83,13 @@ def test_a_snapshot_is_a_consistent_store_taken_while_it_is_written(tmp_path: Pa
     assert flights_stored(block.path) == 1
     with lzma.open(block.archive) as f:
         assert f.read(16) == b"SQLite format 3\x00"
-    # refresh rewrites an archive only where the store holds more flights than it
+    # refresh rewrites an archive only where the store holds more flights than it, and reads
+    # the archive without leaving files beside it (an archive of a store in WAL mode)
+    wal_mode = FlightBlock(0, 5, tmp_path / "runs-005-009.sqlite")
+    _store(wal_mode.path, 2)
+    wal_mode.archive.write_bytes(lzma.compress(wal_mode.path.read_bytes()))
+    assert refresh(wal_mode) is None
+    assert not [p.name for p in tmp_path.iterdir() if ".snapshot" in p.name]
     before = block.archive.stat().st_mtime_ns, block.archive.read_bytes()
     assert refresh(block) is None
     assert (block.archive.stat().st_mtime_ns, block.archive.read_bytes()) == before
