@@ -11,7 +11,11 @@ FlightRecord`) and captures each at every close time of a grid, storing as it go
 - each flight's observations at every decision instant up to the last grid time
   (:func:`pack_observations`: a compressed ``.npz`` of float64 columns, read back without
   pickle), the sensors a closing rule would have read: training data for rules learned from
-  the table (issue 33).
+  the table (issue 33);
+- with ``rules``, each closing rule's own outcome on the same flight (its close instant from
+  the flight's observations, :func:`capture.flights.evaluate_rules`), under the rule's id, as
+  :func:`reliability.rule_flights.estimate_rules` stores it: a held-out table that gives the
+  hindsight bound and every frozen rule's outcome from one flight a run (issue 34).
 
 A killed build resumes where it stopped: flights whose outcomes and observations are all
 stored are not flown again.  The result is a :class:`~reliability.flight_tables.
@@ -30,15 +34,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from capture.config import CaptureConfig
-from capture.flights import FlightRecord
-from capture.records import CaptureOutcome, Observation
+from capture.flights import FlightRecord, evaluate_rules
+from capture.records import CaptureOutcome, ClosingRule, Observation
 from capture.scenario import DoESampler
 from capture.uncertainty import UncertaintyModel
 from capture.validation import MAX_RUNS, InputError, check_int
 from reliability._progress import progress_bar
 from reliability.context import MonteCarlo
-from reliability.estimate import StudyArguments, rule_id_for, study_arguments
+from reliability.estimate import StudyArguments, _check_rule, rule_id_for, study_arguments
 from reliability.flight_tables import CloseTimeTable
+from reliability.rules import Rule
 from reliability.store import ResultStore
 
 __all__ = [
@@ -113,11 +118,13 @@ def unpack_observations(blob: bytes) -> dict[str, NDArray[np.float64]]:
 
 @dataclass(frozen=True)
 class FlightResult:
-    """One flight's outcomes (one per grid close time, in grid order) and observations."""
+    """One flight's outcomes (one per grid close time, in grid order), observations, and the
+    outcomes of the extra closing rules asked for (in their order)."""
 
     sample_index: int
     outcomes: tuple[CaptureOutcome, ...]
     observations: bytes
+    rule_outcomes: tuple[CaptureOutcome, ...] = ()
 
 
 def fly(
@@ -127,12 +134,16 @@ def fly(
     *,
     config: CaptureConfig,
     uncertainty: UncertaintyModel,
+    rules: Sequence[ClosingRule] = (),
 ) -> FlightResult:
-    """Fly DoE run ``(seed, sample_index)`` once and capture it at every close time."""
+    """Fly DoE run ``(seed, sample_index)`` once and capture it at every close time, and at
+    each of ``rules``' own close instants (each outcome bit-identical, but for timings, to
+    simulating that close time or rule alone)."""
     scenario = DoESampler().scenario_for_run(seed, sample_index)
     flight = FlightRecord(scenario, seed, sample_index, config=config, uncertainty=uncertainty)
     steps = [flight._run._to_step(float(t)) for t in close_times_s]
     outcomes = tuple(flight.outcome_at_step(s) for s in steps)
+    rule_outcomes = tuple(evaluate_rules(flight, rules)) if rules else ()
     last = min(max(steps) // flight.decision_steps, flight.n_decision_instants - 1)
     observations = []
     for k in range(last + 1):
@@ -140,7 +151,7 @@ def fly(
         if obs is None:  # the flight diverged before this instant
             break
         observations.append(obs)
-    return FlightResult(sample_index, outcomes, pack_observations(observations))
+    return FlightResult(sample_index, outcomes, pack_observations(observations), rule_outcomes)
 
 
 def _grid(close_times_s: Sequence[float], deadline_s: float) -> list[float]:
@@ -169,6 +180,7 @@ def build_table(
     store: ResultStore | None = None,
     read_stores: Sequence[ResultStore] = (),
     study: str = "default",
+    rules: Sequence[ClosingRule | Rule] = (),
     n_workers: int = 1,
     progress: bool = False,
 ) -> CloseTimeTable:
@@ -186,6 +198,12 @@ def build_table(
     :param read_stores: stores of earlier blocks of the same table (same config, noise and
         seed), read only: a flight complete in one of them is taken from it, not flown again.
     :param study: the study's name in the stores.
+    :param rules: closing rules also evaluated on every flight (close times, policies,
+        state-blind controls, :class:`~reliability.rules.Rule` s), each outcome stored under
+        the rule's id (a callable needs an id of its own, a ``rule_id`` attribute or a
+        :class:`~reliability.rules.Rule`); a rule whose id is a grid time's (``fixed:21.0``) is
+        that column.  A flight counts as stored only with every rule's outcome, so rules added
+        to a table fly its flights again.  The table returned is the grid's.
     :param n_workers: processes flying in parallel (joblib/loky; 1 flies here).
     :param progress: draw a progress bar on stderr.
     """
@@ -196,14 +214,15 @@ def build_table(
     start = check_int("start", start, minimum=0, maximum=MAX_RUNS)
     n_workers = check_int("n_workers", n_workers, minimum=1, maximum=1024)
     times = _grid(close_times_s, config.closing.close_deadline_s)
-    rules = [rule_id_for(t, None, required=True) for t in times]
+    grid_ids = [rule_id_for(t, None, required=True) for t in times]
+    extra_ids, extra = _extra_rules(rules, grid_ids, config)
     outcomes: dict[int, list[dict[str, Any]]] = {}
     todo = list(range(start, start + n))
     sid = ""
     key = flights_study(seed, config, uncertainty, study)
     for db in [*read_stores, *([store] if store is not None else [])]:
-        found = _stored_flights(db, rules, todo, key)
-        outcomes.update(found)
+        found = _stored_flights(db, [*grid_ids, *extra_ids], todo, key)
+        outcomes.update({i: found_i[: len(grid_ids)] for i, found_i in found.items()})
         todo = [i for i in todo if i not in found]
     if store is not None:
         sid = store.open_study(**key)
@@ -212,7 +231,9 @@ def build_table(
 
     def record(result: FlightResult) -> None:
         if store is not None:
-            for rid, out in zip(rules, result.outcomes, strict=True):
+            for rid, out in zip(
+                [*grid_ids, *extra_ids], [*result.outcomes, *result.rule_outcomes], strict=True
+            ):
                 store.add(sid, rid, [out])
             store.add_flight(sid, result.sample_index, result.observations)
         outcomes[result.sample_index] = [o.to_dict() for o in result.outcomes]
@@ -226,18 +247,44 @@ def build_table(
         bar.advance(n - len(todo))
         if n_workers == 1 or len(todo) <= 1:
             for i in todo:
-                record(fly(seed, i, times, config=config, uncertainty=uncertainty))
+                record(fly(seed, i, times, config=config, uncertainty=uncertainty, rules=extra))
                 bar.advance(1)
         else:
             from joblib import Parallel, delayed
 
             jobs = Parallel(n_jobs=min(n_workers, len(todo)), return_as="generator_unordered")
             for result in jobs(
-                delayed(fly)(seed, i, times, config=config, uncertainty=uncertainty) for i in todo
+                delayed(fly)(seed, i, times, config=config, uncertainty=uncertainty, rules=extra)
+                for i in todo
             ):
                 record(result)
                 bar.advance(1)
     return _table(times, outcomes, seed)
+
+
+def _extra_rules(
+    rules: Sequence[ClosingRule | Rule], grid_ids: Sequence[str], config: CaptureConfig
+) -> tuple[list[str], tuple[ClosingRule, ...]]:
+    """The ids and runnable rules of ``rules`` that are not grid columns, checked as
+    :func:`reliability.estimate` checks a rule; ids that repeat are refused."""
+    ids: list[str] = []
+    runnable: list[ClosingRule] = []
+    for given in rules:
+        closing = given.closing if isinstance(given, Rule) else given
+        try:
+            _check_rule(closing, config)
+            rid = rule_id_for(
+                closing, given.rule_id if isinstance(given, Rule) else None, required=True
+            )
+        except (TypeError, ValueError) as err:
+            raise InputError(f"rules: {err}") from None
+        if rid in grid_ids:
+            continue  # a grid time's column is its outcome
+        if rid in ids:
+            raise InputError(f"rules: the rule id {rid!r} is given twice")
+        ids.append(rid)
+        runnable.append(closing)
+    return ids, tuple(runnable)
 
 
 def flights_study(

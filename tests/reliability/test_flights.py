@@ -11,8 +11,12 @@ import reliability.flights as flights_module
 from capture import DoESampler, simulate
 from capture.config import CaptureConfig
 from capture.flights import FlightRecord
+from capture.records import ClosingRule, Observation
+from capture.validation import InputError
 from reliability import MonteCarlo, estimate
+from reliability.controls import EmpiricalCloseTimeRule
 from reliability.flights import build_table, unpack_observations
+from reliability.rules import Rule, make_rule
 from reliability.store import ResultStore
 
 SEED, N = 21, 3
@@ -136,3 +140,79 @@ def test_the_flights_command(tmp_path, tiny_toml, capsys) -> None:  # type: igno
     assert "--read-store" in cli_error(capsys, [*argv, "--read-store", str(tmp_path / "no")])
     assert "--grid-step-s" in cli_error(capsys, [*argv[:-2], "--grid-step-s", "0"])
     assert "--grid-stop-s" in cli_error(capsys, [*argv, "--grid-stop-s", "0.1"])
+
+
+def _spinning(obs: Observation) -> bool:
+    """A state-aware rule: close once 0.35 s have passed and the observed spin is not tiny."""
+    return bool(obs.time_s >= 0.35 and np.linalg.norm(obs.target_angular_velocity_rad_s) > 1e-3)
+
+
+class _Spinning:
+    """:func:`_spinning` with the id it is stored under."""
+
+    rule_id = "spinning"
+
+    def __call__(self, obs: Observation) -> bool:
+        return _spinning(obs)
+
+
+def test_rules_on_a_table_get_their_own_outcomes_from_its_flights(
+    tmp_path, tiny_config: CaptureConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:  # type: ignore[no-untyped-def]
+    """A held-out table: the grid plus each rule's own close instants from one flight a run,
+    each rule's outcomes what reliability.estimate gives it alone, stored under its id."""
+    grid = [0.2, 0.4]
+    control = EmpiricalCloseTimeRule([0.25, 0.3, 0.45])
+    fixed = make_rule("fixed", {"close_time_s": 0.3})  # a Rule: stored under its rule_id
+    spinning = _Spinning()
+    # 0.4 s is a grid column: not stored twice
+    rules: list[ClosingRule | Rule] = [0.45, fixed, control, spinning, 0.4]
+    path = tmp_path / "heldout.sqlite"
+    with ResultStore(path) as db:
+        plain = build_table(grid, N, SEED, config=tiny_config)
+        table = build_table(grid, N, SEED, config=tiny_config, store=db, rules=rules)
+        np.testing.assert_array_equal(table.cqi, plain.cqi)  # the grid is unchanged by rules
+        sid = db.find_study(
+            **flights_module.flights_study(SEED, tiny_config, tiny_config.uncertainty, "default")
+        )
+        assert sid is not None
+        assert sorted(db.rules(sid)) == sorted(
+            ["fixed:0.2", "fixed:0.4", "fixed:0.45", fixed.rule_id, control.rule_id, "spinning"]
+        )
+    fields = ("cqi", "success", "close_time_s", "diverged", "end_time_s", "n_locked")
+    cases: tuple[tuple[ClosingRule, str | None], ...] = (
+        (0.45, None),
+        (fixed.closing, fixed.rule_id),
+        (control, None),
+        (spinning, None),
+    )
+    fresh = MonteCarlo(config=tiny_config)
+    alone = [
+        estimate(r, DoESampler(), N, SEED, mc=fresh, rule_id=i, n_bootstrap=0) for r, i in cases
+    ]
+    closes = {float(r["close_time_s"]) for est in alone for r in est.records}
+    assert closes - set(grid)  # the rules closed at instants of their own, off the grid
+
+    # each rule's stored outcomes are what it gives alone; reading them simulates nothing
+    def no_flight(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a stored flight was flown again")
+
+    monkeypatch.setattr(capture.sim, "simulate_recorded", no_flight)
+    read = MonteCarlo(config=tiny_config, store=path)
+    for (rule, rid), est in zip(cases, alone, strict=True):
+        stored = estimate(rule, DoESampler(), N, SEED, mc=read, rule_id=rid, n_bootstrap=0)
+        assert [tuple(r[f] for f in fields) for r in stored.records] == [
+            tuple(r[f] for f in fields) for r in est.records
+        ], rid
+
+    # complete with its rules: a rerun flies nothing
+    monkeypatch.setattr(flights_module, "fly", no_flight)
+    with ResultStore(path) as db:
+        again = build_table(grid, N, SEED, config=tiny_config, store=db, rules=rules)
+    np.testing.assert_array_equal(again.cqi, table.cqi)
+    with pytest.raises(InputError, match="given twice"):
+        build_table(grid, N, SEED, config=tiny_config, rules=[0.3, fixed])
+    with pytest.raises(InputError, match="rule_id is required"):
+        build_table(grid, N, SEED, config=tiny_config, rules=[_spinning])
+    with pytest.raises(InputError, match="outside the allowed range"):
+        build_table(grid, N, SEED, config=tiny_config, rules=[-1.0])
