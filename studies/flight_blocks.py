@@ -268,6 +268,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--summary", type=Path, help="when complete, write the table's JSON here")
     p.add_argument(
+        "--rules",
+        type=Path,
+        help="closing rules also flown on every flight ([[rules]] tables: tethernet flights "
+        "--rules)",
+    )
+    p.add_argument(
         "--snapshot-only",
         action="store_true",
         help="only compress each block's store that holds more flights than its .xz into it "
@@ -300,6 +306,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         workers=args.workers,
         snapshot_every_s=60.0 * args.snapshot_every_min,
         summary=args.summary,
+        extra=() if args.rules is None else ("--rules", str(args.rules)),
     )
 
 

@@ -7,9 +7,13 @@ import contextlib
 import json
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from studies.cli import options
 from studies.cli.options import UserError
+
+if TYPE_CHECKING:
+    from reliability.rules import Rule
 
 __all__ = ["COMMAND"]
 
@@ -48,6 +52,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="a store of another block of this table, read only (repeatable): flights it "
         "holds are taken from it, not flown again; with them, --n/--start may span every block",
     )
+    p.add_argument(
+        "--rules",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="closing rules also evaluated on every flight, each at its own close instant and "
+        "stored under its rule id: the file's [[rules]] tables, as in a compare settings file "
+        "(key, kind, label, parameters; docs/rules.md); a flight is complete only with them",
+    )
     p.add_argument("--study", default="default", help="study name in the store")
     p.add_argument(
         "--workers", type=int, default=1, help="processes flying in parallel (default 1)"
@@ -80,6 +93,16 @@ def grid(start_s: float, stop_s: float, step_s: float) -> list[float]:
     return [round(start_s + k * step_s, 9) for k in range(n)]
 
 
+def _rules(path: Path | None) -> list[Rule]:
+    """The closing rules of ``--rules FILE`` (none without it)."""
+    if path is None:
+        return []
+    from studies.compare.settings import load_rules_file
+    from studies.compare.study import settings_rule
+
+    return [settings_rule(entry) for entry in load_rules_file(path).rules]
+
+
 def run(args: argparse.Namespace) -> int:
     """``tethernet flights``: build (or resume) the table and report it."""
     from capture.outputs import write_text
@@ -101,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
         check_store_path(path)
     if args.summary is not None and (args.summary.is_symlink() or args.summary.is_dir()):
         raise UserError(f"--summary {args.summary} is a link or a folder; give a file to write")
+    rules = _rules(args.rules)
     with contextlib.ExitStack() as stack:
         readers = [stack.enter_context(ResultStore(path)) for path in args.read_store]
         db = stack.enter_context(ResultStore(args.store))
@@ -114,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
             store=db,
             read_stores=readers,
             study=args.study,
+            rules=rules,
             n_workers=args.workers,
             progress=options.show_progress(args),
         )
@@ -126,6 +151,8 @@ def run(args: argparse.Namespace) -> int:
         "first_run": args.start,
         **summary,
     }
+    if rules:
+        summary["rules"] = {rule.key: rule.rule_id for rule in rules}
     if args.summary is not None:
         write_text(args.summary, json.dumps(summary, indent=1) + "\n")  # never through a link
     if args.json:

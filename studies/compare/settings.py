@@ -277,6 +277,28 @@ def load_settings(path: str | Path | None = None, *, quick: bool = False) -> Com
     )
 
 
+@dataclass(frozen=True)
+class RulesFile:
+    """A TOML file of ``[[rules]]`` tables only (``tethernet flights --rules``): closing rules
+    as a compare settings file declares them (key, kind, label, parameters), checked the same
+    way (:func:`load_rules_file`)."""
+
+    rules: tuple[JsonObject, ...] = setting((), toml="rules", kind="")
+
+    def __post_init__(self) -> None:
+        check_settings(self)
+        object.__setattr__(self, "rules", _checked_rules(self.rules))
+
+
+def load_rules_file(path: str | Path) -> RulesFile:
+    """The ``[[rules]]`` tables of ``path`` (a relative ``parameters.path`` is the file's
+    folder's), with the one settings loader.
+
+    :raises InputError: one line naming the file, the entry and the field.
+    """
+    return load_settings_file(RulesFile, Path(path), prepare=_prepare)
+
+
 def _prepare(data: dict[str, object], path: Path) -> dict[str, object]:
     """The parsed file with the paths of ``[[rules]]`` and ``[[quick.rules]]`` resolved and an
     older ``[quick.baseline]`` (baseline settings) moved to ``[quick.baseline.overrides]``."""

@@ -216,3 +216,50 @@ def test_rules_on_a_table_get_their_own_outcomes_from_its_flights(
         build_table(grid, N, SEED, config=tiny_config, rules=[_spinning])
     with pytest.raises(InputError, match="outside the allowed range"):
         build_table(grid, N, SEED, config=tiny_config, rules=[-1.0])
+
+
+def test_the_flights_command_flies_the_rules_of_a_file(
+    tmp_path, tiny_toml, tiny_config: CaptureConfig, capsys, monkeypatch: pytest.MonkeyPatch
+) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from studies.cli import main
+    from tests.helpers import cli_error
+
+    rules_file = tmp_path / "rules.toml"
+    rules_file.write_text(
+        '[[rules]]\nkey = "late"\nkind = "fixed"\nparameters = { close_time_s = 0.25 }\n\n'
+        '[[rules]]\nkey = "near"\nkind = "distance_below"\n'
+        "parameters = { distance_m = 100.0, min_time_s = 0.3 }\n"
+    )
+    store = tmp_path / "t.sqlite"
+    argv = ["flights", "--preset", "small", "--config", str(tiny_toml), "--store", str(store)]
+    argv += ["--n", "2", "--seed", "4", "--grid-start-s", "0.2", "--grid-stop-s", "0.4"]
+    argv += ["--grid-step-s", "0.1", "--no-progress"]
+    assert main([*argv, "--rules", str(rules_file), "--json"]) == 0
+    ids = json.loads(capsys.readouterr().out)["rules"]
+    late, near = (
+        make_rule("fixed", {"close_time_s": 0.25}),
+        make_rule("distance_below", {"distance_m": 100.0, "min_time_s": 0.3}),
+    )
+    assert ids == {"late": late.rule_id, "near": near.rule_id}
+    # each stored under its id, equal to the rule simulated alone, closed at its own instant
+    alone = {
+        rule.key: estimate(rule.closing, DoESampler(), 2, 4, mc=MonteCarlo(config=tiny_config))
+        for rule in (late, near)
+    }
+    monkeypatch.setattr(capture.sim, "simulate_recorded", None)  # reading simulates nothing
+    for rule, close_s in ((late, 0.25), (near, 0.3)):
+        stored = estimate(
+            rule.closing,
+            DoESampler(),
+            2,
+            4,
+            mc=MonteCarlo(config=tiny_config, store=store),
+            rule_id=rule.rule_id,
+        )
+        assert [r["cqi"] for r in stored.records] == [r["cqi"] for r in alone[rule.key].records]
+        assert [r["close_time_s"] for r in stored.records] == pytest.approx([close_s] * 2)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[[rules]]\nkey = "x"\nkind = "no-such-kind"\nparameters = {}\n')
+    assert "no-such-kind" in cli_error(capsys, [*argv, "--rules", str(bad)])
