@@ -24,6 +24,7 @@ and ``studies`` share it.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import stat
@@ -40,6 +41,7 @@ __all__ = [
     "check_no_links",
     "check_output_dir",
     "claim_output_dir",
+    "file_sha256",
     "marker_command",
     "record_outputs",
     "resolve_inside",
@@ -311,3 +313,12 @@ def write_bytes(path: Path, data: bytes, *, inside: Path | None = None) -> None:
 def write_text(path: Path, text: str, *, inside: Path | None = None) -> None:
     """:func:`write_bytes` of ``text`` in UTF-8."""
     write_bytes(path, text.encode("utf-8"), inside=inside)
+
+
+def file_sha256(path: Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

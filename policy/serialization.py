@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from capture.outputs import write_bytes
+from capture.outputs import file_sha256, write_bytes
 from policy.config import PolicyConfigError
 
 if TYPE_CHECKING:
@@ -96,15 +96,6 @@ def _refuse_pickle(path: Path, what: str) -> UnsafeFileError:
         "tethernet never loads one. Convert your own old model once with "
         "docs/convert_legacy_model.py (docs/safety.md)"
     )
-
-
-def file_sha256(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _write_json(path: Path, data: Any) -> None:

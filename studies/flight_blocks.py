@@ -36,7 +36,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["FlightBlock", "build", "main", "plan_blocks", "refresh", "snapshot", "unpack"]
+__all__ = [
+    "FlightBlock",
+    "build",
+    "main",
+    "plan_blocks",
+    "refresh",
+    "snapshot",
+    "stores_in",
+    "unpack",
+]
 
 _NAME = re.compile(r"^runs-(\d{3,})-(\d{3,})\.sqlite$")
 
@@ -115,6 +124,14 @@ def unpack(blocks: Sequence[FlightBlock]) -> list[FlightBlock]:
             tmp.replace(block.path)
             done.append(block)
     return done
+
+
+def stores_in(directory: Path) -> list[Path]:
+    """The block stores of the table in ``directory``, by first run, each committed ``.xz``
+    without a store beside it decompressed first (:func:`unpack`)."""
+    blocks = _present(directory)
+    unpack(blocks)
+    return [b.path for b in blocks]
 
 
 def flights_stored(path: Path, *, immutable: bool = False) -> int:

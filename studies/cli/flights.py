@@ -97,8 +97,7 @@ def _rules(path: Path | None) -> list[Rule]:
     """The closing rules of ``--rules FILE`` (none without it)."""
     if path is None:
         return []
-    from studies.compare.settings import load_rules_file
-    from studies.compare.study import settings_rule
+    from studies.compare.settings import load_rules_file, settings_rule
 
     return [settings_rule(entry) for entry in load_rules_file(path).rules]
 

@@ -8,12 +8,13 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from capture.config import PRESETS, is_reduced_preset
 from capture.settings import apply_quick as apply_quick_overlay
 from capture.settings import check_settings, load_settings_file, setting
 from capture.validation import MAX_RUNS
-from studies.compare.jsontypes import JsonObject
+from studies.compare.jsontypes import JsonObject, as_object, as_str
 from studies.compare.records import (
     CONTROL_KEYS,
     POLICY_ACTIONS,
@@ -24,7 +25,17 @@ from studies.compare.records import (
 from studies.outputs import JSONValue
 from studies.runner import HasRunner, runner_setting
 
-__all__ = ["CompareSettings", "apply_quick", "load_settings"]
+if TYPE_CHECKING:
+    from reliability.rules import Rule
+
+__all__ = [
+    "CompareSettings",
+    "RulesFile",
+    "apply_quick",
+    "load_rules_file",
+    "load_settings",
+    "settings_rule",
+]
 
 _DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "compare.toml"
 _SEED = 2**63 - 1
@@ -297,6 +308,27 @@ def load_rules_file(path: str | Path) -> RulesFile:
     :raises InputError: one line naming the file, the entry and the field.
     """
     return load_settings_file(RulesFile, Path(path), prepare=_prepare)
+
+
+def settings_rule(entry: JsonObject) -> Rule:
+    """The :class:`~reliability.rules.Rule` of one checked ``[[rules]]`` entry of the settings
+    (:attr:`CompareSettings.rules`), built by its registered kind.
+
+    :raises ReportInputError: when its kind cannot build it (e.g. a file it names is bad).
+    """
+    from reliability.rules import make_rule
+
+    key = as_str(entry["key"], "[[rules]] key")
+    label = entry.get("label")
+    try:
+        return make_rule(
+            as_str(entry["kind"], f"[[rules]] {key} kind"),
+            as_object(entry["parameters"], f"[[rules]] {key} parameters"),
+            key=key,
+            label=None if label is None else as_str(label, f"[[rules]] {key} label"),
+        )
+    except (OSError, ValueError) as err:
+        raise ReportInputError(f"[[rules]] {key}: {err}") from None
 
 
 def _prepare(data: dict[str, object], path: Path) -> dict[str, object]:

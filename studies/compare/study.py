@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from reliability.estimate import SuccessEstimate
-from reliability.rules import Rule, make_rule, rule_kind
+from reliability.rules import Rule, rule_kind
 from studies.compare import controls, inputs, phases
 from studies.compare.analysis import (
     conventions,
@@ -18,7 +18,7 @@ from studies.compare.analysis import (
     regions,
     state_dependence,
 )
-from studies.compare.jsontypes import JsonObject, as_object, as_str
+from studies.compare.jsontypes import as_str
 from studies.compare.plan import Plan, StudyRun
 from studies.compare.provenance import collect, describe_config
 from studies.compare.records import (
@@ -48,7 +48,7 @@ from studies.compare.result import (
     RenderInfo,
     SectionResult,
 )
-from studies.compare.settings import CompareSettings, apply_quick, load_settings
+from studies.compare.settings import CompareSettings, apply_quick, load_settings, settings_rule
 from studies.outputs import dumps, progress_printer, write_text
 
 if TYPE_CHECKING:
@@ -343,25 +343,6 @@ def _rules(
         sa_note = f"not evaluated: baseline report {plan.baseline_dir} has no scenario_aware.json"
         say(f"scenario-aware close time {sa_note}")
     return rules, sa_note
-
-
-def settings_rule(entry: JsonObject) -> Rule:
-    """The :class:`~reliability.rules.Rule` of one checked ``[[rules]]`` entry of the settings
-    (:attr:`CompareSettings.rules`), built by its registered kind.
-
-    :raises ReportInputError: when its kind cannot build it (e.g. a file it names is bad).
-    """
-    key = as_str(entry["key"], "[[rules]] key")
-    label = entry.get("label")
-    try:
-        return make_rule(
-            as_str(entry["kind"], f"[[rules]] {key} kind"),
-            as_object(entry["parameters"], f"[[rules]] {key} parameters"),
-            key=key,
-            label=None if label is None else as_str(label, f"[[rules]] {key} label"),
-        )
-    except (OSError, ValueError) as err:
-        raise ReportInputError(f"[[rules]] {key}: {err}") from None
 
 
 def _merge(into: Estimates, more: Mapping[str, Mapping[str, SuccessEstimate]]) -> None:

@@ -8,7 +8,7 @@ import html
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Block", "html_page", "markdown_page"]
+__all__ = ["REPORT_TITLE", "Block", "html_page", "markdown_page"]
 
 
 @dataclass(frozen=True)
@@ -55,20 +55,22 @@ window.addEventListener('load', function () {
 </script>"""
 
 
-def _title(reduced: bool) -> str:
-    return (
-        "REDUCED — " if reduced else ""
-    ) + "tethernet report: learned closing policy vs fixed and scenario-aware close times"
+#: The comparison report's title (``tethernet report``).
+REPORT_TITLE = "tethernet report: learned closing policy vs fixed and scenario-aware close times"
 
 
-def html_page(blocks: list[Block], fig_dir: Path, reduced: bool) -> str:
+def _title(reduced: bool, title: str) -> str:
+    return ("REDUCED — " if reduced else "") + title
+
+
+def html_page(blocks: list[Block], fig_dir: Path, reduced: bool, title: str = REPORT_TITLE) -> str:
     e = html.escape
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
-        f"<title>{e(_title(reduced))}</title>",
+        f"<title>{e(_title(reduced, title))}</title>",
         f"<style>{_CSS}</style></head><body>",
-        f"<h1>{e(_title(reduced))}</h1>",
+        f"<h1>{e(_title(reduced, title))}</h1>",
     ]
     for blk in blocks:
         if blk.kind == "banner":
@@ -101,8 +103,8 @@ def _md_cell(text: str) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
 
 
-def markdown_page(blocks: list[Block], reduced: bool) -> str:
-    lines = [f"# {_title(reduced)}", ""]
+def markdown_page(blocks: list[Block], reduced: bool, title: str = REPORT_TITLE) -> str:
+    lines = [f"# {_title(reduced, title)}", ""]
     for blk in blocks:
         if blk.kind == "banner":
             lines += [f"> **{blk.text}**", ""]

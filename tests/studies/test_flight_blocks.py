@@ -17,6 +17,7 @@ from studies.flight_blocks import (
     plan_blocks,
     refresh,
     snapshot,
+    stores_in,
     unpack,
 )
 
@@ -96,6 +97,19 @@ def test_a_snapshot_is_a_consistent_store_taken_while_it_is_written(tmp_path: Pa
     block.path.unlink()
     _store(block.path, 5)
     assert refresh(block) == 5
+
+
+def test_the_stores_of_a_folder_are_its_blocks_in_order_each_archive_unpacked(
+    tmp_path: Path,
+) -> None:
+    late, early = tmp_path / "runs-016-039.sqlite", tmp_path / "runs-000-015.sqlite"
+    _store(late, 2)
+    _store(early, 3)
+    early.with_name(early.name + ".xz").write_bytes(lzma.compress(early.read_bytes()))
+    early.unlink()
+    (tmp_path / "notes.txt").write_text("not a block")
+    assert stores_in(tmp_path) == [early, late]
+    assert flights_stored(early) == 3 and flights_stored(late) == 2
 
 
 def test_a_table_built_in_blocks_resumes_from_its_archives_and_reads_whole(

@@ -1,4 +1,4 @@
-"""The decisive comparison's primary analysis, as pre-registered (issue 34).
+"""The decisive comparison's primary family, as pre-registered (issue 34).
 
 ``docs/results/decisive/protocol.md`` fixes, before any held-out run: the held-out seed
 (34000), the number of flights (N = 400, no interim look, no early stopping), the three

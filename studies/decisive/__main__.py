@@ -1,0 +1,197 @@
+"""``python -m studies.decisive``: the decisive comparison's steps after the tables are flown.
+
+1. ``best-fixed``: F*, the grid time with the most successes on the training table (ties:
+   lower mean CQI, then the earlier time; protocol §4), printed as its ``[[rules]]`` entry;
+2. ``freeze``: every rule of the rules file built, its id and file hashes written to the
+   manifest (before the first held-out flight, protocol §3);
+3. ``report``: the protocol's analyses of the held-out flights, read from their stores (and
+   the contact-robustness flights'), into ``summary.json``, ``report.md``, ``report.html``.
+
+Examples::
+
+    python -m studies.decisive best-fixed docs/results/flights --seed 32000 --n 200
+    python -m studies.decisive freeze docs/results/decisive/rules.toml --l-star L_bi
+    python -m studies.decisive report docs/results/decisive/frozen.json \\
+        --held-out docs/results/decisive/held-out \\
+        --contact bouncy=docs/results/decisive/contact-bouncy \\
+        --contact mujoco-default=docs/results/decisive/contact-mujoco-default \\
+        --out docs/results/decisive
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from studies.decisive.primary import HELD_OUT_SEED, N_HELD_OUT
+
+#: The dense grid of every table (protocol §3): 12, 13, ..., 36 s.
+GRID_S: tuple[float, ...] = tuple(float(t) for t in range(12, 37))
+#: Contact-robustness flights per contact model (protocol §7).
+N_CONTACT = 150
+#: The training table's seed (protocol §3).
+TRAINING_SEED = 32000
+
+
+def _folder(text: str) -> Path:
+    path = Path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is not a folder of block stores")
+    return path
+
+
+def _contact(text: str) -> tuple[str, Path]:
+    from capture.config import contact_preset
+
+    name, sep, folder = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"--contact {text!r}: expected PRESET=FOLDER")
+    try:
+        contact_preset(name)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"--contact {text!r}: {err}") from None
+    return name, _folder(folder)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m studies.decisive",
+        description="The decisive comparison (docs/results/decisive/protocol.md): choose F*, "
+        "freeze the rules, and report the held-out analyses (nothing is simulated).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    best = sub.add_parser(
+        "best-fixed",
+        help="F*: the training table's grid time with the most successes",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    best.add_argument("table", type=_folder, help="the training table's folder of block stores")
+    best.add_argument("--seed", type=int, default=TRAINING_SEED, help="the table's study seed")
+    best.add_argument("--n", type=int, default=200, help="flights of the table to read")
+    fr = sub.add_parser(
+        "freeze",
+        help="build every rule of a rules file and write its manifest (ids, file hashes)",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    fr.add_argument("rules", type=Path, help="the [[rules]] file (keys F_star, F_BO, PPO_seed, …)")
+    fr.add_argument("--l-star", required=True, help="the key chosen as L* (SA, C, L_thr, L_bi)")
+    fr.add_argument("--manifest", type=Path, help="where to write it (frozen.json beside rules)")
+    rep = sub.add_parser(
+        "report",
+        help="the held-out analyses into summary.json, report.md and report.html",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    rep.add_argument("manifest", type=Path, help="the frozen rules' manifest (frozen.json)")
+    rep.add_argument("--held-out", type=_folder, required=True, help="the held-out table's folder")
+    rep.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="the held-out study seed")
+    rep.add_argument("--n", type=int, default=N_HELD_OUT, help="held-out flights (protocol §6)")
+    rep.add_argument(
+        "--contact",
+        type=_contact,
+        action="append",
+        default=[],
+        metavar="PRESET=FOLDER",
+        help="a contact model's flights (repeatable): preset name and its folder of stores",
+    )
+    rep.add_argument("--n-contact", type=int, default=N_CONTACT, help="flights per contact model")
+    rep.add_argument("--n-bootstrap", type=int, default=2000, help="bootstrap resamples")
+    rep.add_argument(
+        "--out", type=Path, default=Path("docs/results/decisive"), help="output folder"
+    )
+    rep.add_argument("--no-figures", action="store_true", help="write no figures")
+    return p
+
+
+def _best_fixed(args: argparse.Namespace) -> int:
+    from reliability.flights import build_table
+    from reliability.store import ResultStore
+    from studies.flight_blocks import stores_in
+
+    stores = [ResultStore(p) for p in stores_in(args.table)]
+    table = build_table(GRID_S, args.n, args.seed, read_stores=stores)
+    best = table.best_fixed_time()
+    print(
+        f"# F* = {best.close_time_s:g} s: {best.successes} of {best.n} training flights (seed "
+        f"{args.seed}); the optimum's bootstrap interval {best.time_interval_s[0]:g}–"
+        f"{best.time_interval_s[1]:g} s\n"
+        f'[[rules]]\nkey = "F_star"\nkind = "fixed"\nlabel = "F*: DoE-optimal fixed time"\n'
+        f"parameters = {{ close_time_s = {best.close_time_s!r} }}"
+    )
+    return 0
+
+
+def _freeze(args: argparse.Namespace) -> int:
+    from studies.decisive.frozen import freeze
+
+    manifest = args.manifest or args.rules.with_name("frozen.json")
+    frozen = freeze(args.rules, manifest, l_star=args.l_star)
+    for r in frozen.rules:
+        print(f"{r.key:9s} {r.rule_id}  ({len(r.files)} files)")
+    print(f"L* = {frozen.l_star}; manifest {manifest}")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from capture.config import CaptureConfig, contact_preset
+    from studies.compare.provenance import git_state, package_versions
+    from studies.decisive.analysis import analyse, read_held_out
+    from studies.decisive.frozen import load_frozen
+    from studies.decisive.report import protocol_commit_utc, write_report
+    from studies.flight_blocks import stores_in
+
+    frozen = load_frozen(args.manifest)
+    ids = frozen.rule_ids()
+    main = read_held_out(
+        stores_in(args.held_out),
+        ids,
+        seed=args.seed,
+        n=args.n,
+        grid_s=GRID_S,
+        n_bootstrap=args.n_bootstrap,
+    )
+    contact = {}
+    primary_ids = {k: ids[k] for k in ("L*", "F*", "PPO_seed", "F_BO")}
+    for name, folder in args.contact:
+        config = CaptureConfig(contact=contact_preset(name))
+        contact[name] = read_held_out(
+            stores_in(folder),
+            primary_ids,
+            seed=args.seed,
+            n=args.n_contact,
+            config=config,
+            n_bootstrap=args.n_bootstrap,
+        )
+    result = analyse(main, contact=contact, n_bootstrap=args.n_bootstrap)
+    provenance = {
+        "protocol_commit_utc": protocol_commit_utc(),
+        "frozen_utc": frozen.frozen_utc,
+        "contact_study_created_utc": {k: list(d.created_utc) for k, d in contact.items()},
+        "packages": package_versions(),
+        "git": dataclasses.asdict(git_state()),
+    }
+    path = write_report(result, args.out, provenance=provenance, figures=not args.no_figures)
+    for t in result.primary:
+        print(f"{t.name}: {t.verdict} (Holm p = {t.holm_pvalue:.4g})")
+    print(f"wrote {path}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one step; a user error is one line on stderr and exit status 2."""
+    from capture.validation import InputError
+
+    args = _parser().parse_args(argv)
+    step = {"best-fixed": _best_fixed, "freeze": _freeze, "report": _report}[args.command]
+    try:
+        return step(args)
+    except (InputError, ValueError, OSError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,260 @@
+"""The decisive comparison's report: ``summary.json``, ``report.md``, ``report.html`` and its
+figures, from a :class:`~studies.decisive.analysis.DecisiveResult` (nothing simulated).
+
+``summary.json`` holds the result under its own keys and the provenance (the protocol's
+commit time, the stores' registration times, versions) under ``provenance``, so a
+regeneration from the committed stores reproduces it but for ``provenance``.
+"""
+
+from __future__ import annotations
+
+import subprocess
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from reliability.compare import Comparison
+from studies.decisive.analysis import DecisiveResult
+from studies.decisive.primary import FAMILY_ALPHA, PrimaryTest
+from studies.outputs import dumps, write_text
+from studies.report.format import ci_text, number, signed
+from studies.report.page import Block, html_page, markdown_page
+
+__all__ = ["TITLE", "protocol_commit_utc", "write_report"]
+
+#: The report's title.
+TITLE = "tethernet decisive comparison: state-aware closing rules vs the best fixed close time"
+#: The protocol, relative to the repository root.
+PROTOCOL = "docs/results/decisive/protocol.md"
+
+
+def protocol_commit_utc(repo: Path = Path("."), path: str = PROTOCOL) -> str | None:
+    """The commit time (ISO 8601) of the protocol's first commit, or None without git."""
+    try:
+        out = subprocess.run(
+            ["git", "log", "--follow", "--format=%cI", "--", path],
+            cwd=repo,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.split()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return out[-1] if out else None
+
+
+def _utc(text: str) -> float:
+    import datetime as dt
+
+    return dt.datetime.fromisoformat(text).timestamp()
+
+
+def _figures(result: DecisiveResult, fig_dir: Path) -> list[Block]:
+    from studies.plots import save_figure, use_agg
+
+    use_agg()
+    import matplotlib.pyplot as plt
+
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    for name, curve in result.curves.items():
+        (line,) = ax.plot(curve.thresholds, curve.p, label=name)
+        ax.fill_between(curve.thresholds, curve.low, curve.high, color=line.get_color(), alpha=0.12)
+    ax.axvline(2.0, color="0.4", linestyle=":", linewidth=1)
+    ax.set_xlabel("success threshold c (success: target held and CQI < c)")
+    ax.set_ylabel("P[success] on the held-out flights")
+    ax.legend(fontsize=8, ncol=2)
+    save_figure(fig, fig_dir / "threshold_curves.png")
+    blocks = [
+        Block(
+            "figure",
+            "Each rule's P[success] against the success threshold c, with pointwise 95% "
+            "Clopper–Pearson intervals; the protocol's threshold is c = 2 (dotted).",
+            figure="threshold_curves.png",
+        )
+    ]
+    if result.bands:
+        fig, ax = plt.subplots(figsize=(7.5, 4.5))
+        for name, band in result.bands.items():
+            (line,) = ax.plot(band.thresholds, band.diff, label=f"{name} − F*")
+            ax.fill_between(
+                band.thresholds, band.low, band.high, color=line.get_color(), alpha=0.12
+            )
+        ax.axhline(0.0, color="0.3", linewidth=1)
+        ax.axvline(2.0, color="0.4", linestyle=":", linewidth=1)
+        ax.set_xlabel("success threshold c")
+        ax.set_ylabel("paired ΔP against F*")
+        ax.legend(fontsize=8, ncol=2)
+        save_figure(fig, fig_dir / "difference_bands.png")
+        level = next(iter(result.bands.values())).level
+        blocks.append(
+            Block(
+                "figure",
+                f"Paired difference of P[success at c] against F*, with simultaneous "
+                f"{100 * level:g}% bands (bootstrap over flights, max-|t|): a rule is ahead at "
+                "every threshold only where its whole band lies above 0. Measured coverage of "
+                "such bands on synthetic paired data: 93.5% at 400 flights, 91.5% at 150, for "
+                "a nominal 95% (protocol, Additions 4).",
+                figure="difference_bands.png",
+            )
+        )
+    return blocks
+
+
+def _test_row(name: str, c: Comparison) -> tuple[str, ...]:
+    """Test, discordant counts, ΔP with its interval, exact McNemar p."""
+    return (
+        name,
+        f"{c.n_a_only} / {c.n_b_only}",
+        f"{signed(c.diff_success)} {ci_text(c.diff_success_ci, signed=True)}",
+        f"{c.mcnemar_pvalue:.4g}",
+    )
+
+
+def _family_rows(tests: Sequence[PrimaryTest]) -> tuple[tuple[str, ...], ...]:
+    return tuple(
+        (*_test_row(t.name, t.comparison), f"{t.holm_pvalue:.4g}", t.verdict) for t in tests
+    )
+
+
+_TEST_HEADER = (
+    "test (a vs b)",
+    "discordant a only / b only",
+    "ΔP = P_a − P_b [95% Newcombe]",
+    "exact McNemar p",
+)
+_FAMILY_HEADER = (*_TEST_HEADER, "Holm-adjusted p", "verdict")
+
+
+def _blocks(
+    result: DecisiveResult, provenance: dict[str, object], figures: list[Block]
+) -> list[Block]:
+    b: list[Block] = [
+        Block(
+            "p",
+            f"Held-out flights: DoE runs 0–{result.n - 1} of study seed {result.seed}, every rule "
+            f"on the same flights (counterfactual flights: each run flown once, each outcome "
+            f"bit-identical to simulating the rule alone). The protocol ({PROTOCOL}) fixed the "
+            "question, the rules, the tests and N before the first of these flights.",
+        ),
+        Block("h2", "Primary family (protocol §5)"),
+        Block(
+            "table",
+            header=_FAMILY_HEADER,
+            rows=_family_rows(result.primary),
+        ),
+        Block(
+            "p",
+            f"A rule is shown better only when its Holm-adjusted p is below {FAMILY_ALPHA} and "
+            "its ΔP interval lies above 0; otherwise the interval bounds the lead the data allow.",
+        ),
+        Block("h2", "Each rule on the held-out flights"),
+    ]
+    rows = []
+    for s in result.rules.values():
+        rows.append(
+            (
+                s.name,
+                s.rule_id,
+                f"{number(s.p)} {ci_text(s.ci)} ({s.successes}/{s.n})",
+                f"{number(s.mean_cqi)} {ci_text(s.cqi_ci)}",
+                number(s.median_close_time_s, 1),
+                str(s.n_diverged),
+                str(s.n_never_closed),
+                number(s.gap_share, 2),
+            )
+        )
+    b.append(
+        Block(
+            "table",
+            header=(
+                "rule",
+                "id",
+                "P[success] [95% Clopper–Pearson] (k/n)",
+                "mean CQI [95% bootstrap]",
+                "median close (s)",
+                "diverged",
+                "never closed",
+                "share of the F*–hindsight gap",
+            ),
+            rows=tuple(rows),
+        )
+    )
+    if result.hindsight is not None:
+        h = result.hindsight
+        b.append(
+            Block(
+                "p",
+                f"Hindsight bound: {h.successes} of {h.n} flights ({number(h.p)} "
+                f"{ci_text(h.ci)}) are "
+                "captured by some time of the dense grid; no rule that closes on that grid can "
+                "capture more of them. The last column is each rule's lead over F* as a share of "
+                "the gap between F* and this bound.",
+            )
+        )
+    if result.secondary:
+        b += [
+            Block("h2", "Secondary tests (protocol §7: unadjusted)"),
+            Block(
+                "table",
+                header=_TEST_HEADER,
+                rows=tuple(_test_row(t.name, t.comparison) for t in result.secondary),
+            ),
+        ]
+    b += [Block("h2", "Threshold-free comparison"), *figures]
+    b += [Block("h2", "CQI terms per rule (means over the runs with a CQI)")]
+    b.append(
+        Block(
+            "table",
+            header=("rule", "mean CQI", "position term", "area term", "volume term"),
+            rows=tuple(
+                (
+                    s.name,
+                    number(s.mean_cqi),
+                    number(s.terms.get("position")),
+                    number(s.terms.get("area")),
+                    number(s.terms.get("volume")),
+                )
+                for s in result.rules.values()
+            ),
+        )
+    )
+    for preset, tests in result.contact.items():
+        b += [
+            Block("h2", f"Contact robustness: the primary family under '{preset}'"),
+            Block(
+                "table",
+                header=_FAMILY_HEADER,
+                rows=_family_rows(tests),
+            ),
+        ]
+    b += [Block("h2", "Provenance"), Block("pre", dumps(provenance, indent=2))]
+    return b
+
+
+def write_report(
+    result: DecisiveResult,
+    out: str | Path,
+    *,
+    provenance: Mapping[str, object] | None = None,
+    figures: bool = True,
+) -> Path:
+    """Write ``summary.json``, ``report.md``, ``report.html`` and ``figures/`` into ``out``.
+
+    :param provenance: what the summary records beside the result (commit times, versions);
+        with a ``protocol_commit_utc``, the summary also says whether every held-out store's
+        study was registered after it (``protocol_first``).
+    :return: the summary's path.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    prov = dict(provenance or {})
+    committed = prov.get("protocol_commit_utc")
+    if isinstance(committed, str) and result.created_utc:
+        prov["protocol_first"] = all(_utc(c) > _utc(committed) for c in result.created_utc)
+    summary = {**result.to_json(), "provenance": prov}
+    path = out / "summary.json"
+    write_text(path, dumps(summary, indent=2) + "\n")
+    blocks = _blocks(result, prov, _figures(result, out / "figures") if figures else [])
+    write_text(out / "report.md", markdown_page(blocks, False, TITLE))
+    write_text(out / "report.html", html_page(blocks, out / "figures", False, TITLE))
+    return path
