@@ -262,8 +262,7 @@ def build(
     return tethernet(argv)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m studies.flight_blocks``: see the module's docstring."""
+def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m studies.flight_blocks",
         description="Build (or resume) a dense close-time table in blocks of DoE runs, one "
@@ -291,11 +290,34 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--rules)",
     )
     p.add_argument(
+        "--config",
+        type=Path,
+        help="TOML file of the capture model (tethernet flights --config), e.g. a [contact] "
+        "preset for the contact-robustness flights",
+    )
+    p.add_argument(
+        "--preset",
+        choices=("full", "small", "tiny"),
+        help="model preset the --config file starts from (tethernet flights' default full)",
+    )
+    for flag, text in (
+        ("--grid-start-s", "first grid close time, s (tethernet flights' default 12)"),
+        ("--grid-stop-s", "last grid close time, s (default 36)"),
+        ("--grid-step-s", "grid spacing, s (default 1)"),
+    ):
+        p.add_argument(flag, type=float, help=text)
+    p.add_argument(
         "--snapshot-only",
         action="store_true",
         help="only compress each block's store that holds more flights than its .xz into it "
         "(fly nothing)",
     )
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m studies.flight_blocks``: see the module's docstring."""
+    p = _parser()
     args = p.parse_args(argv)
     if not args.directory.is_dir():
         p.error(f"directory {args.directory} is not a folder")
@@ -323,8 +345,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         workers=args.workers,
         snapshot_every_s=60.0 * args.snapshot_every_min,
         summary=args.summary,
-        extra=() if args.rules is None else ("--rules", str(args.rules)),
+        extra=_passed_through(args),
     )
+
+
+def _passed_through(args: argparse.Namespace) -> tuple[str, ...]:
+    """The ``tethernet flights`` options given to this command, for every block alike."""
+    out: list[str] = []
+    for name in ("rules", "config", "preset", "grid_start_s", "grid_stop_s", "grid_step_s"):
+        value = getattr(args, name)
+        if value is not None:
+            out += [f"--{name.replace('_', '-')}", str(value)]
+    return tuple(out)
 
 
 if __name__ == "__main__":

@@ -112,6 +112,27 @@ def test_the_stores_of_a_folder_are_its_blocks_in_order_each_archive_unpacked(
     assert flights_stored(early) == 3 and flights_stored(late) == 2
 
 
+def test_the_model_grid_and_rules_options_reach_every_block_unchanged(tmp_path: Path) -> None:
+    from studies.flight_blocks import _parser, _passed_through
+
+    base = [str(tmp_path), "--seed", "34000", "--n", "150"]
+    assert _passed_through(_parser().parse_args(base)) == ()
+    given = ["--rules", "r.toml", "--config", "bouncy.toml", "--preset", "small"]
+    given += ["--grid-start-s", "21", "--grid-stop-s", "21"]
+    assert _passed_through(_parser().parse_args([*base, *given])) == (
+        "--rules",
+        "r.toml",
+        "--config",
+        "bouncy.toml",
+        "--preset",
+        "small",
+        "--grid-start-s",
+        "21.0",
+        "--grid-stop-s",
+        "21.0",
+    )
+
+
 def test_a_table_built_in_blocks_resumes_from_its_archives_and_reads_whole(
     tmp_path: Path, tiny_toml: Path
 ) -> None:
