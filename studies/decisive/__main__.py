@@ -2,14 +2,17 @@
 
 1. ``best-fixed``: F*, the grid time with the most successes on the training table (ties:
    lower mean CQI, then the earlier time; protocol §4), printed as its ``[[rules]]`` entry;
-2. ``freeze``: every rule of the rules file built, its id and file hashes written to the
+2. ``select-ppo``: PPO_seed's and PPO_rel's checkpoint and action mode, read from the selection
+   table's stores, and whether another training block is due (protocol §4);
+3. ``freeze``: every rule of the rules file built, its id and file hashes written to the
    manifest (before the first held-out flight, protocol §3);
-3. ``report``: the protocol's analyses of the held-out flights, read from their stores (and
+4. ``report``: the protocol's analyses of the held-out flights, read from their stores (and
    the contact-robustness flights'), into ``summary.json``, ``report.md``, ``report.html``.
 
 Examples::
 
     python -m studies.decisive best-fixed docs/results/flights --seed 32000 --n 200
+    python -m studies.decisive select-ppo docs/results/selection
     python -m studies.decisive freeze docs/results/decisive/rules.toml --l-star L_bi
     python -m studies.decisive report docs/results/decisive/frozen.json \\
         --held-out docs/results/decisive/held-out \\
@@ -27,6 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from studies.decisive.primary import HELD_OUT_SEED, N_HELD_OUT
+from studies.decisive.selection import SELECTION_SEED
 
 #: The dense grid of every table (protocol §3): 12, 13, ..., 36 s.
 GRID_S: tuple[float, ...] = tuple(float(t) for t in range(12, 37))
@@ -72,6 +76,16 @@ def _parser() -> argparse.ArgumentParser:
     best.add_argument("table", type=_folder, help="the training table's folder of block stores")
     best.add_argument("--seed", type=int, default=TRAINING_SEED, help="the table's study seed")
     best.add_argument("--n", type=int, default=200, help="flights of the table to read")
+    sel = sub.add_parser(
+        "select-ppo",
+        help="the PPO checkpoints and action modes chosen on the selection flights",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    sel.add_argument("table", type=_folder, help="the selection table's folder of block stores")
+    sel.add_argument("--rules", type=Path, help="its rules file (default: TABLE/rules.toml)")
+    sel.add_argument("--seed", type=int, default=SELECTION_SEED, help="the table's study seed")
+    sel.add_argument("--n", type=int, default=200, help="selection flights to read")
+    sel.add_argument("--out", type=Path, help="also write the choice as JSON here")
     fr = sub.add_parser(
         "freeze",
         help="build every rule of a rules file and write its manifest (ids, file hashes)",
@@ -124,6 +138,30 @@ def _best_fixed(args: argparse.Namespace) -> int:
     return 0
 
 
+def _select_ppo(args: argparse.Namespace) -> int:
+    from studies.decisive.selection import block_decision, choose, read_policy_points
+    from studies.flight_blocks import stores_in
+    from studies.outputs import dumps, write_text
+
+    rules = args.rules or args.table / "rules.toml"
+    points = read_policy_points(rules, stores_in(args.table), seed=args.seed, n=args.n)
+    out: dict[str, object] = {"seed": args.seed, "n": args.n, "rules_file": str(rules)}
+    for objective, name in (("seed", "PPO_seed"), ("reliability", "PPO_rel")):
+        if not any(p.objective == objective for p in points):
+            continue
+        best, decision = choose(points, objective), block_decision(points, objective)
+        out[name] = {"chosen": best.to_json(), "next_block": decision.to_json()}
+        print(
+            f"{name}: {best.key} ({best.rule_id}), {best.successes}/{best.n} = {best.p:.3f}, "
+            f"mean CQI {best.mean_cqi:.3f}; next block: "
+            f"{'train' if decision.train_next else 'stop'} ({decision.reason})"
+        )
+    out["points"] = [p.to_json() for p in points]
+    if args.out is not None:
+        write_text(args.out, dumps(out, indent=2) + "\n")
+    return 0
+
+
 def _freeze(args: argparse.Namespace) -> int:
     from studies.decisive.frozen import freeze
 
@@ -138,14 +176,14 @@ def _freeze(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from capture.config import CaptureConfig, contact_preset
     from studies.compare.provenance import git_state, package_versions
-    from studies.decisive.analysis import analyse, read_held_out
+    from studies.decisive.analysis import analyse, read_flights
     from studies.decisive.frozen import load_frozen
     from studies.decisive.report import protocol_commit_utc, write_report
     from studies.flight_blocks import stores_in
 
     frozen = load_frozen(args.manifest)
     ids = frozen.rule_ids()
-    main = read_held_out(
+    main = read_flights(
         stores_in(args.held_out),
         ids,
         seed=args.seed,
@@ -157,7 +195,7 @@ def _report(args: argparse.Namespace) -> int:
     primary_ids = {k: ids[k] for k in ("L*", "F*", "PPO_seed", "F_BO")}
     for name, folder in args.contact:
         config = CaptureConfig(contact=contact_preset(name))
-        contact[name] = read_held_out(
+        contact[name] = read_flights(
             stores_in(folder),
             primary_ids,
             seed=args.seed,
@@ -185,7 +223,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     from capture.validation import InputError
 
     args = _parser().parse_args(argv)
-    step = {"best-fixed": _best_fixed, "freeze": _freeze, "report": _report}[args.command]
+    step = {
+        "best-fixed": _best_fixed,
+        "select-ppo": _select_ppo,
+        "freeze": _freeze,
+        "report": _report,
+    }[args.command]
     try:
         return step(args)
     except (InputError, ValueError, OSError) as err:

@@ -1,9 +1,9 @@
 """The decisive comparison's analyses of the held-out flights, read from their stores (protocol
 §5–§7): nothing here simulates.
 
-- :func:`read_held_out` reads every frozen rule's outcomes on the held-out flights (runs
-  ``0 .. n-1`` of the held-out seed, all of them or it refuses) and, for the main flights, the
-  dense grid's outcomes (the hindsight bound);
+- :func:`read_flights` reads rules' outcomes on a table's flights (runs ``0 .. n-1`` of its
+  seed, all of them or it refuses) from its block stores and, for the held-out flights, the
+  dense grid's outcomes (the hindsight bound); the selection step reads its candidates so too;
 - :func:`threshold_successes` re-reads each run's verdict at other success thresholds (the
   target held and CQI < c: the stored CQI and containment, no re-simulation);
 - :func:`difference_band` is the paired difference of two rules' P[CQI < c] over a range of
@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from capture.validation import InputError
 from reliability.compare import Comparison, compare
 from reliability.estimate import SuccessEstimate, binomial_intervals
-from studies.decisive.primary import HELD_OUT_SEED, N_HELD_OUT, PrimaryTest, primary_family
+from studies.decisive.primary import PrimaryTest, primary_family
 
 if TYPE_CHECKING:
     from capture.config import CaptureConfig
@@ -38,13 +38,13 @@ __all__ = [
     "THRESHOLDS",
     "DecisiveResult",
     "DifferenceBand",
-    "HeldOutData",
+    "FlightOutcomes",
     "RuleSummary",
     "SecondaryTest",
     "ThresholdCurve",
     "analyse",
     "difference_band",
-    "read_held_out",
+    "read_flights",
     "threshold_successes",
 ]
 
@@ -55,14 +55,15 @@ EXTRA_SECONDARY: tuple[tuple[str, str], ...] = (("PPO_rel", "F_BO"),)
 
 
 @dataclass(frozen=True)
-class HeldOutData:
-    """What the held-out stores hold for the frozen rules.
+class FlightOutcomes:
+    """What a table's stores hold for some rules (the frozen rules on the held-out flights, the
+    PPO candidates on the selection flights).
 
-    :ivar seed: the held-out study seed.
+    :ivar seed: the table's study seed.
     :ivar n: flights (runs ``0 .. n-1``).
     :ivar estimates: protocol name -> the rule's estimate over the n flights.
     :ivar table: the dense grid's outcomes on the same flights (None: not read).
-    :ivar created_utc: when the held-out study was registered in each store (ISO 8601, UTC).
+    :ivar created_utc: when the table's study was registered in each store (ISO 8601, UTC).
     """
 
     seed: int
@@ -72,29 +73,29 @@ class HeldOutData:
     created_utc: tuple[str, ...]
 
 
-def read_held_out(
+def read_flights(
     stores: Sequence[str | Path],
     rule_ids: Mapping[str, str],
     *,
-    seed: int = HELD_OUT_SEED,
-    n: int = N_HELD_OUT,
+    seed: int,
+    n: int,
     grid_s: Sequence[float] | None = None,
     config: CaptureConfig | None = None,
     uncertainty: UncertaintyModel | None = None,
     study: str = "default",
     n_bootstrap: int = 2000,
-) -> HeldOutData:
+) -> FlightOutcomes:
     """Every rule's outcomes on flights ``0 .. n-1`` of ``seed`` from the block stores.
 
-    :param stores: the held-out table's block stores (``runs-AAA-BBB.sqlite``), read only.
-    :param rule_ids: protocol name -> the id its outcomes are stored under
-        (:meth:`studies.decisive.frozen.FrozenRules.rule_ids`).
+    :param stores: the table's block stores (``runs-AAA-BBB.sqlite``), read only.
+    :param rule_ids: name -> the id its outcomes are stored under (for the held-out flights:
+        :meth:`studies.decisive.frozen.FrozenRules.rule_ids`).
     :param grid_s: the dense grid's close times (s) to read as a table (None: no table).
     :param config: the capture model the flights were flown with (default ``CaptureConfig()``;
         another contact preset for the contact-robustness flights).
     :param uncertainty: their noise model (default ``config.uncertainty``).
-    :raises InputError: when a rule lacks any of the n flights (the protocol's analysis runs
-        once, on all of them), or no store holds the study.
+    :raises InputError: when a rule lacks any of the n flights (every analysis of the protocol
+        reads all of them: no interim look), or no store holds the study.
     """
     from capture.config import CaptureConfig
     from reliability.flights import build_table, flights_study
@@ -126,7 +127,7 @@ def read_held_out(
             if len(got) != n:
                 raise InputError(
                     f"rule {name} ({rid}) has {len(got)} of the {n} flights of seed {seed} "
-                    "stored; the analysis runs once, on all of them (protocol §6)"
+                    "stored; the protocol's analyses read all of them (no interim look, §6)"
                 )
             estimates[name] = SuccessEstimate.from_outcomes(
                 [got[i] for i in range(n)],
@@ -150,7 +151,7 @@ def read_held_out(
     finally:
         for db in opened:
             db.close()
-    return HeldOutData(seed, n, estimates, table, tuple(sorted(created)))
+    return FlightOutcomes(seed, n, estimates, table, tuple(sorted(created)))
 
 
 def threshold_successes(
@@ -468,18 +469,18 @@ class DecisiveResult:
 
 
 def analyse(
-    data: HeldOutData,
+    data: FlightOutcomes,
     *,
-    contact: Mapping[str, HeldOutData] | None = None,
+    contact: Mapping[str, FlightOutcomes] | None = None,
     thresholds: Sequence[float] = THRESHOLDS,
     config: CaptureConfig | None = None,
     n_bootstrap: int = 2000,
 ) -> DecisiveResult:
     """The protocol's analyses of the held-out flights (nothing simulated).
 
-    :param data: :func:`read_held_out` of the main flights (with the dense table for the
+    :param data: :func:`read_flights` of the main flights (with the dense table for the
         hindsight bound).
-    :param contact: contact preset -> :func:`read_held_out` of its own flights (the primary
+    :param contact: contact preset -> :func:`read_flights` of its own flights (the primary
         family again, Holm within each).
     :param thresholds: the thresholds of the threshold-free comparison.
     :param config: the capture model of ``data`` (its convention reads the thresholds).

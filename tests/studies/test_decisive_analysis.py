@@ -23,7 +23,7 @@ from studies.decisive.__main__ import main as decisive
 from studies.decisive.analysis import (
     analyse,
     difference_band,
-    read_held_out,
+    read_flights,
     threshold_successes,
 )
 from studies.decisive.frozen import freeze, load_frozen
@@ -84,7 +84,7 @@ def test_the_analyses_read_every_rule_from_the_stores_and_agree_with_their_defin
     a, b = tmp_path / "runs-000-029.sqlite", tmp_path / "runs-030-059.sqlite"
     _write_store(a, seed, range(0, 30), P_RULE)
     _write_store(b, seed, range(30, 60), P_RULE)
-    data = read_held_out([a, b], IDS, seed=seed, n=n, grid_s=GRID_S, n_bootstrap=200)
+    data = read_flights([a, b], IDS, seed=seed, n=n, grid_s=GRID_S, n_bootstrap=200)
     assert {k: e.n for k, e in data.estimates.items()} == dict.fromkeys(IDS, n)
     assert len(data.created_utc) == 2
     result = analyse(data, n_bootstrap=200)
@@ -128,11 +128,11 @@ def test_no_analysis_before_every_flight_is_stored(tmp_path: Path) -> None:
     _write_store(path, seed, range(40), {k: v for k, v in P_RULE.items() if k != "P"})
     _write_store(path, seed, range(39), {"P": 0.8}, grid=False)
     with pytest.raises(InputError, match=r"rule PPO_seed \(P\) has 39 of the 40 flights"):
-        read_held_out([path], IDS, seed=seed, n=40)
+        read_flights([path], IDS, seed=seed, n=40)
     with pytest.raises(InputError, match=r"different configuration .*seed: 34000 -> 1"):
-        read_held_out([path], IDS, seed=1, n=40)
+        read_flights([path], IDS, seed=1, n=40)
     with pytest.raises(InputError, match="none of the 0 stores holds the flights of seed 1"):
-        read_held_out([], IDS, seed=1, n=40)
+        read_flights([], IDS, seed=1, n=40)
 
 
 def test_threshold_successes_refuse_records_scored_under_another_convention() -> None:
