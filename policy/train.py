@@ -98,6 +98,7 @@ __all__ = [
     "read_progress",
     "stages_of",
     "train",
+    "training_simulated_s",
 ]
 
 PROGRESS_COLUMNS = (
@@ -702,3 +703,25 @@ def read_progress(run_dir: str | Path) -> list[dict[str, float]]:
     path = Path(run_dir) / "progress.csv"
     with path.open(newline="", encoding="utf-8") as f:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def training_simulated_s(
+    run_dir: str | Path,
+    global_step: int,
+    decision_interval_s: float,
+    capture_window_s: float = 20.0,
+) -> float:
+    """Simulated seconds of the episodes a run finished by ``global_step`` (its training cost
+    in captures' currency), from its ``progress.csv``: each episode's flight to its close
+    instant (``length × decision_interval_s`` when it never closed) plus the capture window
+    when its capture was simulated (a finite CQI; a premature close ends the episode at once).
+    The closing delay (≤ 0.2 s an episode) is left out."""
+    total = 0.0
+    for row in read_progress(run_dir):
+        if row["global_step"] > global_step:
+            break
+        close = row["close_time_s"]
+        total += close if math.isfinite(close) else row["length"] * decision_interval_s
+        if math.isfinite(row["cqi"]):
+            total += capture_window_s
+    return total

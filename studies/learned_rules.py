@@ -32,12 +32,14 @@ import json
 import math
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from studies.cli.options import UserError, add_model_options, load_model
+from studies.outputs import json_ready
 from surrogates.flight_data import TrainingFlights
 from surrogates.learned_rules import KINDS, LearnedClosingRule
 from surrogates.learning_curve import FITTERS, LearningCurve, choose_best_rule, learning_curve
@@ -47,9 +49,18 @@ if TYPE_CHECKING:
     from capture.records import ClosingRule
     from capture.uncertainty import UncertaintyModel
     from policy.rule import PolicyClosingRule
+    from studies.decisive.selection import PolicyPoint
     from studies.outputs import JSONObject
 
-__all__ = ["checkpoint_points", "evaluate_on_flights", "main", "ppo_checkpoints", "write_results"]
+__all__ = [
+    "PPOCurvePoint",
+    "checkpoint_points",
+    "evaluate_on_flights",
+    "main",
+    "ppo_checkpoints",
+    "ppo_curve",
+    "write_results",
+]
 
 DEFAULT_GRID = [float(t) for t in range(12, 37)]
 
@@ -104,30 +115,119 @@ def _markdown(curve: LearningCurve) -> str:
     return "\n".join(lines)
 
 
-def _figure(curve: LearningCurve, path: Path) -> None:
-    import matplotlib
+def _cost_table(curve: LearningCurve, ppo: Sequence[PPOCurvePoint]) -> str:
+    """Each learner's final P on the held-out flights beside what its training simulated."""
+    rows = [
+        "",
+        "## What each learner's training cost",
+        "",
+        "| learner | trained on | P[success] | 95% CI | simulated seconds of training |",
+        "|---|---|---|---|---|",
+    ]
+    for kind in sorted({p.kind for p in curve.points}):
+        last = max((p for p in curve.points if p.kind == kind), key=lambda p: p.k)
+        rows.append(
+            f"| {kind} (learned) | {last.k} flights ({last.training_captures} captures) | "
+            f"{last.p:.3f} | {_fmt_ci(last.ci)} | {last.training_simulated_s:,.0f} |"
+        )
+    for q in sorted(ppo, key=lambda q: (q.point.objective, q.point.run, q.point.global_step)):
+        if q.point.actions != "median":
+            continue
+        rows.append(
+            f"| PPO {q.point.objective} ({Path(q.point.run).name}, median) | "
+            f"{q.point.global_step:,} steps | {q.point.p:.3f} | {_fmt_ci(q.point.ci)} | "
+            f"{q.training_simulated_s:,.0f} |"
+        )
+    return "\n".join(rows) + "\n"
 
-    matplotlib.use("Agg")
+
+@dataclass(frozen=True)
+class PPOCurvePoint:
+    """A PPO checkpoint on the learning curves' held-out flights, at its training cost.
+
+    :ivar point: its outcome there (:class:`studies.decisive.selection.PolicyPoint`).
+    :ivar training_simulated_s: simulated seconds of the episodes its run had trained on
+        (:func:`policy.train.training_simulated_s`).
+    """
+
+    point: PolicyPoint
+    training_simulated_s: float
+
+    def to_json(self) -> JSONObject:
+        out: JSONObject = json_ready(self.point.to_json())
+        out["training_simulated_s"] = self.training_simulated_s
+        return out
+
+
+def _figure(curve: LearningCurve, path: Path, ppo: Sequence[PPOCurvePoint] = ()) -> None:
+    """P[success] on the held-out flights against the simulated seconds of training: each
+    learned rule at its k training flights' cost, and each PPO run's checkpoints (median
+    action mode) at the simulated seconds of the episodes it had trained on."""
+    from studies.plots import save_figure, use_agg
+
+    use_agg()
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
     for kind in sorted({p.kind for p in curve.points}):
         pts = [p for p in curve.points if p.kind == kind]
-        x = [p.k for p in pts]
+        x = [p.training_simulated_s for p in pts]
         y = [p.p for p in pts]
         err = [[p.p - p.ci[0] for p in pts], [p.ci[1] - p.p for p in pts]]
-        ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=kind)
+        ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=f"{kind} (learned)")
+    median = [q for q in ppo if q.point.actions == "median"]
+    for objective, run in sorted({(q.point.objective, q.point.run) for q in median}):
+        run_pts = sorted(
+            (q for q in median if q.point.run == run), key=lambda q: q.training_simulated_s
+        )
+        ax.errorbar(
+            [q.training_simulated_s for q in run_pts],
+            [q.point.p for q in run_pts],
+            yerr=[
+                [q.point.p - q.point.ci[0] for q in run_pts],
+                [q.point.ci[1] - q.point.p for q in run_pts],
+            ],
+            marker="s",
+            ls="--",
+            capsize=3,
+            label=f"PPO, {objective} objective ({Path(run).name}, median action)",
+        )
     ax.axhline(
         curve.reference["p"], color="k", ls="--", label=f"fixed {curve.reference_time_s:g} s"
     )
     ax.axhline(curve.hindsight_bound["p"], color="grey", ls=":", label="hindsight bound")
     ax.set_xscale("log")
-    ax.set_xlabel("training flights")
+    ax.set_xlabel("simulated seconds of training")
     ax.set_ylabel("P[success] on held-out flights")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    ax.legend(fontsize=7)
+    save_figure(fig, path)
+
+
+def ppo_curve(
+    rules_file: str | Path,
+    stores: Sequence[str | Path],
+    *,
+    seed: int,
+    n: int,
+    capture_window_s: float = 20.0,
+) -> list[PPOCurvePoint]:
+    """The PPO side of the learning curves, read from a table flown with the policy rules of
+    ``rules_file`` (:func:`studies.decisive.selection.read_policy_points`; nothing flown):
+    each checkpoint and action mode's P[success] on runs ``0 .. n-1`` of ``seed`` with its
+    interval, at the simulated seconds of the episodes its run had trained on by then
+    (:func:`policy.train.training_simulated_s`)."""
+    from policy.train import training_simulated_s
+    from studies.decisive.selection import read_policy_points
+
+    return [
+        PPOCurvePoint(
+            point,
+            training_simulated_s(
+                point.run, point.global_step, point.decision_interval_s, capture_window_s
+            ),
+        )
+        for point in read_policy_points(rules_file, stores, seed=seed, n=n)
+    ]
 
 
 def write_results(
@@ -144,6 +244,7 @@ def write_results(
     reference_time_s: float | None = None,
     capture_window_s: float = 20.0,
     confidence_level: float = 0.95,
+    ppo: Sequence[PPOCurvePoint] = (),
 ) -> LearningCurve:
     """Run the learning curve and write every file of the module docstring under ``out``.
 
@@ -154,6 +255,8 @@ def write_results(
         the rule trained on the most flights (its uncertainty, in its file's ``fit``).
     :param fitters: kind -> fit function (default
         :data:`surrogates.learning_curve.FITTERS`).
+    :param ppo: PPO checkpoints on the same held-out flights (:func:`ppo_curve`), drawn on
+        the figure at their training cost and tabled beside the learned rules' costs.
     """
     rules_dir = out / "rules"
     rules_dir.mkdir(parents=True, exist_ok=True)
@@ -193,7 +296,9 @@ def write_results(
         confidence_level=confidence_level,
     )
     (out / "learning_curve.json").write_text(
-        json.dumps(curve.to_dict(), indent=2, allow_nan=True) + "\n", encoding="utf-8"
+        json.dumps({**curve.to_dict(), "ppo": [q.to_json() for q in ppo]}, indent=2, allow_nan=True)
+        + "\n",
+        encoding="utf-8",
     )
     best, scores = choose_best_rule(final, held_out)
     choice = {
@@ -205,12 +310,14 @@ def write_results(
     }
     (out / "best_rule.json").write_text(json.dumps(choice, indent=2) + "\n", encoding="utf-8")
     (out / "README.md").write_text(
-        _markdown(curve) + f"\nL* (protocol section 4) on these flights: {best.kind} "
+        _markdown(curve)
+        + _cost_table(curve, ppo)
+        + f"\nL* (protocol section 4) on these flights: {best.kind} "
         f"({best.rule_id}, rules/{best.kind}.json).\n",
         encoding="utf-8",
     )
     if figure:
-        _figure(curve, out / "learning_curve.png")
+        _figure(curve, out / "learning_curve.png", ppo)
     return curve
 
 
@@ -328,6 +435,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="seed of the fits (folds, Sobol, BO)")
     ap.add_argument("--out", type=Path, default=Path("docs/results/learned"))
     ap.add_argument("--no-figure", action="store_true", help="write no learning_curve.png")
+    ap.add_argument(
+        "--ppo-rules",
+        type=Path,
+        help="the policy rules the held-out table was flown with ([[rules]] file, e.g. "
+        "docs/results/selection/rules.toml): their outcomes there, read from the held-out "
+        "stores, are PPO's learning curve",
+    )
     add_model_options(ap)
     args = ap.parse_args(argv)
     if args.train_seed == args.held_out_seed:
@@ -346,6 +460,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         train = table(args.train, args.train_seed, args.n_train)
         held = table(args.held_out, args.held_out_seed, args.n_held_out)
+        ppo = (
+            []
+            if args.ppo_rules is None
+            else ppo_curve(
+                args.ppo_rules, args.held_out, seed=args.held_out_seed, n=args.n_held_out
+            )
+        )
         curve = write_results(
             train,
             held,
@@ -354,6 +475,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             kinds=args.kinds,
             seed=args.seed,
             figure=not args.no_figure,
+            ppo=ppo,
         )
     except (InputError, LearnedRuleError, UserError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)

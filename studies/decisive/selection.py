@@ -67,6 +67,7 @@ class PolicyPoint:
     :ivar successes: selection flights it captures, of ``n``; ``p`` their share, ``ci`` its
         Clopper–Pearson interval; ``mean_cqi`` over the runs with a CQI.
     :ivar median_close_time_s: its median close instant (NaN: it never closed).
+    :ivar decision_interval_s: the policy's decision interval (s).
     """
 
     key: str
@@ -81,6 +82,7 @@ class PolicyPoint:
     ci: tuple[float, float]
     mean_cqi: float
     median_close_time_s: float
+    decision_interval_s: float = 0.1
 
     @property
     def candidate(self) -> bool:
@@ -140,6 +142,7 @@ def read_policy_points(
                 est.ci_exact,
                 float(finite.mean()) if finite.size else math.nan,
                 float(np.median(closed)) if closed else math.nan,
+                float(policy.meta["env"].get("decision_interval_s", 0.1)),
             )
         )
     return points

@@ -22,7 +22,13 @@ from policy.env import CaptureEnv, ScaledObservation
 from policy.rule import PolicyClosingRule, load_rule
 from policy.select import select_checkpoint
 from policy.serialization import load_policy, save_policy
-from policy.train import PROGRESS_COLUMNS, capture_config_of, read_progress, train
+from policy.train import (
+    PROGRESS_COLUMNS,
+    capture_config_of,
+    read_progress,
+    train,
+    training_simulated_s,
+)
 from reliability import SuccessEstimate
 from reliability.context import MonteCarlo
 from studies.cli import main
@@ -87,6 +93,32 @@ def test_progress_log_has_one_row_per_episode(trained: tuple[PolicyConfig, Path]
         assert r["length"] >= 1
         if not math.isnan(r["close_time_s"]):
             assert r["close_time_s"] == pytest.approx((r["length"] - 1) * 0.1, abs=1e-9)
+
+
+def test_training_cost_in_simulated_seconds_counts_each_episode_once(tmp_path: Path) -> None:
+    """Flight to the close (or every decision when it never closed) plus the capture window
+    when a capture was simulated (a finite CQI); episodes after the step are not counted."""
+    rows = [
+        # episode, global_step, close_time_s, cqi, length
+        (0, 30, 2.9, math.nan, 30),  # premature close: the episode ends there
+        (1, 280, 24.9, 1.7, 250),  # closed and captured
+        (2, 880, math.nan, 2.4, 600),  # never closed: 600 decisions, then captured
+        (3, 1130, 24.9, 1.9, 250),  # after the step asked for
+    ]
+    header = ",".join(PROGRESS_COLUMNS)
+    lines = [header]
+    for ep, step, close, cqi, length in rows:
+        row = dict.fromkeys(PROGRESS_COLUMNS, "0")
+        row.update(episode=str(ep), global_step=str(step), close_time_s=str(close), cqi=str(cqi))
+        row["length"] = str(length)
+        lines.append(",".join(row[c] for c in PROGRESS_COLUMNS))
+    (tmp_path / "progress.csv").write_text("\n".join(lines) + "\n")
+    expected = 2.9 + (24.9 + 20.0) + (600 * 0.1 + 20.0)
+    assert training_simulated_s(tmp_path, 880, 0.1) == pytest.approx(expected)
+    assert training_simulated_s(tmp_path, 879, 0.1) == pytest.approx(2.9 + 44.9)
+    assert training_simulated_s(tmp_path, 880, 0.1, capture_window_s=0.0) == pytest.approx(
+        2.9 + 24.9 + 60.0
+    )
 
 
 def test_initial_close_probability_sets_the_untrained_policy(tmp_path: Path) -> None:

@@ -94,6 +94,24 @@ def test_the_choice_is_read_from_the_stores_with_the_protocol_s_tie_rules(
     out = capsys.readouterr().out
     assert out.startswith("PPO_seed: PPO_seed_120064_det (")
     assert "next block: train (the first block after the full reference's run" in out
+    # the same outcomes are PPO's learning curve, each at its run's simulated training seconds
+    from policy.train import training_simulated_s
+    from studies.learned_rules import ppo_curve
+
+    curve = {
+        q.point.key: q for q in ppo_curve(RULES, [table / "runs-000-029.sqlite"], seed=SEED, n=N)
+    }
+    rel = curve["PPO_rel_s0_curve_4096_med"]
+    assert rel.point.decision_interval_s == 0.5 and not rel.point.candidate
+    assert rel.training_simulated_s == training_simulated_s(rel.point.run, 4096, 0.5)
+    seed_pts = sorted(
+        (q for q in curve.values() if q.point.objective == "seed"),
+        key=lambda q: q.point.global_step,
+    )
+    assert [q.training_simulated_s for q in seed_pts] == sorted(
+        q.training_simulated_s for q in seed_pts
+    )
+    assert 20_000 < curve["PPO_seed_160000_med"].training_simulated_s < 30_000
     # a flight missing for one rule: refused, nothing chosen
     with pytest.raises(InputError, match=r"has 30 of the 31 flights"):
         read_policy_points(RULES, [table / "runs-000-029.sqlite"], seed=SEED, n=N + 1)

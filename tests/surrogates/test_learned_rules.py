@@ -373,6 +373,32 @@ def test_a_learning_curve_on_held_out_flights(
     ).read_text()
 
 
+def test_ppo_checkpoints_go_on_the_figure_and_the_cost_table_beside_the_learned_rules(
+    train: TrainingFlights, held_out: TrainingFlights, tmp_path: Path
+) -> None:
+    from studies.decisive.selection import PolicyPoint
+    from studies.learned_rules import PPOCurvePoint, write_results
+
+    def point(step: int, p: float, actions: str = "median") -> PPOCurvePoint:
+        policy = PolicyPoint(
+            f"k{step}{actions}", f"policy:{step}", "seed", "runs/seed_0", step, actions,
+            int(p * 100), 100, p, (p - 0.08, p + 0.06), 1.8, 24.0,
+        )  # fmt: skip
+        return PPOCurvePoint(policy, 150.0 * step / 1000)
+
+    ppo = [point(20_000, 0.55), point(160_000, 0.8), point(160_000, 0.7, "deterministic")]
+    write_results(train, held_out, tmp_path, sizes=(10,), kinds=("lsm",), figure=True, ppo=ppo)
+    readme = (tmp_path / "README.md").read_text()
+    assert (
+        "| PPO seed (seed_0, median) | 160,000 steps | 0.800 | [0.720, 0.860] | 24,000 |" in readme
+    )
+    assert "| lsm (learned) | 10 flights" in readme
+    assert "deterministic" not in readme  # the curve is the median action mode's
+    saved = json.loads((tmp_path / "learning_curve.json").read_text())["ppo"]
+    assert [q["training_simulated_s"] for q in saved] == [3000.0, 24000.0, 24000.0]
+    assert (tmp_path / "learning_curve.png").stat().st_size > 10_000
+
+
 def test_the_study_script_writes_the_results_from_stores(
     tiny_tables: Path, tiny_toml: Path, tmp_path: Path
 ) -> None:
