@@ -32,6 +32,7 @@ from capture.validation import InputError
 __all__ = [
     "L_STAR_CANDIDATES",
     "MANIFEST_FORMAT",
+    "PRIMARY_KEYS",
     "PROTOCOL_KEYS",
     "FrozenRule",
     "FrozenRules",
@@ -198,8 +199,40 @@ def _relative(path: Path, folder: Path) -> str:
         return path.resolve().as_posix()
 
 
+#: The primary family's rules (protocol §5) by key, L* aside.
+PRIMARY_KEYS: tuple[str, ...] = ("F_star", "F_BO", "PPO_seed")
+
+
+def _write_primary(rules_file: Path, l_star: str, out: Path) -> None:
+    """The entries of the primary family's rules (``F_star``, ``F_BO``, ``PPO_seed`` and the
+    L* rule) of ``rules_file``, as a rules file of their own at ``out`` (paths relative to
+    it): the contact-robustness flights need these four only."""
+    import os
+
+    import tomli_w
+
+    from studies.compare.settings import load_rules_file
+
+    keep = {*PRIMARY_KEYS, l_star}
+    entries = []
+    for entry in load_rules_file(rules_file).rules:
+        if entry["key"] not in keep:
+            continue
+        params = dict(entry["parameters"])  # type: ignore[arg-type]
+        path = params.get("path")
+        if isinstance(path, str):
+            params["path"] = Path(os.path.relpath(path, out.parent)).as_posix()
+        entries.append({**entry, "parameters": params})
+    header = (
+        f"# The primary family's rules of {rules_file.name} (written by `python -m "
+        f"studies.decisive freeze`, L* = {l_star}): the contact-robustness flights' rules.\n"
+    )
+    out.write_text(header + tomli_w.dumps({"rules": entries}), encoding="utf-8")
+
+
 def freeze(rules_file: str | Path, manifest: str | Path, *, l_star: str) -> FrozenRules:
-    """Build every rule of ``rules_file`` and write the manifest ``manifest`` (JSON).
+    """Build every rule of ``rules_file`` and write the manifest ``manifest`` (JSON), and
+    beside it ``primary_rules.toml``: the primary family's four rules alone.
 
     :param rules_file: the ``[[rules]]`` file of the protocol's rules (keys of
         :data:`PROTOCOL_KEYS`; ``F_star``, ``F_BO`` and ``PPO_seed`` required).
@@ -224,6 +257,7 @@ def freeze(rules_file: str | Path, manifest: str | Path, *, l_star: str) -> Froz
     )
     folder.mkdir(parents=True, exist_ok=True)
     manifest.write_text(json.dumps(frozen.to_json(), indent=2) + "\n", encoding="utf-8")
+    _write_primary(rules_file, l_star, folder / "primary_rules.toml")
     return frozen
 
 

@@ -209,6 +209,16 @@ def test_frozen_rules_are_refused_once_a_file_or_the_rules_change(tmp_path: Path
     ppo = dict(next(r for r in frozen.rules if r.key == "PPO_seed").files)
     assert set(ppo) == {"step_000160000.json", "step_000160000.safetensors"}
     assert load_frozen(tmp_path / "frozen.json").rule_ids() == ids
+    # the primary family's four rules (here SA is L*) as a rules file of their own
+    from studies.compare.settings import load_rules_file, settings_rule
+
+    primary = load_rules_file(tmp_path / "primary_rules.toml").rules
+    assert {str(e["key"]): settings_rule(e).rule_id for e in primary} == {
+        "F_star": ids["F*"],
+        "F_BO": ids["F_BO"],
+        "SA": ids["SA"],
+        "PPO_seed": ids["PPO_seed"],
+    }
     # one changed byte of the policy's weights
     weights = tmp_path / "step_000160000.safetensors"
     original = weights.read_bytes()
