@@ -321,7 +321,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=0,
         metavar="STEPS",
         help="with --select, only the checkpoints at or after this many environment steps "
-        "are candidates; earlier ones are not simulated (default 0: every checkpoint)",
+        "are candidates; earlier ones are not simulated (0: every checkpoint)",
     )
     p.add_argument(
         "--actions",

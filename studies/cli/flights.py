@@ -24,18 +24,18 @@ MAX_GRID = 1000
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``tethernet flights``."""
-    options.add_runs_option(p, 200, "number of DoE flights (default 200)")
+    options.add_runs_option(p, 200, "number of DoE flights")
     p.add_argument(
         "--start",
         type=int,
         default=0,
-        help="index of the first DoE run (default 0): the table is runs START .. START+N-1, "
+        help="index of the first DoE run: the table is runs START .. START+N-1, "
         "so a long table can be built in blocks, one store a block",
     )
     options.add_seed_option(p)
-    p.add_argument("--grid-start-s", type=float, default=12.0, help="first close time, s (12)")
-    p.add_argument("--grid-stop-s", type=float, default=36.0, help="last close time, s (36)")
-    p.add_argument("--grid-step-s", type=float, default=1.0, help="grid spacing, s (1)")
+    p.add_argument("--grid-start-s", type=float, default=12.0, help="first close time, s")
+    p.add_argument("--grid-stop-s", type=float, default=36.0, help="last close time, s")
+    p.add_argument("--grid-step-s", type=float, default=1.0, help="grid spacing, s")
     p.add_argument(
         "--store",
         type=Path,
@@ -62,9 +62,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "(key, kind, label, parameters; docs/rules.md); a flight is complete only with them",
     )
     p.add_argument("--study", default="default", help="study name in the store")
-    p.add_argument(
-        "--workers", type=int, default=1, help="processes flying in parallel (default 1)"
-    )
+    p.add_argument("--workers", type=int, default=1, help="processes flying in parallel")
     p.add_argument(
         "--summary",
         type=Path,
