@@ -29,6 +29,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from studies.cli.options import add_model_options
 from studies.decisive.primary import HELD_OUT_SEED, N_HELD_OUT
 from studies.decisive.selection import SELECTION_SEED
 
@@ -60,6 +61,24 @@ def _contact(text: str) -> tuple[str, Path]:
     return name, _folder(folder)
 
 
+def _add_table_options(p: argparse.ArgumentParser) -> None:
+    """The grid and the capture model a table was flown with (the protocol's by default; for
+    the contact models, the base their contact preset replaces)."""
+    for flag, default, text in (
+        ("--grid-start-s", GRID_S[0], "the table's first grid time, s"),
+        ("--grid-stop-s", GRID_S[-1], "its last grid time, s"),
+        ("--grid-step-s", 1.0, "its grid spacing, s"),
+    ):
+        p.add_argument(flag, type=float, default=default, help=text)
+    add_model_options(p)
+
+
+def _grid(args: argparse.Namespace) -> list[float]:
+    from studies.cli.flights import grid
+
+    return grid(args.grid_start_s, args.grid_stop_s, args.grid_step_s)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m studies.decisive",
@@ -76,6 +95,7 @@ def _parser() -> argparse.ArgumentParser:
     best.add_argument("table", type=_folder, help="the training table's folder of block stores")
     best.add_argument("--seed", type=int, default=TRAINING_SEED, help="the table's study seed")
     best.add_argument("--n", type=int, default=200, help="flights of the table to read")
+    _add_table_options(best)
     sel = sub.add_parser(
         "select-ppo",
         help="the PPO checkpoints and action modes chosen on the selection flights",
@@ -112,6 +132,7 @@ def _parser() -> argparse.ArgumentParser:
         help="a contact model's flights (repeatable): preset name and its folder of stores",
     )
     rep.add_argument("--n-contact", type=int, default=N_CONTACT, help="flights per contact model")
+    _add_table_options(rep)
     rep.add_argument("--n-bootstrap", type=int, default=2000, help="bootstrap resamples")
     rep.add_argument(
         "--out", type=Path, default=Path("docs/results/decisive"), help="output folder"
@@ -123,10 +144,14 @@ def _parser() -> argparse.ArgumentParser:
 def _best_fixed(args: argparse.Namespace) -> int:
     from reliability.flights import build_table
     from reliability.store import ResultStore
+    from studies.cli.options import load_model
     from studies.flight_blocks import stores_in
 
+    config, uncertainty = load_model(args)
     stores = [ResultStore(p) for p in stores_in(args.table)]
-    table = build_table(GRID_S, args.n, args.seed, read_stores=stores)
+    table = build_table(
+        _grid(args), args.n, args.seed, config=config, uncertainty=uncertainty, read_stores=stores
+    )
     best = table.best_fixed_time()
     print(
         f"# F* = {best.close_time_s:g} s: {best.successes} of {best.n} training flights (seed "
@@ -174,13 +199,15 @@ def _freeze(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from capture.config import CaptureConfig, contact_preset
+    from capture.config import contact_preset
+    from studies.cli.options import load_model
     from studies.compare.provenance import git_state, package_versions
     from studies.decisive.analysis import analyse, read_flights
     from studies.decisive.frozen import load_frozen
     from studies.decisive.report import protocol_commit_utc, write_report
     from studies.flight_blocks import stores_in
 
+    config, uncertainty = load_model(args)
     frozen = load_frozen(args.manifest)
     ids = frozen.rule_ids()
     main = read_flights(
@@ -188,22 +215,24 @@ def _report(args: argparse.Namespace) -> int:
         ids,
         seed=args.seed,
         n=args.n,
-        grid_s=GRID_S,
+        grid_s=_grid(args),
+        config=config,
+        uncertainty=uncertainty,
         n_bootstrap=args.n_bootstrap,
     )
     contact = {}
     primary_ids = {k: ids[k] for k in ("L*", "F*", "PPO_seed", "F_BO")}
     for name, folder in args.contact:
-        config = CaptureConfig(contact=contact_preset(name))
         contact[name] = read_flights(
             stores_in(folder),
             primary_ids,
             seed=args.seed,
             n=args.n_contact,
-            config=config,
+            config=config.replace(contact=contact_preset(name)),
+            uncertainty=uncertainty,
             n_bootstrap=args.n_bootstrap,
         )
-    result = analyse(main, contact=contact, n_bootstrap=args.n_bootstrap)
+    result = analyse(main, contact=contact, config=config, n_bootstrap=args.n_bootstrap)
     provenance = {
         "protocol_commit_utc": protocol_commit_utc(),
         "frozen_utc": frozen.frozen_utc,
@@ -231,7 +260,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     }[args.command]
     try:
         return step(args)
-    except (InputError, ValueError, OSError) as err:
+    except (InputError, ValueError, OSError) as err:  # UserError is an InputError
         print(f"error: {err}", file=sys.stderr)
         return 2
 

@@ -27,7 +27,11 @@ TITLE = "tethernet decisive comparison: state-aware closing rules vs the best fi
 PROTOCOL = "docs/results/decisive/protocol.md"
 
 
-def protocol_commit_utc(repo: Path = Path("."), path: str = PROTOCOL) -> str | None:
+#: The repository this package lives in.
+_REPO = Path(__file__).resolve().parents[2]
+
+
+def protocol_commit_utc(repo: Path = _REPO, path: str = PROTOCOL) -> str | None:
     """The commit time (ISO 8601) of the protocol's first commit, or None without git."""
     try:
         out = subprocess.run(

@@ -280,3 +280,48 @@ def test_the_command_line_freezes_reports_and_refuses_in_one_line(
     assert decisive([*argv, "--n", "41"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: rule") and "of the 41 flights" in err and "\n" not in err
+
+
+def test_real_flights_of_a_small_model_go_from_frozen_rules_to_the_report(
+    tmp_path: Path, tiny_toml: Path
+) -> None:
+    """The whole path on real (small-model) flights: rules frozen, the table flown in blocks
+    with them (studies.flight_blocks), the report read from its stores; each rule's outcomes
+    there are the grid's where it closes on the grid."""
+    from studies.flight_blocks import build
+
+    rules = tmp_path / "rules.toml"
+    rules.write_text(
+        "[[rules]]\n"
+        'key = "F_star"\nkind = "fixed"\nparameters = { close_time_s = 0.3 }\n'
+        "[[rules]]\n"
+        'key = "F_BO"\nkind = "fixed"\nparameters = { close_time_s = 0.35 }\n'
+        "[[rules]]\n"
+        'key = "SA"\nkind = "distance_below"\n'
+        "parameters = { distance_m = 100.0, min_time_s = 0.25 }\n"
+        "[[rules]]\n"
+        'key = "PPO_seed"\nkind = "fixed"\nparameters = { close_time_s = 0.25 }\n',
+        encoding="utf-8",
+    )
+    assert decisive(["freeze", str(rules), "--l-star", "SA"]) == 0
+    model = ["--preset", "small", "--config", str(tiny_toml)]
+    grid = ["--grid-start-s", "0.2", "--grid-stop-s", "0.4", "--grid-step-s", "0.1"]
+    held = tmp_path / "held-out"
+    held.mkdir()
+    extra = [*model, *grid, "--rules", str(rules)]
+    assert build(held, seed=34000, n=3, block_size=2, extra=extra) == 0
+    out = tmp_path / "report"
+    argv = ["report", str(tmp_path / "frozen.json"), "--held-out", str(held), "--n", "3"]
+    argv += [*model, *grid, "--n-bootstrap", "20", "--out", str(out), "--no-figures"]
+    assert decisive(argv) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    rules_out = summary["rules"]
+    assert {k: v["n"] for k, v in rules_out.items()} == dict.fromkeys(
+        ("F*", "F_BO", "SA", "PPO_seed", "L*"), 3
+    )
+    assert rules_out["L*"]["rule_id"] == rules_out["SA"]["rule_id"]
+    assert summary["hindsight_bound"]["n"] == 3
+    assert rules_out["F*"]["successes"] <= summary["hindsight_bound"]["successes"]
+    # these flights were registered after the protocol's commit (a git clone: CI's)
+    assert summary["provenance"]["protocol_first"] is True
+    assert (out / "report.md").read_text().count("| L* vs F* |") == 1
