@@ -70,6 +70,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="FILE.json",
         help="also write the table's answers to this JSON file",
     )
+    p.add_argument(
+        "--figures",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="also draw the table into DIR: success_curve.png (P[success] against the close "
+        "time, the best fixed time and the hindsight bound) and windows.png (each flight's "
+        "success window against the scenario)",
+    )
+    p.add_argument(
+        "--mark-s",
+        type=float,
+        action="append",
+        default=[],
+        metavar="T",
+        help="a close time (s) to mark on success_curve.png (repeatable), e.g. the nominal "
+        "BO's 24.15",
+    )
     options.add_model_options(p)
     p.add_argument("--json", action="store_true", help="print the table's answers as JSON")
     options.add_progress_option(p)
@@ -121,6 +139,11 @@ def run(args: argparse.Namespace) -> int:
         check_store_path(path)
     if args.summary is not None and (args.summary.is_symlink() or args.summary.is_dir()):
         raise UserError(f"--summary {args.summary} is a link or a folder; give a file to write")
+    if args.figures is not None and (args.figures.is_symlink() or args.figures.is_file()):
+        raise UserError(f"--figures {args.figures} is a link or a file; give a folder")
+    for t in args.mark_s:
+        if not math.isfinite(t) or t < 0:
+            raise UserError(f"--mark-s = {t} must be a finite time >= 0 s")
     rules = _rules(args.rules)
     with contextlib.ExitStack() as stack:
         readers = [stack.enter_context(ResultStore(path)) for path in args.read_store]
@@ -152,6 +175,13 @@ def run(args: argparse.Namespace) -> int:
         summary["rules"] = {rule.key: rule.rule_id for rule in rules}
     if args.summary is not None:
         write_text(args.summary, json.dumps(summary, indent=1) + "\n")  # never through a link
+    if args.figures is not None:
+        from studies.flight_plots import plot_success_curve, plot_windows
+
+        args.figures.mkdir(parents=True, exist_ok=True)
+        marks = [(t, f"{t:g} s") for t in args.mark_s]
+        plot_success_curve(table, args.figures / "success_curve.png", marks_s=marks, seed=args.seed)
+        plot_windows(table, args.figures / "windows.png", labels)
     if args.json:
         options.print_json(summary)
         return 0

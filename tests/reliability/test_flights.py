@@ -140,6 +140,14 @@ def test_the_flights_command(tmp_path, tiny_toml, capsys) -> None:  # type: igno
     assert "--read-store" in cli_error(capsys, [*argv, "--read-store", str(tmp_path / "no")])
     assert "--grid-step-s" in cli_error(capsys, [*argv[:-2], "--grid-step-s", "0"])
     assert "--grid-stop-s" in cli_error(capsys, [*argv, "--grid-stop-s", "0.1"])
+    # the figures, from the stored table (nothing flown again)
+    figures = tmp_path / "figures"
+    assert main([*argv, "--figures", str(figures), "--mark-s", "0.35", "--json"]) == 0
+    capsys.readouterr()
+    for name in ("success_curve.png", "windows.png"):
+        assert (figures / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "--mark-s" in cli_error(capsys, [*argv, "--mark-s", "nan"])
+    assert "--figures" in cli_error(capsys, [*argv, "--figures", str(store)])
 
 
 def _spinning(obs: Observation) -> bool:
