@@ -214,6 +214,7 @@ def build(
     block_size: int = 24,
     workers: int = 1,
     snapshot_every_s: float = 1800.0,
+    final: Sequence[str] = (),
 ) -> int:
     """Fly every block of the table that is not complete, then (with ``summary``) read the
     whole table into that JSON file; returns the exit status of ``tethernet flights``.
@@ -227,6 +228,8 @@ def build(
     :param summary: where to write the whole table's answers once every block is complete.
     :param extra: more ``tethernet flights`` options (the grid, the model), the same for every
         block.
+    :param final: ``tethernet flights`` options of the whole table's reading only (with
+        ``summary``): its figures (``--figures DIR``, ``--mark-s T``).
     """
     from studies.cli import main as tethernet
 
@@ -258,7 +261,7 @@ def build(
     if summary is None:
         return 0
     whole = FlightBlock(0, n, blocks[-1].path)
-    argv = _flights_argv(whole, blocks[:-1], seed, 1, [*extra, "--summary", str(summary)])
+    argv = _flights_argv(whole, blocks[:-1], seed, 1, [*extra, "--summary", str(summary), *final])
     return tethernet(argv)
 
 
@@ -283,6 +286,19 @@ def _parser() -> argparse.ArgumentParser:
         help="minutes between snapshots (.xz) of the block being flown (30)",
     )
     p.add_argument("--summary", type=Path, help="when complete, write the table's JSON here")
+    p.add_argument(
+        "--figures",
+        type=Path,
+        help="with --summary: also draw the whole table into this folder (tethernet flights "
+        "--figures)",
+    )
+    p.add_argument(
+        "--mark-s",
+        type=float,
+        action="append",
+        default=[],
+        help="with --figures: a close time (s) to mark on the success curve (repeatable)",
+    )
     p.add_argument(
         "--rules",
         type=Path,
@@ -325,6 +341,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         low = 0 if name == "seed" else 1
         if getattr(args, name) < low:
             p.error(f"--{name.replace('_', '-')} = {getattr(args, name)} must be >= {low}")
+    if (args.figures is not None or args.mark_s) and args.summary is None:
+        p.error("--figures and --mark-s draw the whole table: give --summary too")
     if not args.snapshot_every_min > 0:
         p.error(f"--snapshot-every-min = {args.snapshot_every_min} must be > 0")
     try:
@@ -346,7 +364,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         snapshot_every_s=60.0 * args.snapshot_every_min,
         summary=args.summary,
         extra=_passed_through(args),
+        final=_final_options(args),
     )
+
+
+def _final_options(args: argparse.Namespace) -> tuple[str, ...]:
+    """The figure options of the whole table's reading."""
+    out: list[str] = [] if args.figures is None else ["--figures", str(args.figures)]
+    for t in args.mark_s:
+        out += ["--mark-s", str(t)]
+    return tuple(out)
 
 
 def _passed_through(args: argparse.Namespace) -> tuple[str, ...]:

@@ -117,6 +117,11 @@ def test_the_model_grid_and_rules_options_reach_every_block_unchanged(tmp_path: 
 
     base = [str(tmp_path), "--seed", "34000", "--n", "150"]
     assert _passed_through(_parser().parse_args(base)) == ()
+    from studies.flight_blocks import _final_options
+
+    drawn = _parser().parse_args([*base, "--summary", "s.json", "--figures", "f", "--mark-s", "1"])
+    assert _final_options(drawn) == ("--figures", "f", "--mark-s", "1.0")
+    assert "--figures" not in _passed_through(drawn)
     given = ["--rules", "r.toml", "--config", "bouncy.toml", "--preset", "small"]
     given += ["--grid-start-s", "21", "--grid-stop-s", "21"]
     assert _passed_through(_parser().parse_args([*base, *given])) == (
@@ -147,7 +152,9 @@ def test_a_table_built_in_blocks_resumes_from_its_archives_and_reads_whole(
     for store in table.glob("*.sqlite"):
         store.unlink()
     summary = tmp_path / "summary.json"
-    assert build(table, seed=4, n=3, block_size=1, summary=summary, extra=extra) == 0
+    final = ["--figures", str(tmp_path / "figures"), "--mark-s", "0.25"]
+    assert build(table, seed=4, n=3, block_size=1, summary=summary, extra=extra, final=final) == 0
+    assert (tmp_path / "figures" / "windows.png").is_file()
     assert flights_stored(table / "runs-000-000.sqlite") == 1
     assert flights_stored(table / "runs-002-002.sqlite") == 1
     whole = json.loads(summary.read_text())
