@@ -18,13 +18,14 @@ FlightRecord`) and captures each at every close time of a grid, storing as it go
   hindsight bound and every frozen rule's outcome from one flight a run (issue 34).
 
 A killed build resumes where it stopped: flights whose outcomes and observations are all
-stored are not flown again.  The result is a :class:`~reliability.flight_tables.
+stored are not flown again, and rules added to a stored table are flown for themselves alone.  The result is a :class:`~reliability.flight_tables.
 CloseTimeTable`.  Run ``i`` is ``(seed, i)`` whatever the worker count, so the same seed gives
 the same table on any backend.
 """
 
 from __future__ import annotations
 
+import functools
 import io
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -202,8 +203,9 @@ def build_table(
         state-blind controls, :class:`~reliability.rules.Rule` s), each outcome stored under
         the rule's id (a callable needs an id of its own, a ``rule_id`` attribute or a
         :class:`~reliability.rules.Rule`); a rule whose id is a grid time's (``fixed:21.0``) is
-        that column.  A flight counts as stored only with every rule's outcome, so rules added
-        to a table fly its flights again.  The table returned is the grid's.
+        that column.  Rules added to a table already flown fly each flight again for
+        themselves alone (to their close instants, no grid capture), their outcomes written
+        to ``store``.  The table returned is the grid's.
     :param n_workers: processes flying in parallel (joblib/loky; 1 flies here).
     :param progress: draw a progress bar on stderr.
     """
@@ -217,49 +219,100 @@ def build_table(
     grid_ids = [rule_id_for(t, None, required=True) for t in times]
     extra_ids, extra = _extra_rules(rules, grid_ids, config)
     outcomes: dict[int, list[dict[str, Any]]] = {}
-    todo = list(range(start, start + n))
-    sid = ""
+    wanted = list(range(start, start + n))
     key = flights_study(seed, config, uncertainty, study)
+    # each flight's grid (with its observations) from the first store that holds it whole;
+    # the extra rules' outcomes from any store
+    ruled: dict[int, set[int]] = {i: set() for i in wanted}
     for db in [*read_stores, *([store] if store is not None else [])]:
-        found = _stored_flights(db, [*grid_ids, *extra_ids], todo, key)
-        outcomes.update({i: found_i[: len(grid_ids)] for i, found_i in found.items()})
-        todo = [i for i in todo if i not in found]
+        found = _stored_flights(db, grid_ids, [i for i in wanted if i not in outcomes], key)
+        outcomes.update(found)
+        for k, have in enumerate(_stored_rules(db, extra_ids, wanted, key)):
+            for i in have:
+                ruled[i].add(k)
+    # a flight lacking its grid is flown whole; one lacking only some rules, for those alone
+    jobs = [
+        _Job(i, tuple(range(len(extra))), whole=True)
+        if i not in outcomes
+        else _Job(i, tuple(k for k in range(len(extra)) if k not in ruled[i]), whole=False)
+        for i in wanted
+    ]
+    jobs = [j for j in jobs if j.whole or j.rules]
+    sid = ""
     if store is not None:
         sid = store.open_study(**key)
-        if todo:
-            store.require_runnable(sid, f"{len(todo)} flights are not in it")
+        if jobs:
+            store.require_runnable(sid, f"{len(jobs)} flights are not in it whole")
 
-    def record(result: FlightResult) -> None:
+    def record(job: _Job, result: FlightResult) -> None:
+        ids = [extra_ids[k] for k in job.rules]
         if store is not None:
             for rid, out in zip(
-                [*grid_ids, *extra_ids], [*result.outcomes, *result.rule_outcomes], strict=True
+                [*(grid_ids if job.whole else []), *ids],
+                [*result.outcomes, *result.rule_outcomes],
+                strict=True,
             ):
                 store.add(sid, rid, [out])
-            store.add_flight(sid, result.sample_index, result.observations)
-        outcomes[result.sample_index] = [o.to_dict() for o in result.outcomes]
+            if job.whole:
+                store.add_flight(sid, result.sample_index, result.observations)
+        if job.whole:
+            outcomes[result.sample_index] = [o.to_dict() for o in result.outcomes]
 
-    if todo and store is None and read_stores:
+    if jobs and store is None and read_stores:
         raise InputError(
-            f"{len(todo)} of the {n} flights (first: run {todo[0]}) are in none of the stores "
-            "read; give a store to write them to"
+            f"{len(jobs)} of the {n} flights (first: run {jobs[0].index}) lack outcomes in "
+            "the stores read; give a store to write them to"
         )
+    run = functools.partial(
+        _run_job, seed=seed, times=times, config=config, uncertainty=uncertainty, rules=extra
+    )
     with progress_bar(n, f"flights of seed {seed}", progress) as bar:
-        bar.advance(n - len(todo))
-        if n_workers == 1 or len(todo) <= 1:
-            for i in todo:
-                record(fly(seed, i, times, config=config, uncertainty=uncertainty, rules=extra))
+        bar.advance(n - len(jobs))
+        if n_workers == 1 or len(jobs) <= 1:
+            for job in jobs:
+                record(job, run(job))
                 bar.advance(1)
         else:
             from joblib import Parallel, delayed
 
-            jobs = Parallel(n_jobs=min(n_workers, len(todo)), return_as="generator_unordered")
-            for result in jobs(
-                delayed(fly)(seed, i, times, config=config, uncertainty=uncertainty, rules=extra)
-                for i in todo
-            ):
-                record(result)
+            parallel = Parallel(n_jobs=min(n_workers, len(jobs)), return_as="generator_unordered")
+            for job, result in parallel(delayed(_run_labelled)(run, job) for job in jobs):
+                record(job, result)
                 bar.advance(1)
     return _table(times, outcomes, seed)
+
+
+@dataclass(frozen=True)
+class _Job:
+    """One flight to fly: ``whole`` (every grid time, its observations and the ``rules``), or
+    only the ``rules`` (positions in the extra rules) a table stored without them lacks."""
+
+    index: int
+    rules: tuple[int, ...]
+    whole: bool
+
+
+def _run_job(
+    job: _Job,
+    *,
+    seed: int,
+    times: Sequence[float],
+    config: CaptureConfig,
+    uncertainty: UncertaintyModel,
+    rules: Sequence[ClosingRule],
+) -> FlightResult:
+    """The job's outcomes: a whole flight (:func:`fly`), or the flight flown for its missing
+    rules alone (no grid capture, each outcome bit-identical to the rule simulated alone)."""
+    chosen = [rules[k] for k in job.rules]
+    if job.whole:
+        return fly(seed, job.index, times, config=config, uncertainty=uncertainty, rules=chosen)
+    scenario = DoESampler().scenario_for_run(seed, job.index)
+    flight = FlightRecord(scenario, seed, job.index, config=config, uncertainty=uncertainty)
+    return FlightResult(job.index, (), b"", tuple(evaluate_rules(flight, chosen)))
+
+
+def _run_labelled(run: functools.partial[FlightResult], job: _Job) -> tuple[_Job, FlightResult]:
+    return job, run(job)
 
 
 def _extra_rules(
@@ -312,6 +365,17 @@ def _stored_flights(
         for i in wanted
         if i in flown and all(i in stored[r] for r in rules)
     }
+
+
+def _stored_rules(
+    db: ResultStore, rules: list[str], wanted: list[int], key: StudyArguments
+) -> list[set[int]]:
+    """For each rule id, the wanted flights whose outcome ``db`` holds (under ``key``)."""
+    sid = db.find_study(**key)
+    if sid is None:
+        return [set() for _ in rules]
+    want = set(wanted)
+    return [db.completed(sid, rid) & want for rid in rules]
 
 
 def _table(

@@ -82,7 +82,7 @@ def test_a_table_built_in_blocks_is_the_table_built_at_once(
     np.testing.assert_array_equal(joined.cqi, whole.cqi)
     np.testing.assert_array_equal(joined.sample_indices, whole.sample_indices)
     # a table the blocks do not cover, with nowhere to write, is refused before any flight
-    with pytest.raises(InputError, match="in none of the stores"):
+    with pytest.raises(InputError, match="lack outcomes in the stores read"):
         build_table(grid, N + 1, SEED, config=small_config, read_stores=readers)
     # reading writes nothing: a store without the study stays without it
     with ResultStore(tmp_path / "empty.sqlite") as empty:
@@ -224,6 +224,56 @@ def test_rules_on_a_table_get_their_own_outcomes_from_its_flights(
         build_table(grid, N, SEED, config=tiny_config, rules=[_spinning])
     with pytest.raises(InputError, match="outside the allowed range"):
         build_table(grid, N, SEED, config=tiny_config, rules=[-1.0])
+
+
+def test_rules_added_to_a_stored_table_are_flown_for_themselves_alone(
+    tmp_path, tiny_config: CaptureConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:  # type: ignore[no-untyped-def]
+    """A table stored without rules, then asked for rules: no grid capture is simulated
+    again (fly, the whole flight, is never called), the grid's stored records are left as
+    they were, and each added rule's outcomes are those of the table built with it at once;
+    a table in two stores gets them in the store written to."""
+    grid = [0.2, 0.4]
+    spinning, control = _Spinning(), EmpiricalCloseTimeRule([0.25, 0.3, 0.45])
+    with_rules = build_table(grid, N, SEED, config=tiny_config, rules=[0.45, spinning])
+    at_once = tmp_path / "at_once.sqlite"
+    with ResultStore(at_once) as db:
+        build_table(grid, N, SEED, config=tiny_config, store=db, rules=[0.45, spinning, control])
+    first, second = tmp_path / "a.sqlite", tmp_path / "b.sqlite"
+    with ResultStore(first) as db:
+        build_table(grid, 2, SEED, config=tiny_config, store=db)
+    with ResultStore(second) as db:
+        build_table(grid, 1, SEED, start=2, config=tiny_config, store=db)
+    key = flights_module.flights_study(SEED, tiny_config, tiny_config.uncertainty, "default")
+
+    def grid_records(path) -> list[dict]:  # type: ignore[no-untyped-def]
+        with ResultStore(path) as db:
+            sid = db.find_study(**key)
+            return [r for t in grid for r in db.load(sid, f"fixed:{t}")]
+
+    before = grid_records(first)
+
+    def no_flight(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a stored flight's grid was flown again")
+
+    monkeypatch.setattr(flights_module, "fly", no_flight)
+    with ResultStore(first) as reader, ResultStore(second) as db:
+        # the last block's flight first, then every flight (the first block's read only)
+        build_table(grid, 1, SEED, start=2, config=tiny_config, store=db, rules=[0.45, spinning])
+        table = build_table(
+            grid, N, SEED, config=tiny_config, store=db, read_stores=[reader],
+            rules=[0.45, spinning, control],
+        )  # fmt: skip
+    np.testing.assert_array_equal(table.cqi, with_rules.cqi)
+    assert grid_records(first) == before  # the grid's records were not rewritten
+    fields = ("cqi", "success", "close_time_s", "diverged", "end_time_s", "n_locked", "noise")
+    with ResultStore(second) as db, ResultStore(at_once) as ref:
+        sid, ref_sid = db.find_study(**key), ref.find_study(**key)
+        for rid in ("fixed:0.45", "spinning", control.rule_id):
+            got = [tuple(r[f] for f in fields) for r in db.load(sid, rid)]
+            want = [tuple(r[f] for f in fields) for r in ref.load(ref_sid, rid)]
+            assert got == want, rid
+            assert len(got) == N
 
 
 def test_the_flights_command_flies_the_rules_of_a_file(
