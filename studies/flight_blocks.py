@@ -134,20 +134,28 @@ def stores_in(directory: Path) -> list[Path]:
     return [b.path for b in blocks]
 
 
-def flights_stored(path: Path, *, immutable: bool = False) -> int:
-    """How many flights (observation sequences) the store at ``path`` holds (0: no store);
-    ``immutable``: a copy nobody writes to, read without the ``-shm``/``-wal`` files SQLite
-    would otherwise create beside a store in WAL mode."""
+def contents(path: Path, *, immutable: bool = False) -> tuple[int, int]:
+    """``(flights, outcomes)`` the store at ``path`` holds: its observation sequences and its
+    stored runs, every rule's ((0, 0): no store); ``immutable``: a copy nobody writes to, read
+    without the ``-shm``/``-wal`` files SQLite would otherwise create beside a store in WAL
+    mode."""
     if not path.is_file():
-        return 0
+        return (0, 0)
     conn = sqlite3.connect(f"file:{path}?{'immutable=1' if immutable else 'mode=ro'}", uri=True)
     try:
-        has = conn.execute(
-            "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'flights'"
-        ).fetchone()[0]
-        return int(conn.execute("SELECT count(*) FROM flights").fetchone()[0]) if has else 0
+        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        flights, runs = (
+            int(conn.execute(f"SELECT count(*) FROM {t}").fetchone()[0]) if t in tables else 0
+            for t in ("flights", "runs")
+        )
+        return flights, runs
     finally:
         conn.close()
+
+
+def flights_stored(path: Path, *, immutable: bool = False) -> int:
+    """How many flights (observation sequences) the store at ``path`` holds (0: no store)."""
+    return contents(path, immutable=immutable)[0]
 
 
 def snapshot(block: FlightBlock, preset: int = 9) -> int:
@@ -172,23 +180,24 @@ def snapshot(block: FlightBlock, preset: int = 9) -> int:
     return n_flights
 
 
-def archived_flights(block: FlightBlock) -> int:
-    """How many flights the block's ``.xz`` holds (0: no archive)."""
+def archived(block: FlightBlock) -> tuple[int, int]:
+    """``(flights, outcomes)`` the block's ``.xz`` holds ((0, 0): no archive)."""
     if not block.archive.is_file():
-        return 0
+        return (0, 0)
     copy = block.path.with_name(block.path.name + ".snapshot")
     with lzma.open(block.archive) as src, copy.open("wb") as dst:
         shutil.copyfileobj(src, dst, 1 << 20)
     try:
-        return flights_stored(copy, immutable=True)
+        return contents(copy, immutable=True)
     finally:
         copy.unlink()
 
 
 def refresh(block: FlightBlock) -> int | None:
-    """Snapshot the block's store where it holds more flights than its ``.xz`` (so an archive
-    already up to date is not rewritten); returns the flights snapshot, or None."""
-    if flights_stored(block.path) > archived_flights(block):
+    """Snapshot the block's store where it holds more flights or outcomes than its ``.xz`` (so
+    an archive already up to date is not rewritten); returns the flights snapshot, or None."""
+    now, then = contents(block.path), archived(block)
+    if now[0] > then[0] or now[1] > then[1]:
         return snapshot(block)
     return None
 
@@ -235,8 +244,9 @@ def build(
 
     blocks = plan_blocks(directory, n, block_size)
     unpack(blocks)
+    with_rules = "--rules" in extra  # a block of whole flights may still lack some rules
     for block in blocks:
-        if flights_stored(block.path) >= block.n:
+        if flights_stored(block.path) >= block.n and not with_rules:
             refresh(block)  # finished by an earlier run that stopped before its snapshot
             continue
         others = [b for b in blocks if b is not block]
@@ -254,8 +264,8 @@ def build(
         finally:
             stop.set()
             thread.join()
-            if block.path.is_file():
-                print(f"{block.archive.name}: {snapshot(block)} flights", file=sys.stderr)
+            if block.path.is_file() and (n_flights := refresh(block)) is not None:
+                print(f"{block.archive.name}: {n_flights} flights", file=sys.stderr)
         if status != 0:
             return status
     if summary is None:

@@ -112,6 +112,33 @@ def test_the_stores_of_a_folder_are_its_blocks_in_order_each_archive_unpacked(
     assert flights_stored(early) == 3 and flights_stored(late) == 2
 
 
+def test_rules_added_to_complete_blocks_are_flown_and_their_archives_refreshed(
+    tmp_path: Path, tiny_toml: Path
+) -> None:
+    from studies.flight_blocks import archived, contents
+
+    extra = ["--preset", "small", "--config", str(tiny_toml), "--grid-start-s", "0.2"]
+    extra += ["--grid-stop-s", "0.3", "--grid-step-s", "0.1"]
+    table = tmp_path / "table"
+    table.mkdir()
+    assert build(table, seed=4, n=2, block_size=1, extra=extra) == 0
+    blocks = [FlightBlock(i, 1, table / f"runs-00{i}-00{i}.sqlite") for i in (0, 1)]
+    before = [archived(b) for b in blocks]
+    assert before == [(1, 2), (1, 2)]  # one flight, two grid outcomes each
+    rules = tmp_path / "rules.toml"
+    rules.write_text(
+        '[[rules]]\nkey = "late"\nkind = "fixed"\nparameters = { close_time_s = 0.35 }\n'
+    )
+    assert build(table, seed=4, n=2, block_size=1, extra=[*extra, "--rules", str(rules)]) == 0
+    # each block now holds the rule's outcome too, and its archive says so
+    assert [contents(b.path) for b in blocks] == [(1, 3), (1, 3)]
+    assert [archived(b) for b in blocks] == [(1, 3), (1, 3)]
+    # nothing new: the archives are not rewritten
+    stamps = [b.archive.stat().st_mtime_ns for b in blocks]
+    assert build(table, seed=4, n=2, block_size=1, extra=[*extra, "--rules", str(rules)]) == 0
+    assert [b.archive.stat().st_mtime_ns for b in blocks] == stamps
+
+
 def test_the_model_grid_and_rules_options_reach_every_block_unchanged(tmp_path: Path) -> None:
     from studies.flight_blocks import _parser, _passed_through
 
