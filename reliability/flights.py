@@ -18,9 +18,9 @@ FlightRecord`) and captures each at every close time of a grid, storing as it go
   hindsight bound and every frozen rule's outcome from one flight a run (issue 34).
 
 A killed build resumes where it stopped: flights whose outcomes and observations are all
-stored are not flown again, and rules added to a stored table are flown for themselves alone.  The result is a :class:`~reliability.flight_tables.
-CloseTimeTable`.  Run ``i`` is ``(seed, i)`` whatever the worker count, so the same seed gives
-the same table on any backend.
+stored are not flown again, and rules added to a stored table are flown for themselves
+alone.  The result is a :class:`~reliability.flight_tables.CloseTimeTable`.  Run ``i`` is
+``(seed, i)`` whatever the worker count, so the same seed gives the same table on any backend.
 """
 
 from __future__ import annotations
