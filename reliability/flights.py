@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import functools
 import io
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,7 +42,13 @@ from capture.uncertainty import UncertaintyModel
 from capture.validation import MAX_RUNS, InputError, check_int
 from reliability._progress import progress_bar
 from reliability.context import MonteCarlo
-from reliability.estimate import StudyArguments, _check_rule, rule_id_for, study_arguments
+from reliability.estimate import (
+    StudyArguments,
+    SuccessEstimate,
+    _check_rule,
+    rule_id_for,
+    study_arguments,
+)
 from reliability.flight_tables import CloseTimeTable
 from reliability.rules import Rule
 from reliability.store import ResultStore
@@ -54,6 +60,7 @@ __all__ = [
     "flights_study",
     "fly",
     "pack_observations",
+    "rule_estimates",
     "unpack_observations",
 ]
 
@@ -365,6 +372,65 @@ def _stored_flights(
         for i in wanted
         if i in flown and all(i in stored[r] for r in rules)
     }
+
+
+def rule_estimates(
+    stores: Sequence[ResultStore],
+    rule_ids: Mapping[str, str],
+    *,
+    seed: int,
+    n: int,
+    start: int = 0,
+    config: CaptureConfig | None = None,
+    uncertainty: UncertaintyModel | None = None,
+    study: str = "default",
+    n_bootstrap: int = 0,
+) -> tuple[dict[str, SuccessEstimate], list[str]]:
+    """Each named rule's outcomes on flights ``start .. start+n-1`` of ``seed``, read from a
+    table's stores (nothing flown): ``(name -> estimate, when each store registered the
+    table's study)``.
+
+    :param rule_ids: name -> the rule id its outcomes are stored under (``fixed:21.0`` for a
+        grid time).
+    :param n_bootstrap: resamples of each estimate's CQI intervals (0: none).
+    :raises InputError: when a rule lacks any of the flights, or no store holds the study.
+    """
+    config = config if config is not None else CaptureConfig()
+    uncertainty = uncertainty if uncertainty is not None else config.uncertainty
+    key = flights_study(seed, config, uncertainty, study)
+    runs = range(start, start + n)
+    records: dict[str, dict[int, dict[str, Any]]] = {name: {} for name in rule_ids}
+    created: list[str] = []
+    for db in stores:
+        sid = db.find_study(**key)
+        if sid is None:
+            continue
+        created += [s["created"] for s in db.studies() if s["study_id"] == sid]
+        for name, rid in rule_ids.items():
+            for r in db.load(sid, rid, runs):
+                records[name].setdefault(int(r["sample_index"]), r)
+    if not created:
+        raise InputError(
+            f"none of the {len(stores)} stores holds the flights of seed {seed} under this "
+            "capture model"
+        )
+    estimates = {}
+    for name, rid in rule_ids.items():
+        got = records[name]
+        if len(got) != n:
+            raise InputError(
+                f"rule {name} ({rid}) has {len(got)} of the {n} flights of seed {seed} (runs "
+                f"{start} to {start + n - 1}) stored; an analysis reads all of them"
+            )
+        estimates[name] = SuccessEstimate.from_outcomes(
+            [got[i] for i in runs],
+            rid,
+            cqi_threshold=config.cqi.threshold,
+            n_bootstrap=n_bootstrap,
+            bootstrap_seed=seed,
+            stop_reason="fixed budget",
+        )
+    return estimates, created
 
 
 def _stored_rules(

@@ -333,6 +333,12 @@ def _parser() -> argparse.ArgumentParser:
     ):
         p.add_argument(flag, type=float, help=text)
     p.add_argument(
+        "--blind",
+        action="store_true",
+        help="each block flown with tethernet flights --blind: nothing about outcomes is "
+        "printed (a held-out table under a protocol with no interim look); not with --summary",
+    )
+    p.add_argument(
         "--snapshot-only",
         action="store_true",
         help="only compress each block's store that holds more flights than its .xz into it "
@@ -351,6 +357,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         low = 0 if name == "seed" else 1
         if getattr(args, name) < low:
             p.error(f"--{name.replace('_', '-')} = {getattr(args, name)} must be >= {low}")
+    if args.blind and args.summary is not None:
+        p.error("--blind shows no outcomes: --summary is refused with it")
     if (args.figures is not None or args.mark_s) and args.summary is None:
         p.error("--figures and --mark-s draw the whole table: give --summary too")
     if not args.snapshot_every_min > 0:
@@ -393,7 +401,7 @@ def _passed_through(args: argparse.Namespace) -> tuple[str, ...]:
         value = getattr(args, name)
         if value is not None:
             out += [f"--{name.replace('_', '-')}", str(value)]
-    return tuple(out)
+    return (*out, "--blind") if args.blind else tuple(out)
 
 
 if __name__ == "__main__":

@@ -7,12 +7,14 @@ import contextlib
 import json
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from studies.cli import options
 from studies.cli.options import UserError
 
 if TYPE_CHECKING:
+    from capture.config import CaptureConfig
+    from capture.uncertainty import UncertaintyModel
     from reliability.rules import Rule
 
 __all__ = ["COMMAND"]
@@ -88,6 +90,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="a close time (s) to mark on success_curve.png (repeatable), e.g. the nominal "
         "BO's 24.15",
     )
+    p.add_argument(
+        "--blind",
+        action="store_true",
+        help="fly and store only, and say how many flights are stored and how many outcomes "
+        "diverged, nothing about successes (a held-out table under a protocol with no "
+        "interim look); --summary, --json and --figures are refused with it",
+    )
     options.add_model_options(p)
     p.add_argument("--json", action="store_true", help="print the table's answers as JSON")
     options.add_progress_option(p)
@@ -118,6 +127,56 @@ def _rules(path: Path | None) -> list[Rule]:
     return [settings_rule(entry) for entry in load_rules_file(path).rules]
 
 
+def _rule_outcomes(
+    args: argparse.Namespace,
+    rules: list[Rule],
+    summary: dict[str, Any],
+    config: CaptureConfig,
+    uncertainty: UncertaintyModel,
+) -> dict[str, Any]:
+    """Each rule's P[success] on the table's flights, paired against the table's best fixed
+    time (exact McNemar, Newcombe's ΔP interval; read from the stores, nothing flown)."""
+    from reliability.compare import compare
+    from reliability.estimate import rule_id_for
+    from reliability.flights import rule_estimates
+    from reliability.store import ResultStore
+
+    best_s = float(summary["best_fixed_time"]["close_time_s"])
+    ids = {rule.key: rule.rule_id for rule in rules}
+    with contextlib.ExitStack() as stack:
+        dbs = [stack.enter_context(ResultStore(p)) for p in [*args.read_store, args.store]]
+        ests, _ = rule_estimates(
+            dbs,
+            {**ids, "_best": rule_id_for(best_s, None, required=True)},
+            seed=args.seed,
+            n=args.n,
+            start=args.start,
+            config=config,
+            uncertainty=uncertainty,
+            study=args.study,
+        )
+    out: dict[str, Any] = {}
+    for key, rid in ids.items():
+        est = ests[key]
+        vs = compare(est, ests["_best"], n_bootstrap=0)
+        out[key] = {
+            "rule_id": rid,
+            "successes": est.k,
+            "n": est.n,
+            "p": est.p_hat,
+            "ci": list(est.ci_exact),
+            "vs_best_fixed_time": {
+                "close_time_s": best_s,
+                "rule_only": vs.n_a_only,
+                "fixed_only": vs.n_b_only,
+                "delta_p": vs.diff_success,
+                "delta_p_ci_newcombe": list(vs.diff_success_ci),
+                "mcnemar_exact_p": vs.mcnemar_pvalue,
+            },
+        }
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     """``tethernet flights``: build (or resume) the table and report it."""
     from capture.outputs import write_text
@@ -144,6 +203,8 @@ def run(args: argparse.Namespace) -> int:
     for t in args.mark_s:
         if not math.isfinite(t) or t < 0:
             raise UserError(f"--mark-s = {t} must be a finite time >= 0 s")
+    if args.blind and (args.summary is not None or args.json or args.figures is not None):
+        raise UserError("--blind shows no outcomes: --summary, --json and --figures are refused")
     rules = _rules(args.rules)
     with contextlib.ExitStack() as stack:
         readers = [stack.enter_context(ResultStore(path)) for path in args.read_store]
@@ -162,6 +223,14 @@ def run(args: argparse.Namespace) -> int:
             n_workers=args.workers,
             progress=options.show_progress(args),
         )
+    if args.blind:
+        diverged = int(sum(math.isnan(c) for c in table.cqi.ravel()))
+        print(
+            f"{table.n_flights} flights of seed {args.seed} stored (runs {args.start} to "
+            f"{args.start + args.n - 1}); {diverged} of their {table.cqi.size} grid outcomes "
+            "diverged; outcomes not shown (--blind)"
+        )
+        return 0
     labels = DoESampler().bounds.free_labels()
     summary = table.summary(seed=args.seed, feature_names=labels)
     summary = {
@@ -172,7 +241,7 @@ def run(args: argparse.Namespace) -> int:
         **summary,
     }
     if rules:
-        summary["rules"] = {rule.key: rule.rule_id for rule in rules}
+        summary["rules"] = _rule_outcomes(args, rules, summary, config, uncertainty)
     if args.summary is not None:
         write_text(args.summary, json.dumps(summary, indent=1) + "\n")  # never through a link
     if args.figures is not None:
@@ -205,6 +274,14 @@ def run(args: argparse.Namespace) -> int:
     )
     lo, hi = bound["ci"]
     print(f"hindsight bound (some grid time captures): P = {bound['p']:.3f} [{lo:.3f}, {hi:.3f}]")
+    for key, r in summary.get("rules", {}).items():
+        vs = r["vs_best_fixed_time"]
+        dlo, dhi = vs["delta_p_ci_newcombe"]
+        print(
+            f"rule {key} ({r['rule_id']}): {r['successes']}/{r['n']}, P = {r['p']:.3f}; against "
+            f"{vs['close_time_s']:g} s: {vs['delta_p']:+.3f} [{dlo:+.3f}, {dhi:+.3f}], "
+            f"exact McNemar p = {vs['mcnemar_exact_p']:.3g}"
+        )
     print(f"mean success-window width: {summary['mean_window_width_s']:.2f} s")
     if summary.get("window_centre_r2") is not None:
         features = ", ".join(labels)

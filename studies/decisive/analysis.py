@@ -24,7 +24,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from capture.validation import InputError
 from reliability.compare import Comparison, compare
 from reliability.estimate import SuccessEstimate, binomial_intervals
 from studies.decisive.primary import PrimaryTest, primary_family
@@ -98,45 +97,23 @@ def read_flights(
         reads all of them: no interim look), or no store holds the study.
     """
     from capture.config import CaptureConfig
-    from reliability.flights import build_table, flights_study
+    from reliability.flights import build_table, rule_estimates
     from reliability.store import ResultStore
 
     config = config if config is not None else CaptureConfig()
     uncertainty = uncertainty if uncertainty is not None else config.uncertainty
-    key = flights_study(seed, config, uncertainty, study)
     opened = [ResultStore(p) for p in stores]
     try:
-        records: dict[str, dict[int, dict[str, object]]] = {name: {} for name in rule_ids}
-        created: list[str] = []
-        for db in opened:
-            sid = db.find_study(**key)
-            if sid is None:
-                continue
-            created += [s["created"] for s in db.studies() if s["study_id"] == sid]
-            for name, rid in rule_ids.items():
-                for r in db.load(sid, rid, range(n)):
-                    records[name].setdefault(int(r["sample_index"]), r)
-        if not created:
-            raise InputError(
-                f"none of the {len(opened)} stores holds the flights of seed {seed} under this "
-                "capture model"
-            )
-        estimates = {}
-        for name, rid in rule_ids.items():
-            got = records[name]
-            if len(got) != n:
-                raise InputError(
-                    f"rule {name} ({rid}) has {len(got)} of the {n} flights of seed {seed} "
-                    "stored; the protocol's analyses read all of them (no interim look, §6)"
-                )
-            estimates[name] = SuccessEstimate.from_outcomes(
-                [got[i] for i in range(n)],
-                rid,
-                cqi_threshold=config.cqi.threshold,
-                n_bootstrap=n_bootstrap,
-                bootstrap_seed=seed,
-                stop_reason="fixed budget",
-            )
+        estimates, created = rule_estimates(
+            opened,
+            rule_ids,
+            seed=seed,
+            n=n,
+            config=config,
+            uncertainty=uncertainty,
+            study=study,
+            n_bootstrap=n_bootstrap,
+        )
         table = None
         if grid_s is not None:
             table = build_table(

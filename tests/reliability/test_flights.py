@@ -294,20 +294,30 @@ def test_the_flights_command_flies_the_rules_of_a_file(
     argv = ["flights", "--preset", "small", "--config", str(tiny_toml), "--store", str(store)]
     argv += ["--n", "2", "--seed", "4", "--grid-start-s", "0.2", "--grid-stop-s", "0.4"]
     argv += ["--grid-step-s", "0.1", "--no-progress"]
+    # blind: flown and stored, nothing about outcomes said
+    assert main([*argv, "--rules", str(rules_file), "--blind"]) == 0
+    said = capsys.readouterr().out
+    assert "2 flights of seed 4 stored" in said and "outcomes not shown (--blind)" in said
+    assert "P =" not in said and "success" not in said
+    assert "--blind" in cli_error(capsys, [*argv, "--blind", "--json"])
     assert main([*argv, "--rules", str(rules_file), "--json"]) == 0
-    ids = json.loads(capsys.readouterr().out)["rules"]
+    summary = json.loads(capsys.readouterr().out)
     late, near = (
         make_rule("fixed", {"close_time_s": 0.25}),
         make_rule("distance_below", {"distance_m": 100.0, "min_time_s": 0.3}),
     )
+    ids = {key: r["rule_id"] for key, r in summary["rules"].items()}
     assert ids == {"late": late.rule_id, "near": near.rule_id}
+    # each rule's outcome, paired against the table's best fixed time
+    best = summary["best_fixed_time"]
+    best_col = [p["close_time_s"] for p in summary["success_curve"]].index(best["close_time_s"])
     # each stored under its id, equal to the rule simulated alone, closed at its own instant
     alone = {
         rule.key: estimate(rule.closing, DoESampler(), 2, 4, mc=MonteCarlo(config=tiny_config))
         for rule in (late, near)
     }
     monkeypatch.setattr(capture.sim, "simulate_recorded", None)  # reading simulates nothing
-    for rule, close_s in ((late, 0.25), (near, 0.3)):
+    for rule, close_s, key in ((late, 0.25, "late"), (near, 0.3, "near")):
         stored = estimate(
             rule.closing,
             DoESampler(),
@@ -318,6 +328,16 @@ def test_the_flights_command_flies_the_rules_of_a_file(
         )
         assert [r["cqi"] for r in stored.records] == [r["cqi"] for r in alone[rule.key].records]
         assert [r["close_time_s"] for r in stored.records] == pytest.approx([close_s] * 2)
+        said = summary["rules"][key]
+        assert said["successes"] == stored.k and said["n"] == 2
+        vs = said["vs_best_fixed_time"]
+        fixed = estimate(
+            best["close_time_s"], DoESampler(), 2, 4, mc=MonteCarlo(config=tiny_config, store=store)
+        )
+        a, b = stored.successes(), fixed.successes()
+        assert (vs["rule_only"], vs["fixed_only"]) == (int((a & ~b).sum()), int((~a & b).sum()))
+        assert vs["delta_p"] == pytest.approx(stored.p_hat - fixed.p_hat)
+    assert summary["success_curve"][best_col]["successes"] == best["successes"]
     bad = tmp_path / "bad.toml"
     bad.write_text('[[rules]]\nkey = "x"\nkind = "no-such-kind"\nparameters = {}\n')
     assert "no-such-kind" in cli_error(capsys, [*argv, "--rules", str(bad)])

@@ -149,6 +149,7 @@ def test_the_model_grid_and_rules_options_reach_every_block_unchanged(tmp_path: 
     drawn = _parser().parse_args([*base, "--summary", "s.json", "--figures", "f", "--mark-s", "1"])
     assert _final_options(drawn) == ("--figures", "f", "--mark-s", "1.0")
     assert "--figures" not in _passed_through(drawn)
+    assert _passed_through(_parser().parse_args([*base, "--blind"])) == ("--blind",)
     given = ["--rules", "r.toml", "--config", "bouncy.toml", "--preset", "small"]
     given += ["--grid-start-s", "21", "--grid-stop-s", "21"]
     assert _passed_through(_parser().parse_args([*base, *given])) == (
