@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from capture.config import CaptureConfig
     from capture.uncertainty import UncertaintyModel
     from reliability.flight_tables import CloseTimeTable, CurvePoint
+    from studies.compare.result import ConventionScore
 
 __all__ = [
     "THRESHOLDS",
@@ -411,6 +412,8 @@ class DecisiveResult:
     :ivar bands: rule name -> its difference band against F*.
     :ivar contact: contact preset -> its primary family on its own flights.
     :ivar created_utc: when the held-out study was registered in each store.
+    :ivar conventions: convention name -> rule name -> its runs re-scored under that success
+        convention (:data:`capture.cqi.CONVENTIONS`; nothing simulated).
     """
 
     seed: int
@@ -423,6 +426,7 @@ class DecisiveResult:
     bands: dict[str, DifferenceBand]
     contact: dict[str, tuple[PrimaryTest, ...]] = field(default_factory=dict)
     created_utc: tuple[str, ...] = ()
+    conventions: dict[str, dict[str, ConventionScore]] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, object]:
         """The result as JSON (``summary.json``)."""
@@ -442,6 +446,10 @@ class DecisiveResult:
             "threshold_curves": {k: v.to_json() for k, v in self.curves.items()},
             "difference_bands": {k: v.to_json() for k, v in self.bands.items()},
             "contact": {k: [_primary_json(t) for t in v] for k, v in self.contact.items()},
+            "conventions": {
+                conv: {rule: score.to_json() for rule, score in by_rule.items()}
+                for conv, by_rule in self.conventions.items()
+            },
         }
 
 
@@ -500,6 +508,9 @@ def analyse(
         for name, m in succ.items()
         if name != "F*"
     }
+    from studies.compare.analysis import conventions
+
+    rescored = conventions({"held_out": ests})["held_out"]
     contact_tests = {
         preset: primary_family(d.estimates, n=d.n, seed=d.seed, n_bootstrap=n_bootstrap)
         for preset, d in (contact or {}).items()
@@ -515,4 +526,5 @@ def analyse(
         bands,
         contact_tests,
         data.created_utc,
+        rescored,
     )

@@ -222,6 +222,29 @@ def _blocks(
             ),
         )
     )
+    if result.conventions:
+        names = list(result.rules)
+        conv_rows: list[tuple[str, ...]] = []
+        for conv, by_rule in result.conventions.items():
+            cells = []
+            for name in names:
+                score = by_rule.get(name)
+                cells.append(
+                    "n/a"
+                    if score is None or score.skipped or score.p_hat is None
+                    else f"{number(score.p_hat)} ({score.k}/{score.n})"
+                )
+            conv_rows.append((conv, *cells))
+        b += [
+            Block("h2", "Under other success conventions (re-scored, nothing simulated)"),
+            Block("table", header=("convention", *names), rows=tuple(conv_rows)),
+            Block(
+                "p",
+                "Each rule's runs re-scored from their stored final-window series under each "
+                "named convention (docs/cqi.md); 'default' is the protocol's success. A "
+                "ranking that holds in every row does not rest on one choice of the CQI.",
+            ),
+        ]
     for preset, tests in result.contact.items():
         b += [
             Block("h2", f"Contact robustness: the primary family under '{preset}'"),

@@ -325,3 +325,18 @@ def test_real_flights_of_a_small_model_go_from_frozen_rules_to_the_report(
     # these flights were registered after the protocol's commit (a git clone: CI's)
     assert summary["provenance"]["protocol_first"] is True
     assert (out / "report.md").read_text().count("| L* vs F* |") == 1
+    # real runs carry their final-window series: re-scored under every convention, and the
+    # default convention's successes are the verdicts'
+    default = summary["conventions"]["default"]
+    assert {k: v["k"] for k, v in default.items()} == {
+        k: v["successes"] for k, v in rules_out.items()
+    }
+    assert all(
+        "skipped" not in v for conv in summary["conventions"].values() for v in conv.values()
+    )
+    # the report again, from the stores alone: the same summary but for its provenance
+    again = tmp_path / "again"
+    assert decisive([*argv[:-3], "--out", str(again), "--no-figures"]) == 0
+    second = json.loads((again / "summary.json").read_text())
+    summary.pop("provenance"), second.pop("provenance")
+    assert second == summary
