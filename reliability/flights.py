@@ -45,7 +45,6 @@ from reliability.context import MonteCarlo
 from reliability.estimate import (
     StudyArguments,
     SuccessEstimate,
-    _check_rule,
     rule_id_for,
     study_arguments,
 )
@@ -325,26 +324,16 @@ def _run_labelled(run: functools.partial[FlightResult], job: _Job) -> tuple[_Job
 def _extra_rules(
     rules: Sequence[ClosingRule | Rule], grid_ids: Sequence[str], config: CaptureConfig
 ) -> tuple[list[str], tuple[ClosingRule, ...]]:
-    """The ids and runnable rules of ``rules`` that are not grid columns, checked as
-    :func:`reliability.estimate` checks a rule; ids that repeat are refused."""
-    ids: list[str] = []
-    runnable: list[ClosingRule] = []
-    for given in rules:
-        closing = given.closing if isinstance(given, Rule) else given
-        try:
-            _check_rule(closing, config)
-            rid = rule_id_for(
-                closing, given.rule_id if isinstance(given, Rule) else None, required=True
-            )
-        except (TypeError, ValueError) as err:
-            raise InputError(f"rules: {err}") from None
-        if rid in grid_ids:
-            continue  # a grid time's column is its outcome
-        if rid in ids:
-            raise InputError(f"rules: the rule id {rid!r} is given twice")
-        ids.append(rid)
-        runnable.append(closing)
-    return ids, tuple(runnable)
+    """The ids and runnable rules of ``rules`` that are not grid columns
+    (:func:`reliability.rule_flights.checked_rules`: checked, ids required and distinct)."""
+    from reliability.rule_flights import checked_rules
+
+    try:
+        runnable, ids = checked_rules(rules, config)
+    except (TypeError, ValueError) as err:
+        raise InputError(f"rules: {err}") from None
+    extra = [(rid, r) for rid, r in zip(ids, runnable, strict=True) if rid not in grid_ids]
+    return [rid for rid, _ in extra], tuple(r for _, r in extra)
 
 
 def flights_study(

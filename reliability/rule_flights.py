@@ -77,6 +77,38 @@ def fly_rules(task: FlightTask) -> list[CaptureOutcome]:
     return evaluate_rules(flight, task.rules)
 
 
+def checked_rules(
+    given: Sequence[ClosingRule | Rule],
+    config: CaptureConfig,
+    *,
+    rule_ids: Sequence[str | None] | None = None,
+    required: bool = True,
+) -> tuple[list[ClosingRule], list[str]]:
+    """The runnable rules and the ids their outcomes are stored under, each checked against
+    ``config`` as :func:`reliability.estimate` checks a rule: a
+    :class:`~reliability.rules.Rule` gives its closing rule and its id, anything else its own
+    id (or the one given in ``rule_ids``).
+
+    :param required: an id is needed (a store will key the outcomes by it).
+    :raises ValueError: on a bad rule, ``rule_ids`` of another length, or ids that repeat.
+    """
+    ids = list(rule_ids) if rule_ids is not None else [None] * len(given)
+    if len(ids) != len(given):
+        raise ValueError(f"rule_ids has {len(ids)} entries for {len(given)} closing rules")
+    ids = [
+        r.rule_id if isinstance(r, Rule) and rid is None else rid
+        for r, rid in zip(given, ids, strict=True)
+    ]
+    rules = [r.closing if isinstance(r, Rule) else r for r in given]
+    for rule in rules:
+        _check_rule(rule, config)
+    rids = [rule_id_for(rule, rid, required=required) for rule, rid in zip(rules, ids, strict=True)]
+    repeated = sorted({r for r in rids if rids.count(r) > 1})
+    if repeated:
+        raise ValueError(f"closing rules share the id {repeated[0]!r}: give each its own")
+    return rules, [str(r) for r in rids]
+
+
 def estimate_rules(
     closing_rules: Sequence[ClosingRule | Rule],
     scenarios: Scenario | DoESampler,
@@ -108,27 +140,12 @@ def estimate_rules(
     given = list(closing_rules)
     if not given:
         raise ValueError("closing_rules is empty: give at least one closing rule")
-    ids = list(rule_ids) if rule_ids is not None else [None] * len(given)
-    if len(ids) != len(given):
-        raise ValueError(f"rule_ids has {len(ids)} entries for {len(given)} closing rules")
-    # rules as data (reliability.rules.Rule): their runnable rule, stored under their id
-    ids = [
-        r.rule_id if isinstance(r, Rule) and rid is None else rid
-        for r, rid in zip(given, ids, strict=True)
-    ]
-    rules = [r.closing if isinstance(r, Rule) else r for r in given]
     n = check_int("n", n, minimum=1, maximum=MAX_RUNS)
     seed = check_int("seed", seed, minimum=0)
     confidence_level = _check_level(confidence_level)
-    for rule in rules:
-        _check_rule(rule, mc.capture_config)
-    rids = [
-        rule_id_for(rule, rid, required=mc.store is not None)
-        for rule, rid in zip(rules, ids, strict=True)
-    ]
-    repeated = sorted({r for r in rids if rids.count(r) > 1})
-    if repeated:
-        raise ValueError(f"closing rules share the id {repeated[0]!r}: give each its own")
+    rules, rids = checked_rules(
+        given, mc.capture_config, rule_ids=rule_ids, required=mc.store is not None
+    )
     if mc.sim is not capture_simulate:
         return [
             estimate(
