@@ -158,6 +158,17 @@ class RuleKind:
         return dict(parameters)
 
     @classmethod
+    def only(cls, parameters: Mapping[str, Any], allowed: tuple[str, ...]) -> None:
+        """Refuse, with a one-line ``ValueError``, parameters this kind does not take (a typo
+        must not pass silently); for :meth:`check`."""
+        extra = sorted(set(parameters) - set(allowed))
+        if extra:
+            raise ValueError(
+                f"rule kind {cls.kind!r} takes {', '.join(allowed)}; unknown parameter(s) "
+                f"{', '.join(extra)}"
+            )
+
+    @classmethod
     def build(cls, parameters: Mapping[str, Any]) -> ClosingRule:
         """The runnable closing rule of checked ``parameters``."""
         raise NotImplementedError(f"rule kind {cls.kind!r} cannot build its rule from parameters")
@@ -274,16 +285,6 @@ def non_negative_time_s(parameters: Mapping[str, Any], name: str) -> float:
     return float(value)
 
 
-def _only(cls: type[RuleKind], parameters: Mapping[str, Any], allowed: tuple[str, ...]) -> None:
-    """Refuse parameters a kind does not take (a typo must not pass silently)."""
-    extra = sorted(set(parameters) - set(allowed))
-    if extra:
-        raise ValueError(
-            f"rule kind {cls.kind!r} takes {', '.join(allowed)}; unknown parameter(s) "
-            f"{', '.join(extra)}"
-        )
-
-
 @register_rule_kind
 class FixedTimeKind(RuleKind):
     """Close at one time in every run: ``{"close_time_s": t}``; rule id ``fixed:<t>``."""
@@ -293,7 +294,7 @@ class FixedTimeKind(RuleKind):
 
     @classmethod
     def check(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
-        _only(cls, parameters, ("close_time_s",))
+        cls.only(parameters, ("close_time_s",))
         return {"close_time_s": non_negative_time_s(parameters, "close_time_s")}
 
     @classmethod
@@ -326,7 +327,7 @@ class MedianCloseKind(FixedTimeKind):
 
     @classmethod
     def check(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
-        _only(cls, parameters, ("close_time_s", "from_rule_id"))
+        cls.only(parameters, ("close_time_s", "from_rule_id"))
         out: dict[str, Any] = {"close_time_s": non_negative_time_s(parameters, "close_time_s")}
         if parameters.get("from_rule_id") is not None:
             out["from_rule_id"] = str(parameters["from_rule_id"])
@@ -344,7 +345,7 @@ class RandomCloseKind(RuleKind):
 
     @classmethod
     def check(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
-        _only(cls, parameters, ("close_times_s", "from_rule_id"))
+        cls.only(parameters, ("close_times_s", "from_rule_id"))
         times = parameters.get("close_times_s")
         if not isinstance(times, list | tuple) or not times:
             raise ValueError(f"close_times_s = {times!r} must be a non-empty list of times (s)")
@@ -380,7 +381,7 @@ class DistanceBelowKind(RuleKind):
 
     @classmethod
     def check(cls, parameters: Mapping[str, Any]) -> dict[str, Any]:
-        _only(cls, parameters, ("distance_m", "min_time_s"))
+        cls.only(parameters, ("distance_m", "min_time_s"))
         distance_m = parameters.get("distance_m")
         if (
             isinstance(distance_m, bool)

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from capture.records import ClosingRule
-from reliability.rules import RuleKind, _only, register_rule_kind
+from reliability.rules import RuleKind, register_rule_kind
 
 if TYPE_CHECKING:
     from capture.config import CaptureConfig
@@ -66,7 +66,7 @@ class PolicyKind(RuleKind):
                 f"rule kind 'policy': actions = {actions!r} must be one of "
                 f"{', '.join(POLICY_ACTIONS)}"
             )
-        _only(cls, parameters, ("path", "actions"))
+        cls.only(parameters, ("path", "actions"))
         return {"path": existing_path(cls, parameters, "path"), "actions": actions}
 
     @classmethod
@@ -83,7 +83,7 @@ class _SavedRuleKind(RuleKind):
 
     @classmethod
     def check(cls, parameters: Mapping[str, object]) -> JSONObject:
-        _only(cls, parameters, ("path",))
+        cls.only(parameters, ("path",))
         return {"path": existing_path(cls, parameters, "path")}
 
     @classmethod
