@@ -4,7 +4,9 @@
    lower mean CQI, then the earlier time; protocol §4), printed as its ``[[rules]]`` entry;
 2. ``select-ppo``: PPO_seed's and PPO_rel's checkpoint and action mode, read from the selection
    table's stores, and whether another training block is due (protocol §4);
-3. ``freeze``: every rule of the rules file built, its id and file hashes written to the
+3. ``assemble``: the protocol's rules file written from those choices (F*, F_BO, the learned
+   rules and L*, the PPO picks) and frozen; or, by hand,
+   ``freeze``: every rule of the rules file built, its id and file hashes written to the
    manifest (before the first held-out flight, protocol §3);
 4. ``report``: the protocol's analyses of the held-out flights, read from their stores (and
    the contact-robustness flights'), into ``summary.json``, ``report.md``, ``report.html``.
@@ -13,6 +15,9 @@ Examples::
 
     python -m studies.decisive best-fixed docs/results/flights --seed 32000 --n 200
     python -m studies.decisive select-ppo docs/results/selection
+    python -m studies.decisive assemble docs/results/decisive/rules.toml \\
+        --training docs/results/flights --learned docs/results/learned \\
+        --selection docs/results/selection
     python -m studies.decisive freeze docs/results/decisive/rules.toml --l-star L_bi
     python -m studies.decisive report docs/results/decisive/frozen.json \\
         --held-out docs/results/decisive/held-out \\
@@ -30,11 +35,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from studies.cli.options import add_model_options
-from studies.decisive.primary import HELD_OUT_SEED, N_HELD_OUT
+from studies.decisive.primary import GRID_S, HELD_OUT_SEED, N_HELD_OUT
 from studies.decisive.selection import SELECTION_SEED
 
-#: The dense grid of every table (protocol §3): 12, 13, ..., 36 s.
-GRID_S: tuple[float, ...] = tuple(float(t) for t in range(12, 37))
 #: Contact-robustness flights per contact model (protocol §7).
 N_CONTACT = 150
 #: The training table's seed (protocol §3).
@@ -106,6 +109,19 @@ def _parser() -> argparse.ArgumentParser:
     sel.add_argument("--seed", type=int, default=SELECTION_SEED, help="the table's study seed")
     sel.add_argument("--n", type=int, default=200, help="selection flights to read")
     sel.add_argument("--out", type=Path, help="also write the choice as JSON here")
+    asm = sub.add_parser(
+        "assemble",
+        help="write the protocol's rules file from the choices on training and selection data, "
+        "and freeze it",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    asm.add_argument("out", type=Path, help="the rules file to write (frozen.json beside it)")
+    asm.add_argument("--training", type=_folder, required=True, help="training table's folder")
+    asm.add_argument("--learned", type=_folder, required=True, help="learned rules' folder")
+    asm.add_argument("--selection", type=_folder, required=True, help="selection table's folder")
+    asm.add_argument(
+        "--selection-rules", type=Path, help="its rules file (default: SELECTION/rules.toml)"
+    )
     fr = sub.add_parser(
         "freeze",
         help="build every rule of a rules file and write its manifest (ids, file hashes)",
@@ -187,6 +203,23 @@ def _select_ppo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _assemble(args: argparse.Namespace) -> int:
+    from studies.decisive.assemble import assemble_rules
+    from studies.flight_blocks import stores_in
+
+    frozen = assemble_rules(
+        args.out,
+        training=stores_in(args.training),
+        learned=args.learned,
+        selection=stores_in(args.selection),
+        selection_rules=args.selection_rules or args.selection / "rules.toml",
+    )
+    for r in frozen.rules:
+        print(f"{r.key:9s} {r.rule_id}  ({len(r.files)} files)")
+    print(f"L* = {frozen.l_star}; wrote {args.out} and frozen.json beside it")
+    return 0
+
+
 def _freeze(args: argparse.Namespace) -> int:
     from studies.decisive.frozen import freeze
 
@@ -255,6 +288,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     step = {
         "best-fixed": _best_fixed,
         "select-ppo": _select_ppo,
+        "assemble": _assemble,
         "freeze": _freeze,
         "report": _report,
     }[args.command]

@@ -32,6 +32,7 @@ from reliability.estimate import SuccessEstimate
 
 __all__ = [
     "FAMILY_ALPHA",
+    "GRID_S",
     "HELD_OUT_SEED",
     "N_HELD_OUT",
     "PRIMARY",
@@ -43,6 +44,8 @@ __all__ = [
 HELD_OUT_SEED = 34000
 #: Held-out flights, fixed in advance (protocol §6).
 N_HELD_OUT = 400
+#: The dense grid of every table (protocol §3): close at 12, 13, ..., 36 s.
+GRID_S: tuple[float, ...] = tuple(float(t) for t in range(12, 37))
 #: Family-wise error rate of the primary family under Holm (protocol §5).
 FAMILY_ALPHA = 0.05
 #: The primary family (protocol §5): (name, rule a, rule b), a tested against b.

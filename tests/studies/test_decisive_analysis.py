@@ -18,7 +18,6 @@ from reliability.flights import flights_study
 from reliability.store import ResultStore
 from reliability.synthetic import synthetic_outcome
 from studies.decisive import primary_family
-from studies.decisive.__main__ import GRID_S
 from studies.decisive.__main__ import main as decisive
 from studies.decisive.analysis import (
     analyse,
@@ -27,6 +26,7 @@ from studies.decisive.analysis import (
     threshold_successes,
 )
 from studies.decisive.frozen import freeze, load_frozen
+from studies.decisive.primary import GRID_S
 
 REPO = Path(__file__).resolve().parents[2]
 POLICY = REPO / "docs/results/full/policy_seed/seed_0/checkpoints/step_000160000"
@@ -340,3 +340,60 @@ def test_real_flights_of_a_small_model_go_from_frozen_rules_to_the_report(
     second = json.loads((again / "summary.json").read_text())
     summary.pop("provenance"), second.pop("provenance")
     assert second == summary
+
+
+def test_the_rules_file_is_assembled_from_the_choices_and_frozen(tmp_path: Path) -> None:
+    """F* from the training table, F_BO the reference's 24.15 s, the learned rules and L* from
+    the learned folder, the PPO picks from the selection stores: written, then frozen."""
+    from reliability.flights import build_table
+    from studies.decisive.assemble import assemble_rules
+    from surrogates.learned_rules import fit_threshold_rule
+    from tests.studies.test_decisive_selection import RULES, _store
+    from tests.surrogates.test_learned_rules import synthetic_flights
+
+    train = tmp_path / "flights"
+    train.mkdir()
+    _write_store(train / "runs-000-029.sqlite", 32000, range(30), {})
+    learned = tmp_path / "learned"
+    (learned / "rules").mkdir(parents=True)
+    fit_threshold_rule(synthetic_flights(30, 1)).save(learned / "rules" / "threshold")
+    (learned / "best_rule.json").write_text(json.dumps({"chosen": {"kind": "threshold"}}))
+    selection = tmp_path / "selection"
+    selection.mkdir()
+    from studies.compare.settings import load_rules_file, settings_rule
+
+    ids = {str(e["key"]): settings_rule(e).rule_id for e in load_rules_file(RULES).rules}
+    successes = dict.fromkeys(ids.values(), 5)
+    successes[ids["PPO_seed_140032_sto"]] = 20
+    successes[ids["PPO_rel_s1_20480_det"]] = 21
+    _store(selection / "runs-000-029.sqlite", successes, {})
+    out = tmp_path / "decisive" / "rules.toml"
+    frozen = assemble_rules(
+        out,
+        training=[train / "runs-000-029.sqlite"],
+        learned=learned,
+        selection=[selection / "runs-000-029.sqlite"],
+        selection_rules=RULES,
+        n_training=30,
+        n_selection=30,
+    )
+    table = build_table(GRID_S, 30, 32000, read_stores=[ResultStore(train / "runs-000-029.sqlite")])
+    f_star = table.best_fixed_time(n_bootstrap=0).close_time_s
+    got = frozen.rule_ids()
+    assert got["F*"] == f"fixed:{f_star}" and got["F_BO"] == "fixed:24.15"
+    assert got["L*"] == got["L_thr"] and frozen.l_star == "L_thr"
+    assert got["PPO_seed"] == ids["PPO_seed_140032_sto"]
+    assert got["PPO_rel"] == ids["PPO_rel_s1_20480_det"]
+    assert load_frozen(out.parent / "frozen.json").rule_ids() == got
+    # no L* chosen: refused in one line
+    (learned / "best_rule.json").write_text("{}")
+    with pytest.raises(InputError, match="no L\\* chosen"):
+        assemble_rules(
+            out,
+            training=[train / "runs-000-029.sqlite"],
+            learned=learned,
+            selection=[selection / "runs-000-029.sqlite"],
+            selection_rules=RULES,
+            n_training=30,
+            n_selection=30,
+        )
