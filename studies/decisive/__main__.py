@@ -8,7 +8,9 @@
    rules and L*, the PPO picks) and frozen; or, by hand,
    ``freeze``: every rule of the rules file built, its id and file hashes written to the
    manifest (before the first held-out flight, protocol §3);
-4. ``report``: the protocol's analyses of the held-out flights, read from their stores (and
+4. ``controls``: PPO_seed's state-blind controls (protocol §4) made from its held-out close
+   times, written as a rules file for a second, blind pass over the held-out flights;
+5. ``report``: the protocol's analyses of the held-out flights, read from their stores (and
    the contact-robustness flights'), into ``summary.json``, ``report.md``, ``report.html``.
 
 Examples::
@@ -19,6 +21,8 @@ Examples::
         --training docs/results/flights --learned docs/results/learned \\
         --selection docs/results/selection
     python -m studies.decisive freeze docs/results/decisive/rules.toml --l-star L_bi
+    python -m studies.decisive controls docs/results/decisive/frozen.json \\
+        --held-out docs/results/decisive/held-out
     python -m studies.decisive report docs/results/decisive/frozen.json \\
         --held-out docs/results/decisive/held-out \\
         --contact bouncy=docs/results/decisive/contact-bouncy \\
@@ -130,6 +134,17 @@ def _parser() -> argparse.ArgumentParser:
     fr.add_argument("rules", type=Path, help="the [[rules]] file (keys F_star, F_BO, PPO_seed, …)")
     fr.add_argument("--l-star", required=True, help="the key chosen as L* (SA, C, L_thr, L_bi)")
     fr.add_argument("--manifest", type=Path, help="where to write it (frozen.json beside rules)")
+    ctl = sub.add_parser(
+        "controls",
+        help="PPO_seed's state-blind controls from its held-out close times, as a rules file",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    ctl.add_argument("manifest", type=Path, help="the frozen rules' manifest (frozen.json)")
+    ctl.add_argument("--held-out", type=_folder, required=True, help="the held-out table's folder")
+    ctl.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="the held-out study seed")
+    ctl.add_argument("--n", type=int, default=N_HELD_OUT, help="held-out flights")
+    ctl.add_argument("--out", type=Path, help="the rules file (default: controls.toml beside it)")
+    add_model_options(ctl)
     rep = sub.add_parser(
         "report",
         help="the held-out analyses into summary.json, report.md and report.html",
@@ -149,6 +164,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     rep.add_argument("--n-contact", type=int, default=N_CONTACT, help="flights per contact model")
     _add_table_options(rep)
+    rep.add_argument(
+        "--controls",
+        type=Path,
+        help="the controls' rules file (python -m studies.decisive controls), once they are "
+        "flown on the held-out flights: compared as secondary tests",
+    )
     rep.add_argument("--n-bootstrap", type=int, default=2000, help="bootstrap resamples")
     rep.add_argument(
         "--out", type=Path, default=Path("docs/results/decisive"), help="output folder"
@@ -220,6 +241,66 @@ def _assemble(args: argparse.Namespace) -> int:
     return 0
 
 
+def _controls(args: argparse.Namespace) -> int:
+    import math
+
+    import tomli_w
+
+    from reliability.controls import median_close_time
+    from reliability.flights import rule_estimates
+    from reliability.store import ResultStore
+    from studies.cli.options import load_model
+    from studies.decisive.frozen import load_frozen
+    from studies.flight_blocks import stores_in
+
+    config, uncertainty = load_model(args)
+    frozen = load_frozen(args.manifest)
+    ppo_id = frozen.rule_ids()["PPO_seed"]
+    dbs = [ResultStore(p) for p in stores_in(args.held_out)]
+    try:
+        ests, _ = rule_estimates(
+            dbs,
+            {"PPO_seed": ppo_id},
+            seed=args.seed,
+            n=args.n,
+            config=config,
+            uncertainty=uncertainty,
+        )
+    finally:
+        for db in dbs:
+            db.close()
+    times = [
+        math.nan if r["close_time_s"] is None else float(r["close_time_s"])
+        for r in ests["PPO_seed"].records
+    ]
+    median_s = median_close_time(times)
+    entries = [
+        {
+            "key": "random_control",
+            "kind": "random_close",
+            "label": "random state-blind control: a close time drawn per run from PPO_seed's "
+            "held-out close times",
+            "parameters": {"close_times_s": times, "from_rule_id": ppo_id},
+        },
+        {
+            "key": "median_control",
+            "kind": "median_close",
+            "label": f"median state-blind control: PPO_seed's median close time, {median_s:g} s",
+            "parameters": {"close_time_s": median_s, "from_rule_id": ppo_id},
+        },
+    ]
+    out = args.out or args.manifest.with_name("controls.toml")
+    header = (
+        f"# PPO_seed's state-blind controls (protocol section 4), from its {args.n} held-out "
+        "close times\n# (nan: a flight it never closed), written by `python -m "
+        "studies.decisive controls`.\n"
+    )
+    out.write_text(header + tomli_w.dumps({"rules": entries}), encoding="utf-8")
+    closed = sum(not math.isnan(t) for t in times)
+    print(f"wrote {out}: {closed} of {len(times)} closing times, median {median_s:g} s")
+    return 0
+
+
 def _freeze(args: argparse.Namespace) -> int:
     from studies.decisive.frozen import freeze
 
@@ -243,6 +324,11 @@ def _report(args: argparse.Namespace) -> int:
     config, uncertainty = load_model(args)
     frozen = load_frozen(args.manifest)
     ids = frozen.rule_ids()
+    if args.controls is not None:
+        from studies.compare.settings import load_rules_file, settings_rule
+
+        for entry in load_rules_file(args.controls).rules:
+            ids[str(entry["key"])] = settings_rule(entry).rule_id
     main = read_flights(
         stores_in(args.held_out),
         ids,
@@ -290,6 +376,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "select-ppo": _select_ppo,
         "assemble": _assemble,
         "freeze": _freeze,
+        "controls": _controls,
         "report": _report,
     }[args.command]
     try:

@@ -50,8 +50,13 @@ __all__ = [
 
 #: Success thresholds of the threshold-free comparison (protocol §7): c = 1.00, 1.05, ..., 3.00.
 THRESHOLDS: tuple[float, ...] = tuple(round(1.0 + 0.05 * i, 2) for i in range(41))
-#: Secondary tests (protocol §7) beyond "every rule against F*": (rule a, rule b).
-EXTRA_SECONDARY: tuple[tuple[str, str], ...] = (("PPO_rel", "F_BO"),)
+#: Secondary tests (protocol §7) beyond "every rule against F*": (rule a, rule b); the
+#: state-blind controls are PPO_seed's (does it read the state, or only close at good times?).
+EXTRA_SECONDARY: tuple[tuple[str, str], ...] = (
+    ("PPO_rel", "F_BO"),
+    ("PPO_seed", "random_control"),
+    ("PPO_seed", "median_control"),
+)
 
 
 @dataclass(frozen=True)

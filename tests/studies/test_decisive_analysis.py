@@ -300,7 +300,8 @@ def test_real_flights_of_a_small_model_go_from_frozen_rules_to_the_report(
         'key = "SA"\nkind = "distance_below"\n'
         "parameters = { distance_m = 100.0, min_time_s = 0.25 }\n"
         "[[rules]]\n"
-        'key = "PPO_seed"\nkind = "fixed"\nparameters = { close_time_s = 0.25 }\n',
+        'key = "PPO_seed"\nkind = "distance_below"\n'
+        "parameters = { distance_m = 100.0, min_time_s = 0.22 }\n",
         encoding="utf-8",
     )
     assert decisive(["freeze", str(rules), "--l-star", "SA"]) == 0
@@ -340,6 +341,22 @@ def test_real_flights_of_a_small_model_go_from_frozen_rules_to_the_report(
     second = json.loads((again / "summary.json").read_text())
     summary.pop("provenance"), second.pop("provenance")
     assert second == summary
+    # the state-blind controls: made from PPO_seed's held-out close times, flown blind for
+    # themselves alone, then compared with PPO_seed as secondary tests
+    assert decisive(["controls", str(tmp_path / "frozen.json"), "--held-out", str(held),
+                     "--n", "3", *model]) == 0  # fmt: skip
+    controls = tmp_path / "controls.toml"
+    assert "random_close" in controls.read_text() and "median_close" in controls.read_text()
+    blind = [*model, *grid, "--rules", str(controls), "--blind"]
+    assert build(held, seed=34000, n=3, block_size=2, extra=blind) == 0
+    with_controls = tmp_path / "with-controls"
+    argv = [*argv[:-3], "--out", str(with_controls), "--no-figures", "--controls", str(controls)]
+    assert decisive(argv) == 0
+    third = json.loads((with_controls / "summary.json").read_text())
+    assert {"random_control", "median_control"} <= set(third["rules"])
+    names = [t["name"] for t in third["secondary"]]
+    assert "PPO_seed vs random_control" in names and "PPO_seed vs median_control" in names
+    assert third["primary"] == summary["primary"]  # the primary family is untouched
 
 
 def test_the_rules_file_is_assembled_from_the_choices_and_frozen(tmp_path: Path) -> None:
