@@ -19,7 +19,7 @@ from studies.outputs import dumps, write_text
 from studies.report.format import ci_text, number, signed
 from studies.report.page import Block, html_page, markdown_page
 
-__all__ = ["TITLE", "protocol_commit_utc", "write_report"]
+__all__ = ["TITLE", "plain_words", "protocol_commit_utc", "write_report"]
 
 #: The report's title.
 TITLE = "tethernet decisive comparison: state-aware closing rules vs the best fixed close time"
@@ -129,10 +129,56 @@ _TEST_HEADER = (
 _FAMILY_HEADER = (*_TEST_HEADER, "Holm-adjusted p", "verdict")
 
 
+def plain_words(result: DecisiveResult) -> list[str]:
+    """What a reader can take from the result, one sentence a claim (the report's opening and
+    the README's results): each primary test's verdict with its interval, whether it holds at
+    every success threshold and under each contact model, and the hindsight bound."""
+    out = []
+    for t in result.primary:
+        c = t.comparison
+        lo, hi = c.diff_success_ci
+        a, _, b = t.name.partition(" vs ")
+        said = (
+            f"{a} captures more often than {b}"
+            if t.shown_better
+            else f"{a} is not shown to capture more often than {b}"
+        )
+        text = (
+            f"{said}: {c.p_a:.3f} against {c.p_b:.3f} on {c.n} held-out flights, ΔP "
+            f"{c.diff_success:+.3f} (95% interval {lo:+.3f} to {hi:+.3f}; Holm-adjusted exact "
+            f"McNemar p = {t.holm_pvalue:.3g})."
+        )
+        band = result.bands.get(a) if b == "F*" else None
+        if band is not None:
+            above = band.above_zero()
+            text += (
+                f" Its simultaneous band against F* lies above 0 at {sum(above)} of "
+                f"{len(above)} success thresholds from {band.thresholds[0]:g} to "
+                f"{band.thresholds[-1]:g}."
+            )
+        for preset, tests in result.contact.items():
+            same = next((u for u in tests if u.name == t.name), None)
+            if same is not None:
+                text += (
+                    f" Under the {preset!r} contact model: {same.verdict} (ΔP "
+                    f"{same.comparison.diff_success:+.3f})."
+                )
+        out.append(text)
+    if result.hindsight is not None:
+        h = result.hindsight
+        out.append(
+            f"Some grid close time captures {h.successes} of the {h.n} flights (hindsight bound "
+            f"{h.p:.3f}): no rule closing on the grid can do better on them."
+        )
+    return out
+
+
 def _blocks(
     result: DecisiveResult, provenance: dict[str, object], figures: list[Block]
 ) -> list[Block]:
     b: list[Block] = [
+        Block("h2", "What the held-out flights say"),
+        *(Block("p", text) for text in plain_words(result)),
         Block(
             "p",
             f"Held-out flights: DoE runs 0–{result.n - 1} of study seed {result.seed}, every rule "

@@ -275,6 +275,12 @@ def test_the_command_line_freezes_reports_and_refuses_in_one_line(
     assert summary["provenance"]["frozen_utc"]
     for name in ("report.md", "report.html", "figures/threshold_curves.png"):
         assert (out / name).is_file()
+    report = (out / "report.md").read_text()
+    for t in summary["primary"]:
+        a, _, b = t["name"].partition(" vs ")
+        verb = "captures" if t["shown_better"] else "is not shown to capture"
+        assert f"{a} {verb} more often than {b}: " in report, t["name"]
+    assert "Under the 'bouncy' contact model:" in report
     capsys.readouterr()
     # one more flight than stored: one line, exit 2
     assert decisive([*argv, "--n", "41"]) == 2
