@@ -130,11 +130,11 @@ def _cost_table(curve: LearningCurve, ppo: Sequence[PPOCurvePoint]) -> str:
             f"| {kind} (learned) | {last.k} flights ({last.training_captures} captures) | "
             f"{last.p:.3f} | {_fmt_ci(last.ci)} | {last.training_simulated_s:,.0f} |"
         )
-    for q in sorted(ppo, key=lambda q: (q.point.objective, q.point.run, q.point.global_step)):
+    for q in sorted(ppo, key=lambda q: (q.point.objective, q.seed_name, q.point.global_step)):
         if q.point.actions != "median":
             continue
         rows.append(
-            f"| PPO {q.point.objective} ({Path(q.point.run).name}, median) | "
+            f"| PPO {q.point.objective} ({q.seed_name}, median) | "
             f"{q.point.global_step:,} steps | {q.point.p:.3f} | {_fmt_ci(q.point.ci)} | "
             f"{q.training_simulated_s:,.0f} |"
         )
@@ -152,6 +152,12 @@ class PPOCurvePoint:
 
     point: PolicyPoint
     training_simulated_s: float
+
+    @property
+    def seed_name(self) -> str:
+        """The training seed's folder (``seed_0``): one run's checkpoints, also where a copy of
+        the run was resumed in another folder (``docs/results/decisive/ppo_seed``)."""
+        return Path(self.point.run).name
 
     def to_json(self) -> JSONObject:
         out: JSONObject = json_ready(self.point.to_json())
@@ -176,9 +182,10 @@ def _figure(curve: LearningCurve, path: Path, ppo: Sequence[PPOCurvePoint] = ())
         err = [[p.p - p.ci[0] for p in pts], [p.ci[1] - p.p for p in pts]]
         ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=f"{kind} (learned)")
     median = [q for q in ppo if q.point.actions == "median"]
-    for objective, run in sorted({(q.point.objective, q.point.run) for q in median}):
+    for objective, name in sorted({(q.point.objective, q.seed_name) for q in median}):
         run_pts = sorted(
-            (q for q in median if q.point.run == run), key=lambda q: q.training_simulated_s
+            (q for q in median if (q.point.objective, q.seed_name) == (objective, name)),
+            key=lambda q: q.training_simulated_s,
         )
         ax.errorbar(
             [q.training_simulated_s for q in run_pts],
@@ -190,7 +197,7 @@ def _figure(curve: LearningCurve, path: Path, ppo: Sequence[PPOCurvePoint] = ())
             marker="s",
             ls="--",
             capsize=3,
-            label=f"PPO, {objective} objective ({Path(run).name}, median action)",
+            label=f"PPO, {objective} objective ({name}, median action)",
         )
     ax.axhline(
         curve.reference["p"], color="k", ls="--", label=f"fixed {curve.reference_time_s:g} s"

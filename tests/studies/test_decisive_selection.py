@@ -79,7 +79,7 @@ def test_the_choice_is_read_from_the_stores_with_the_protocol_s_tie_rules(
     _store(table / "runs-000-029.sqlite", successes, offset)
     points = read_policy_points(RULES, [table / "runs-000-029.sqlite"], seed=SEED, n=N)
     by_key = {p.key: p for p in points}
-    assert len(points) == 34
+    assert len(points) == len(ids)  # every rule of the file is a policy
     assert not by_key["PPO_seed_curve_20224_med"].candidate
     assert by_key["PPO_seed_120064_det"].candidate
     assert by_key["PPO_seed_140032_med"].objective == "seed"
@@ -89,11 +89,12 @@ def test_the_choice_is_read_from_the_stores_with_the_protocol_s_tie_rules(
     assert by_key["PPO_seed_120064_det"].mean_cqi == pytest.approx((20 * 1.5 + 10 * 2.5) / 30)
     assert choose(points, "seed").key == "PPO_seed_120064_det"
     assert choose(points, "reliability").key == "PPO_rel_s0_18432_med"
-    # the command line says the same and that the first block after 160k is due
+    # the command line says the same, and that the first block after 160k (to 200,192 steps)
+    # raised the best P by nothing here: no further block
     assert decisive(["select-ppo", str(table), "--rules", str(RULES), "--n", str(N)]) == 0
     out = capsys.readouterr().out
     assert out.startswith("PPO_seed: PPO_seed_120064_det (")
-    assert "next block: train (the first block after the full reference's run" in out
+    assert "next block: stop (the block to 200192 steps raised the best P by +0.000" in out
     # the same outcomes are PPO's learning curve, each at its run's simulated training seconds
     from policy.train import training_simulated_s
     from studies.learned_rules import ppo_curve
