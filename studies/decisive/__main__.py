@@ -39,13 +39,16 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from studies.cli.options import add_model_options
-from studies.decisive.primary import GRID_S, HELD_OUT_SEED, N_HELD_OUT
-from studies.decisive.selection import SELECTION_SEED
+from studies.decisive.primary import (
+    GRID_S,
+    HELD_OUT_SEED,
+    N_HELD_OUT,
+    SELECTION_SEED,
+    TRAINING_SEED,
+)
 
 #: Contact-robustness flights per contact model (protocol §7).
 N_CONTACT = 150
-#: The training table's seed (protocol §3).
-TRAINING_SEED = 32000
 
 
 def _folder(text: str) -> Path:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from capture.validation import InputError
 from studies.decisive.frozen import FrozenRules, freeze
-from studies.decisive.primary import GRID_S
+from studies.decisive.primary import GRID_S, SELECTION_SEED, TRAINING_SEED
 
 __all__ = ["F_BO_S", "LEARNED_KEYS", "assemble_rules"]
 
@@ -52,9 +52,9 @@ def assemble_rules(
     learned: str | Path,
     selection: Sequence[str | Path],
     selection_rules: str | Path,
-    training_seed: int = 32000,
+    training_seed: int = TRAINING_SEED,
     n_training: int = 200,
-    selection_seed: int = 33000,
+    selection_seed: int = SELECTION_SEED,
     n_selection: int = 200,
     grid_s: Sequence[float] = GRID_S,
 ) -> FrozenRules:

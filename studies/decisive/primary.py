@@ -36,10 +36,16 @@ __all__ = [
     "HELD_OUT_SEED",
     "N_HELD_OUT",
     "PRIMARY",
+    "SELECTION_SEED",
+    "TRAINING_SEED",
     "PrimaryTest",
     "primary_family",
 ]
 
+#: The training table's study seed (protocol §3): every rule is fitted on it.
+TRAINING_SEED = 32000
+#: The selection table's study seed (protocol §3): choosing among fitted variants only.
+SELECTION_SEED = 33000
 #: The held-out study seed (protocol §3): used for the primary and secondary analyses only.
 HELD_OUT_SEED = 34000
 #: Held-out flights, fixed in advance (protocol §6).

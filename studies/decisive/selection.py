@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from capture.validation import InputError
+from studies.decisive.primary import SELECTION_SEED
 
 __all__ = [
     "BLOCK_STEPS",
@@ -42,8 +43,6 @@ __all__ = [
     "read_policy_points",
 ]
 
-#: The selection table's study seed (protocol §3).
-SELECTION_SEED = 33000
 #: The least training of a candidate (steps), by objective (protocol §4; Additions 3).
 MIN_STEPS: dict[str, int] = {"seed": 120_000, "reliability": 15_360}
 #: Where the full reference's runs ended (steps): further blocks start there.
