@@ -201,9 +201,10 @@ def _blocks(
     ]
     rows = []
     for s in result.rules.values():
+        same = [o.name for o in result.rules.values() if o.rule_id == s.rule_id and o is not s]
         rows.append(
             (
-                s.name,
+                f"{s.name} (= {', '.join(same)})" if s.name == "L*" and same else s.name,
                 s.rule_id,
                 f"{number(s.p)} {ci_text(s.ci)} ({s.successes}/{s.n})",
                 f"{number(s.mean_cqi)} {ci_text(s.cqi_ci)}",
