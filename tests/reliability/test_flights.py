@@ -218,7 +218,7 @@ def test_rules_on_a_table_get_their_own_outcomes_from_its_flights(
     with ResultStore(path) as db:
         again = build_table(grid, N, SEED, config=tiny_config, store=db, rules=rules)
     np.testing.assert_array_equal(again.cqi, table.cqi)
-    with pytest.raises(InputError, match="share the id .fixed:0.3."):
+    with pytest.raises(InputError, match=r"share the id .fixed:0\.3."):
         build_table(grid, N, SEED, config=tiny_config, rules=[0.3, fixed])
     with pytest.raises(InputError, match="rule_id is required"):
         build_table(grid, N, SEED, config=tiny_config, rules=[_spinning])
