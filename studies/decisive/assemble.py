@@ -19,12 +19,11 @@ Then :func:`studies.decisive.frozen.freeze` writes ``frozen.json`` and ``primary
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
 from capture.validation import InputError
-from studies.decisive.frozen import FrozenRules, freeze
+from studies.decisive.frozen import FrozenRules, freeze, relative_path
 from studies.decisive.primary import GRID_S, SELECTION_SEED, TRAINING_SEED
 
 __all__ = ["F_BO_S", "LEARNED_KEYS", "assemble_rules"]
@@ -39,10 +38,6 @@ LEARNED_KEYS: dict[str, str] = {
     "threshold": "L_thr",
     "lsm": "L_bi",
 }
-
-
-def _relative(path: Path, folder: Path) -> str:
-    return Path(os.path.relpath(path.resolve(), folder.resolve())).as_posix()
 
 
 def assemble_rules(
@@ -107,7 +102,7 @@ def assemble_rules(
                     "key": key,
                     "kind": "learned",
                     "label": f"{key}: the {kind} rule learned from the training flights",
-                    "parameters": {"path": _relative(path, folder)},
+                    "parameters": {"path": relative_path(path, folder)},
                 }
             )
     try:
@@ -124,7 +119,7 @@ def assemble_rules(
             continue
         pick = choose(points, objective)
         params = dict(declared[pick.key]["parameters"])  # type: ignore[arg-type]
-        params["path"] = _relative(Path(str(params["path"])), folder)
+        params["path"] = relative_path(str(params["path"]), folder)
         entries.append(
             {
                 "key": key,

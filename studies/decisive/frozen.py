@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +39,7 @@ __all__ = [
     "FrozenRules",
     "freeze",
     "load_frozen",
+    "relative_path",
 ]
 
 #: ``[[rules]]`` key -> the rule's name in the protocol (§4).
@@ -192,11 +194,10 @@ def _build(rules_file: Path) -> list[tuple[str, str, str, list[Path]]]:
     return out
 
 
-def _relative(path: Path, folder: Path) -> str:
-    try:
-        return path.resolve().relative_to(folder.resolve()).as_posix()
-    except ValueError:
-        return path.resolve().as_posix()
+def relative_path(path: str | Path, folder: Path) -> str:
+    """``path`` relative to ``folder`` (``..`` where it lies outside), in POSIX form: what a
+    committed manifest or rules file records, so it reads the same in any clone."""
+    return Path(os.path.relpath(Path(path).resolve(), folder.resolve())).as_posix()
 
 
 #: The primary family's rules (protocol §5) by key, L* aside.
@@ -207,8 +208,6 @@ def _write_primary(rules_file: Path, l_star: str, out: Path) -> None:
     """The entries of the primary family's rules (``F_star``, ``F_BO``, ``PPO_seed`` and the
     L* rule) of ``rules_file``, as a rules file of their own at ``out`` (paths relative to
     it): the contact-robustness flights need these four only."""
-    import os
-
     import tomli_w
 
     from studies.compare.settings import load_rules_file
@@ -221,7 +220,7 @@ def _write_primary(rules_file: Path, l_star: str, out: Path) -> None:
         params = dict(entry["parameters"])  # type: ignore[arg-type]
         path = params.get("path")
         if isinstance(path, str):
-            params["path"] = Path(os.path.relpath(path, out.parent)).as_posix()
+            params["path"] = relative_path(path, out.parent)
         entries.append({**entry, "parameters": params})
     header = (
         f"# The primary family's rules of {rules_file.name} (written by `python -m "
@@ -247,11 +246,13 @@ def freeze(rules_file: str | Path, manifest: str | Path, *, l_star: str) -> Froz
     folder = manifest.parent
     frozen = FrozenRules(
         tuple(
-            FrozenRule(key, kind, rid, tuple((_relative(p, folder), file_sha256(p)) for p in files))
+            FrozenRule(
+                key, kind, rid, tuple((relative_path(p, folder), file_sha256(p)) for p in files)
+            )
             for key, kind, rid, files in built
         ),
         l_star,
-        _relative(rules_file, folder),
+        relative_path(rules_file, folder),
         file_sha256(rules_file),
         _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     )

@@ -408,6 +408,10 @@ def test_the_rules_file_is_assembled_from_the_choices_and_frozen(tmp_path: Path)
     assert got["PPO_seed"] == ids["PPO_seed_140032_sto"]
     assert got["PPO_rel"] == ids["PPO_rel_s1_20480_det"]
     assert load_frozen(out.parent / "frozen.json").rule_ids() == got
+    # the policies lie outside the manifest's folder: recorded relative, so a clone reads them
+    manifest = json.loads((out.parent / "frozen.json").read_text())
+    ppo_files = next(r["files"] for r in manifest["rules"] if r["key"] == "PPO_seed")
+    assert ppo_files and all(f.startswith("../") for f in ppo_files)
     # no L* chosen: refused in one line
     (learned / "best_rule.json").write_text("{}")
     with pytest.raises(InputError, match="no L\\* chosen"):
