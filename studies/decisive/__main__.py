@@ -37,6 +37,7 @@ import dataclasses
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from studies.cli.options import add_model_options
 from studies.decisive.primary import (
@@ -46,6 +47,9 @@ from studies.decisive.primary import (
     SELECTION_SEED,
     TRAINING_SEED,
 )
+
+if TYPE_CHECKING:
+    from studies.decisive.frozen import FrozenRules
 
 #: Contact-robustness flights per contact model (protocol §7).
 N_CONTACT = 150
@@ -182,17 +186,19 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _best_fixed(args: argparse.Namespace) -> int:
-    from reliability.flights import build_table
-    from reliability.store import ResultStore
     from studies.cli.options import load_model
+    from studies.decisive.assemble import f_star
     from studies.flight_blocks import stores_in
 
     config, uncertainty = load_model(args)
-    stores = [ResultStore(p) for p in stores_in(args.table)]
-    table = build_table(
-        _grid(args), args.n, args.seed, config=config, uncertainty=uncertainty, read_stores=stores
+    best = f_star(
+        stores_in(args.table),
+        seed=args.seed,
+        n=args.n,
+        grid_s=_grid(args),
+        config=config,
+        uncertainty=uncertainty,
     )
-    best = table.best_fixed_time()
     print(
         f"# F* = {best.close_time_s:g} s: {best.successes} of {best.n} training flights (seed "
         f"{args.seed}); the optimum's bootstrap interval {best.time_interval_s[0]:g}–"
@@ -227,6 +233,12 @@ def _select_ppo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_frozen(frozen: FrozenRules, where: str) -> None:
+    for r in frozen.rules:
+        print(f"{r.key:9s} {r.rule_id}  ({len(r.files)} files)")
+    print(f"L* = {frozen.l_star}; {where}")
+
+
 def _assemble(args: argparse.Namespace) -> int:
     from studies.decisive.assemble import assemble_rules
     from studies.flight_blocks import stores_in
@@ -238,9 +250,7 @@ def _assemble(args: argparse.Namespace) -> int:
         selection=stores_in(args.selection),
         selection_rules=args.selection_rules or args.selection / "rules.toml",
     )
-    for r in frozen.rules:
-        print(f"{r.key:9s} {r.rule_id}  ({len(r.files)} files)")
-    print(f"L* = {frozen.l_star}; wrote {args.out} and frozen.json beside it")
+    _print_frozen(frozen, f"wrote {args.out} and frozen.json beside it")
     return 0
 
 
@@ -250,31 +260,24 @@ def _controls(args: argparse.Namespace) -> int:
     import tomli_w
 
     from reliability.controls import median_close_time
-    from reliability.flights import rule_estimates
-    from reliability.store import ResultStore
     from studies.cli.options import load_model
+    from studies.decisive.analysis import read_flights
     from studies.decisive.frozen import load_frozen
     from studies.flight_blocks import stores_in
 
     config, uncertainty = load_model(args)
-    frozen = load_frozen(args.manifest)
-    ppo_id = frozen.rule_ids()["PPO_seed"]
-    dbs = [ResultStore(p) for p in stores_in(args.held_out)]
-    try:
-        ests, _ = rule_estimates(
-            dbs,
-            {"PPO_seed": ppo_id},
-            seed=args.seed,
-            n=args.n,
-            config=config,
-            uncertainty=uncertainty,
-        )
-    finally:
-        for db in dbs:
-            db.close()
+    ppo_id = load_frozen(args.manifest).rule_ids()["PPO_seed"]
+    ppo = read_flights(
+        stores_in(args.held_out),
+        {"PPO_seed": ppo_id},
+        seed=args.seed,
+        n=args.n,
+        config=config,
+        uncertainty=uncertainty,
+        n_bootstrap=0,
+    ).estimates["PPO_seed"]
     times = [
-        math.nan if r["close_time_s"] is None else float(r["close_time_s"])
-        for r in ests["PPO_seed"].records
+        math.nan if r["close_time_s"] is None else float(r["close_time_s"]) for r in ppo.records
     ]
     median_s = median_close_time(times)
     entries = [
@@ -309,9 +312,7 @@ def _freeze(args: argparse.Namespace) -> int:
 
     manifest = args.manifest or args.rules.with_name("frozen.json")
     frozen = freeze(args.rules, manifest, l_star=args.l_star)
-    for r in frozen.rules:
-        print(f"{r.key:9s} {r.rule_id}  ({len(r.files)} files)")
-    print(f"L* = {frozen.l_star}; manifest {manifest}")
+    _print_frozen(frozen, f"manifest {manifest}")
     return 0
 
 

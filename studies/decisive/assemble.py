@@ -21,12 +21,18 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from capture.validation import InputError
 from studies.decisive.frozen import FrozenRules, freeze, relative_path
 from studies.decisive.primary import GRID_S, SELECTION_SEED, TRAINING_SEED
 
-__all__ = ["F_BO_S", "LEARNED_KEYS", "assemble_rules"]
+if TYPE_CHECKING:
+    from capture.config import CaptureConfig
+    from capture.uncertainty import UncertaintyModel
+    from reliability.flight_tables import BestFixedTime
+
+__all__ = ["F_BO_S", "LEARNED_KEYS", "assemble_rules", "f_star"]
 
 #: F_BO (protocol §4): the full reference's nominal-scenario BO close time (s),
 #: ``best_close_time_s`` of ``docs/results/full/baseline/summary.json``.
@@ -38,6 +44,28 @@ LEARNED_KEYS: dict[str, str] = {
     "threshold": "L_thr",
     "lsm": "L_bi",
 }
+
+
+def f_star(
+    stores: Sequence[str | Path],
+    *,
+    seed: int = TRAINING_SEED,
+    n: int = 200,
+    grid_s: Sequence[float] = GRID_S,
+    config: CaptureConfig | None = None,
+    uncertainty: UncertaintyModel | None = None,
+) -> BestFixedTime:
+    r"""F\* (protocol §4): the grid time with the most successes on the training table's
+    flights ``0 .. n-1`` (ties: lower mean CQI, then the earlier time), read from its stores,
+    with the bootstrap interval of where the optimum lies (seeded by the table's seed, as
+    ``tethernet flights`` seeds it)."""
+    from studies.decisive.analysis import read_flights
+
+    table = read_flights(
+        stores, {}, seed=seed, n=n, grid_s=grid_s, config=config, uncertainty=uncertainty
+    ).table
+    assert table is not None  # a grid was asked for
+    return table.best_fixed_time(seed=seed)
 
 
 def assemble_rules(
@@ -63,21 +91,13 @@ def assemble_rules(
     """
     import tomli_w
 
-    from reliability.flights import build_table
-    from reliability.store import ResultStore
     from studies.compare.settings import load_rules_file
     from studies.decisive.selection import choose, read_policy_points
 
     out = Path(out)
     folder = out.parent
     folder.mkdir(parents=True, exist_ok=True)
-    dbs = [ResultStore(p) for p in training]
-    try:
-        table = build_table(grid_s, n_training, training_seed, read_stores=dbs)
-    finally:
-        for db in dbs:
-            db.close()
-    best = table.best_fixed_time(seed=training_seed)
+    best = f_star(training, seed=training_seed, n=n_training, grid_s=grid_s)
     entries: list[dict[str, object]] = [
         {
             "key": "F_star",

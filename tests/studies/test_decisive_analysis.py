@@ -365,7 +365,9 @@ def test_real_flights_of_a_small_model_go_from_frozen_rules_to_the_report(
     assert third["primary"] == summary["primary"]  # the primary family is untouched
 
 
-def test_the_rules_file_is_assembled_from_the_choices_and_frozen(tmp_path: Path) -> None:
+def test_the_rules_file_is_assembled_from_the_choices_and_frozen(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """F* from the training table, F_BO the reference's 24.15 s, the learned rules and L* from
     the learned folder, the PPO picks from the selection stores: written, then frozen."""
     from reliability.flights import build_table
@@ -391,8 +393,7 @@ def test_the_rules_file_is_assembled_from_the_choices_and_frozen(tmp_path: Path)
     successes[ids["PPO_rel_s1_20480_det"]] = 21
     _store(selection / "runs-000-029.sqlite", successes, {})
     out = tmp_path / "decisive" / "rules.toml"
-    frozen = assemble_rules(
-        out,
+    choices = dict(
         training=[train / "runs-000-029.sqlite"],
         learned=learned,
         selection=[selection / "runs-000-029.sqlite"],
@@ -400,8 +401,12 @@ def test_the_rules_file_is_assembled_from_the_choices_and_frozen(tmp_path: Path)
         n_training=30,
         n_selection=30,
     )
+    frozen = assemble_rules(out, **choices)
     table = build_table(GRID_S, 30, 32000, read_stores=[ResultStore(train / "runs-000-029.sqlite")])
     f_star = table.best_fixed_time(n_bootstrap=0).close_time_s
+    capsys.readouterr()
+    assert decisive(["best-fixed", str(train), "--seed", "32000", "--n", "30"]) == 0
+    assert f"# F* = {f_star:g} s" in capsys.readouterr().out
     got = frozen.rule_ids()
     assert got["F*"] == f"fixed:{f_star}" and got["F_BO"] == "fixed:24.15"
     assert got["L*"] == got["L_thr"] and frozen.l_star == "L_thr"
@@ -415,12 +420,4 @@ def test_the_rules_file_is_assembled_from_the_choices_and_frozen(tmp_path: Path)
     # no L* chosen: refused in one line
     (learned / "best_rule.json").write_text("{}")
     with pytest.raises(InputError, match="no L\\* chosen"):
-        assemble_rules(
-            out,
-            training=[train / "runs-000-029.sqlite"],
-            learned=learned,
-            selection=[selection / "runs-000-029.sqlite"],
-            selection_rules=RULES,
-            n_training=30,
-            n_selection=30,
-        )
+        assemble_rules(out, **choices)
