@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from capture.config import CaptureConfig
     from capture.uncertainty import UncertaintyModel
     from reliability.rules import Rule
+    from reliability.store import ResultStore
 
 __all__ = ["COMMAND"]
 
@@ -128,6 +129,7 @@ def _rules(path: Path | None) -> list[Rule]:
 
 
 def _rule_outcomes(
+    dbs: list[ResultStore],
     args: argparse.Namespace,
     rules: list[Rule],
     summary: dict[str, Any],
@@ -135,26 +137,23 @@ def _rule_outcomes(
     uncertainty: UncertaintyModel,
 ) -> dict[str, Any]:
     """Each rule's P[success] on the table's flights, paired against the table's best fixed
-    time (exact McNemar, Newcombe's ΔP interval; read from the stores, nothing flown)."""
+    time (exact McNemar, Newcombe's ΔP interval; read from the open stores, nothing flown)."""
     from reliability.compare import compare
     from reliability.estimate import rule_id_for
     from reliability.flights import rule_estimates
-    from reliability.store import ResultStore
 
     best_s = float(summary["best_fixed_time"]["close_time_s"])
     ids = {rule.key: rule.rule_id for rule in rules}
-    with contextlib.ExitStack() as stack:
-        dbs = [stack.enter_context(ResultStore(p)) for p in [*args.read_store, args.store]]
-        ests, _ = rule_estimates(
-            dbs,
-            {**ids, "_best": rule_id_for(best_s, None, required=True)},
-            seed=args.seed,
-            n=args.n,
-            start=args.start,
-            config=config,
-            uncertainty=uncertainty,
-            study=args.study,
-        )
+    ests, _ = rule_estimates(
+        dbs,
+        {**ids, "_best": rule_id_for(best_s, None, required=True)},
+        seed=args.seed,
+        n=args.n,
+        start=args.start,
+        config=config,
+        uncertainty=uncertainty,
+        study=args.study,
+    )
     out: dict[str, Any] = {}
     for key, rid in ids.items():
         est = ests[key]
@@ -223,25 +222,25 @@ def run(args: argparse.Namespace) -> int:
             n_workers=args.workers,
             progress=options.show_progress(args),
         )
-    if args.blind:
-        diverged = int(sum(math.isnan(c) for c in table.cqi.ravel()))
-        print(
-            f"{table.n_flights} flights of seed {args.seed} stored (runs {args.start} to "
-            f"{args.start + args.n - 1}); {diverged} of their {table.cqi.size} grid outcomes "
-            "diverged; outcomes not shown (--blind)"
-        )
-        return 0
-    labels = DoESampler().bounds.free_labels()
-    summary = table.summary(seed=args.seed, feature_names=labels)
-    summary = {
-        "seed": args.seed,
-        "study": args.study,
-        "preset": args.preset,
-        "first_run": args.start,
-        **summary,
-    }
-    if rules:
-        summary["rules"] = _rule_outcomes(args, rules, summary, config, uncertainty)
+        if args.blind:
+            diverged = int(sum(math.isnan(c) for c in table.cqi.ravel()))
+            print(
+                f"{table.n_flights} flights of seed {args.seed} stored (runs {args.start} to "
+                f"{args.start + args.n - 1}); {diverged} of their {table.cqi.size} grid outcomes "
+                "diverged; outcomes not shown (--blind)"
+            )
+            return 0
+        labels = DoESampler().bounds.free_labels()
+        summary = {
+            "seed": args.seed,
+            "study": args.study,
+            "preset": args.preset,
+            "first_run": args.start,
+            **table.summary(seed=args.seed, feature_names=labels),
+        }
+        if rules:  # read while the stores are open
+            outcomes = _rule_outcomes([*readers, db], args, rules, summary, config, uncertainty)
+            summary["rules"] = outcomes
     if args.summary is not None:
         write_text(args.summary, json.dumps(summary, indent=1) + "\n")  # never through a link
     if args.figures is not None:
