@@ -231,10 +231,13 @@ def build_table(
     # the extra rules' outcomes from any store
     ruled: dict[int, set[int]] = {i: set() for i in wanted}
     for db in [*read_stores, *([store] if store is not None else [])]:
-        found = _stored_flights(db, grid_ids, [i for i in wanted if i not in outcomes], key)
-        outcomes.update(found)
-        for k, have in enumerate(_stored_rules(db, extra_ids, wanted, key)):
-            for i in have:
+        found_sid = db.find_study(**key)
+        if found_sid is None:
+            continue
+        missing = [i for i in wanted if i not in outcomes]
+        outcomes.update(_stored_flights(db, found_sid, grid_ids, missing))
+        for k, rid in enumerate(extra_ids):
+            for i in db.completed(found_sid, rid) & set(wanted):
                 ruled[i].add(k)
     # a flight lacking its grid is flown whole; one lacking only some rules, for those alone
     jobs = [
@@ -347,15 +350,12 @@ def flights_study(
 
 
 def _stored_flights(
-    db: ResultStore, rules: list[str], wanted: list[int], key: StudyArguments
+    db: ResultStore, sid: str, rules: list[str], wanted: list[int]
 ) -> dict[int, list[dict[str, Any]]]:
-    """The outcomes (grid order) of the wanted flights that ``db`` holds complete (under the
-    study ``key``): every grid rule's outcome and the observations."""
-    sid = db.find_study(**key)
-    if sid is None:
-        return {}
+    """The outcomes (grid order) of the wanted flights that ``db`` holds complete in its study
+    ``sid``: every grid rule's outcome and the observations (only the wanted ones are read)."""
     flown = db.flights(sid)
-    stored = {rid: {int(r["sample_index"]): r for r in db.load(sid, rid)} for rid in rules}
+    stored = {rid: {int(r["sample_index"]): r for r in db.load(sid, rid, wanted)} for rid in rules}
     return {
         i: [stored[r][i] for r in rules]
         for i in wanted
@@ -420,17 +420,6 @@ def rule_estimates(
             stop_reason="fixed budget",
         )
     return estimates, created
-
-
-def _stored_rules(
-    db: ResultStore, rules: list[str], wanted: list[int], key: StudyArguments
-) -> list[set[int]]:
-    """For each rule id, the wanted flights whose outcome ``db`` holds (under ``key``)."""
-    sid = db.find_study(**key)
-    if sid is None:
-        return [set() for _ in rules]
-    want = set(wanted)
-    return [db.completed(sid, rid) & want for rid in rules]
 
 
 def _table(
