@@ -351,11 +351,8 @@ class RuleSummary:
     gap_share: float = math.nan
 
     def to_json(self) -> dict[str, object]:
-        out = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        return {
-            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-            for k, v in out.items()
-        }
+        """Its fields (NaN stays NaN: ``studies.outputs.dumps`` writes it as null)."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
 def _summary(name: str, est: SuccessEstimate) -> RuleSummary:

@@ -125,8 +125,6 @@ def read_policy_points(
         assert isinstance(policy, PolicyClosingRule)
         est = data.estimates[key]
         closed = [float(r["close_time_s"]) for r in est.records if r["close_time_s"] is not None]
-        cqi = est.cqi_values()
-        finite = cqi[np.isfinite(cqi)]
         points.append(
             PolicyPoint(
                 key,
@@ -139,7 +137,7 @@ def read_policy_points(
                 est.n,
                 est.p_hat,
                 est.ci_exact,
-                float(finite.mean()) if finite.size else math.nan,
+                est.cqi["mean"].value,  # over the runs with a CQI (NaN: none)
                 float(np.median(closed)) if closed else math.nan,
                 float(policy.meta["env"].get("decision_interval_s", 0.1)),
             )
