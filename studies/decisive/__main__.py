@@ -257,12 +257,10 @@ def _assemble(args: argparse.Namespace) -> int:
 def _controls(args: argparse.Namespace) -> int:
     import math
 
-    import tomli_w
-
     from reliability.controls import median_close_time
     from studies.cli.options import load_model
     from studies.decisive.analysis import read_flights
-    from studies.decisive.frozen import load_frozen
+    from studies.decisive.frozen import load_frozen, write_rules_file
     from studies.flight_blocks import stores_in
 
     config, uncertainty = load_model(args)
@@ -301,7 +299,7 @@ def _controls(args: argparse.Namespace) -> int:
         "close times\n# (nan: a flight it never closed), written by `python -m "
         "studies.decisive controls`.\n"
     )
-    out.write_text(header + tomli_w.dumps({"rules": entries}), encoding="utf-8")
+    write_rules_file(out, entries, header)
     closed = sum(not math.isnan(t) for t in times)
     print(f"wrote {out}: {closed} of {len(times)} closing times, median {median_s:g} s")
     return 0

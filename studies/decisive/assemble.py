@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from capture.validation import InputError
-from studies.decisive.frozen import FrozenRules, freeze, relative_path
+from studies.decisive.frozen import FrozenRules, freeze, relative_path, write_rules_file
 from studies.decisive.primary import GRID_S, SELECTION_SEED, TRAINING_SEED
 
 if TYPE_CHECKING:
@@ -89,8 +89,6 @@ def assemble_rules(
     :param selection_rules: the rules file the selection table was flown with.
     :raises InputError: when a choice is missing (no learned rule, no L*, no candidate).
     """
-    import tomli_w
-
     from studies.compare.settings import load_rules_file
     from studies.decisive.selection import choose, read_policy_points
 
@@ -153,5 +151,5 @@ def assemble_rules(
         "studies.decisive assemble`\n# from the choices made on training and selection data; "
         "frozen in frozen.json beside it.\n"
     )
-    out.write_text(header + tomli_w.dumps({"rules": entries}), encoding="utf-8")
+    write_rules_file(out, entries, header)
     return freeze(out, folder / "frozen.json", l_star=l_star)

@@ -40,6 +40,7 @@ __all__ = [
     "freeze",
     "load_frozen",
     "relative_path",
+    "write_rules_file",
 ]
 
 #: ``[[rules]]`` key -> the rule's name in the protocol (§4).
@@ -200,6 +201,14 @@ def relative_path(path: str | Path, folder: Path) -> str:
     return Path(os.path.relpath(Path(path).resolve(), folder.resolve())).as_posix()
 
 
+def write_rules_file(path: Path, entries: Sequence[Mapping[str, object]], header: str) -> None:
+    """Write ``[[rules]]`` tables (key, kind, label, parameters) as the rules file ``path``
+    (what ``tethernet flights --rules`` reads), after a ``#`` comment ``header``."""
+    import tomli_w
+
+    path.write_text(header + tomli_w.dumps({"rules": list(entries)}), encoding="utf-8")
+
+
 #: The primary family's rules (protocol §5) by key, L* aside.
 PRIMARY_KEYS: tuple[str, ...] = ("F_star", "F_BO", "PPO_seed")
 
@@ -208,8 +217,6 @@ def _write_primary(rules_file: Path, l_star: str, out: Path) -> None:
     """The entries of the primary family's rules (``F_star``, ``F_BO``, ``PPO_seed`` and the
     L* rule) of ``rules_file``, as a rules file of their own at ``out`` (paths relative to
     it): the contact-robustness flights need these four only."""
-    import tomli_w
-
     from studies.compare.settings import load_rules_file
 
     keep = {*PRIMARY_KEYS, l_star}
@@ -226,7 +233,7 @@ def _write_primary(rules_file: Path, l_star: str, out: Path) -> None:
         f"# The primary family's rules of {rules_file.name} (written by `python -m "
         f"studies.decisive freeze`, L* = {l_star}): the contact-robustness flights' rules.\n"
     )
-    out.write_text(header + tomli_w.dumps({"rules": entries}), encoding="utf-8")
+    write_rules_file(out, entries, header)
 
 
 def freeze(rules_file: str | Path, manifest: str | Path, *, l_star: str) -> FrozenRules:
