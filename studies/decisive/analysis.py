@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reliability.compare import Comparison, compare
+from reliability.controls import median_close_time
 from reliability.estimate import SuccessEstimate, binomial_intervals
 from studies.decisive.primary import PrimaryTest, primary_family
 
@@ -330,7 +331,8 @@ class RuleSummary:
         interval ``ci``.
     :ivar mean_cqi: mean CQI over the runs with one, with its bootstrap interval ``cqi_ci``.
     :ivar n_diverged: diverged runs (failures); ``n_never_closed`` runs it never closed.
-    :ivar median_close_time_s: median close instant (NaN: none closed).
+    :ivar median_close_time_s: median close instant (s; the smallest instant by which half the
+        closing flights closed, as the median control uses; NaN: none closed).
     :ivar terms: mean of each CQI term over the runs with one (``position``, ``area``,
         ``volume``).
     :ivar gap_share: (P − P_F*) / (hindsight bound − P_F*) (NaN without a table or a gap).
@@ -375,7 +377,7 @@ def _summary(name: str, est: SuccessEstimate) -> RuleSummary:
         (mean.low, mean.high),
         est.n_diverged,
         len(times) - len(closed),
-        float(np.median(closed)) if closed else math.nan,
+        median_close_time(closed) if closed else math.nan,
         terms,
     )
 

@@ -24,9 +24,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from capture.validation import InputError
+from reliability.controls import median_close_time
 from studies.decisive.primary import SELECTION_SEED
 
 __all__ = [
@@ -138,7 +137,7 @@ def read_policy_points(
                 est.p_hat,
                 est.ci_exact,
                 est.cqi["mean"].value,  # over the runs with a CQI (NaN: none)
-                float(np.median(closed)) if closed else math.nan,
+                median_close_time(closed) if closed else math.nan,
                 float(policy.meta["env"].get("decision_interval_s", 0.1)),
             )
         )

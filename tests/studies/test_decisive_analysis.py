@@ -63,7 +63,9 @@ def _write_store(
     u = rng.random(max(indices) + 1)
     for i in indices:
         for rid, p in rules.items():
-            db.add(sid, rid, [_outcome(seed, i, u[i], p, 21.0)])
+            # the policy closes at 21.0 s on even flights, 21.1 s on odd ones
+            close_s = 21.0 + 0.1 * (i % 2) if rid == "P" else 21.0
+            db.add(sid, rid, [_outcome(seed, i, u[i], p, close_s)])
         if grid:
             for t in GRID_S:
                 p = max(0.05, 0.70 - 0.03 * abs(t - 21.0))
@@ -103,6 +105,9 @@ def test_the_analyses_read_every_rule_from_the_stores_and_agree_with_their_defin
         (data.estimates["L*"].p_hat - f_star) / gap
     )
     assert result.rules["F*"].gap_share == pytest.approx(0.0)
+    # the reported median close is an observed instant, the one the median control closes at
+    # (half the flights close at 21.0 s, half at 21.1 s: not their midpoint)
+    assert result.rules["PPO_seed"].median_close_time_s == 21.0
     # threshold curves: at c = 2 each is the rule's P[success]; they never fall as c grows
     for name, curve in result.curves.items():
         j = curve.thresholds.index(2.0)
