@@ -431,16 +431,61 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m studies.learned_rules", description=__doc__.split("\n\n")[0]
     )
     ap.add_argument("--train", nargs="+", required=True, help="training table stores (read only)")
-    ap.add_argument("--train-seed", type=int, required=True)
-    ap.add_argument("--n-train", type=int, required=True)
+    ap.add_argument(
+        "--train-seed", type=int, required=True, help="study seed of the training table's flights"
+    )
+    ap.add_argument(
+        "--n-train",
+        type=int,
+        required=True,
+        help="training flights used: DoE runs 0 .. N-1 of the training seed (all must be stored)",
+    )
     ap.add_argument("--held-out", nargs="+", required=True, help="held-out table stores")
-    ap.add_argument("--held-out-seed", type=int, required=True)
-    ap.add_argument("--n-held-out", type=int, required=True)
-    ap.add_argument("--grid", type=float, nargs="+", default=DEFAULT_GRID, help="grid times (s)")
-    ap.add_argument("--sizes", type=int, nargs="+", default=[25, 50, 100, 200])
-    ap.add_argument("--kinds", nargs="+", default=list(KINDS), choices=list(KINDS))
+    ap.add_argument(
+        "--held-out-seed",
+        type=int,
+        required=True,
+        help="study seed of the held-out flights; must differ from --train-seed",
+    )
+    ap.add_argument(
+        "--n-held-out",
+        type=int,
+        required=True,
+        help="held-out flights evaluated: DoE runs 0 .. N-1 of the held-out seed",
+    )
+    ap.add_argument(
+        "--grid",
+        type=float,
+        nargs="+",
+        default=DEFAULT_GRID,
+        help="grid close times (s) both tables were flown at (default 12, 13, ..., 36)",
+    )
+    ap.add_argument(
+        "--sizes",
+        type=int,
+        nargs="+",
+        default=[25, 50, 100, 200],
+        help="training-set sizes of the learning curves (flights 0 .. size-1 of the training "
+        "table; default 25 50 100 200)",
+    )
+    ap.add_argument(
+        "--kinds",
+        nargs="+",
+        default=list(KINDS),
+        choices=list(KINDS),
+        help="learned rules to fit: threshold (close when predicted success reaches a "
+        "cross-validated level), lsm (regression-based backward induction), contextual (close "
+        "time affine in the observed scenario, BoTorch), scenario-aware (refitted GP); default all",
+    )
     ap.add_argument("--seed", type=int, default=0, help="seed of the fits (folds, Sobol, BO)")
-    ap.add_argument("--out", type=Path, default=Path("docs/results/learned"))
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path("docs/results/learned"),
+        help="output folder: rules/KIND.json + .npz, learning_curve.json/.png, README.md, "
+        "best_rule.json (default "
+        "docs/results/learned)",
+    )
     ap.add_argument("--no-figure", action="store_true", help="write no learning_curve.png")
     ap.add_argument(
         "--ppo-rules",
