@@ -115,28 +115,49 @@ def _markdown(curve: LearningCurve) -> str:
     return "\n".join(lines)
 
 
+def _first_reaching(costs: Sequence[tuple[str, float, float]]) -> str:
+    """The least training (of ``(label, simulated_s, p)``, any order) whose held-out P is at
+    least that of the most-trained entry: what the learner needed to reach its final P."""
+    ordered = sorted(costs, key=lambda c: c[1])
+    final_p = ordered[-1][2]
+    label, sim_s, _ = next(c for c in ordered if c[2] >= final_p)
+    return f"{label} ({sim_s:,.0f} s)"
+
+
 def _cost_table(curve: LearningCurve, ppo: Sequence[PPOCurvePoint]) -> str:
-    """Each learner's final P on the held-out flights beside what its training simulated."""
+    """Each learner's final P on the held-out flights beside what its training simulated, and
+    the least training (on its own curve) at which its held-out P first reached that P."""
     rows = [
         "",
         "## What each learner's training cost",
         "",
-        "| learner | trained on | P[success] | 95% CI | simulated seconds of training |",
-        "|---|---|---|---|---|",
+        "Final P is the most-trained point's; *first reached* is the least training on the same "
+        "learner's curve whose held-out P is at least that (same held-out flights).",
+        "",
+        "| learner | trained on | P[success] | 95% CI | simulated seconds of training "
+        "| first reached that P at |",
+        "|---|---|---|---|---|---|",
     ]
     for kind in sorted({p.kind for p in curve.points}):
-        last = max((p for p in curve.points if p.kind == kind), key=lambda p: p.k)
+        own = [p for p in curve.points if p.kind == kind]
+        last = max(own, key=lambda p: p.k)
+        first = _first_reaching([(f"{p.k} flights", p.training_simulated_s, p.p) for p in own])
         rows.append(
             f"| {kind} (learned) | {last.k} flights ({last.training_captures} captures) | "
-            f"{last.p:.3f} | {_fmt_ci(last.ci)} | {last.training_simulated_s:,.0f} |"
+            f"{last.p:.3f} | {_fmt_ci(last.ci)} | {last.training_simulated_s:,.0f} | {first} |"
         )
-    for q in sorted(ppo, key=lambda q: (q.point.objective, q.seed_name, q.point.global_step)):
-        if q.point.actions != "median":
-            continue
+    median = [q for q in ppo if q.point.actions == "median"]
+    for q in sorted(median, key=lambda q: (q.point.objective, q.seed_name, q.point.global_step)):
+        so_far = [
+            (f"{r.point.global_step:,} steps", r.training_simulated_s, r.point.p)
+            for r in median
+            if (r.point.objective, r.seed_name) == (q.point.objective, q.seed_name)
+            and r.training_simulated_s <= q.training_simulated_s
+        ]
         rows.append(
             f"| PPO {q.point.objective} ({q.seed_name}, median) | "
             f"{q.point.global_step:,} steps | {q.point.p:.3f} | {_fmt_ci(q.point.ci)} | "
-            f"{q.training_simulated_s:,.0f} |"
+            f"{q.training_simulated_s:,.0f} | {_first_reaching(so_far)} |"
         )
     return "\n".join(rows) + "\n"
 

@@ -368,9 +368,14 @@ def test_a_learning_curve_on_held_out_flights(
     # the contextual rule on the most flights carries its bootstrap over flights
     ctx = load_learned_rule(tmp_path / "rules" / "contextual.json")
     assert ctx.fit["bootstrap"]["n"] == 2 and len(ctx.fit["bootstrap"]["theta_interval"]) == 5
-    assert (tmp_path / "learning_curve.json").is_file() and "lsm" in (
-        tmp_path / "README.md"
-    ).read_text()
+    assert (tmp_path / "learning_curve.json").is_file()
+    # the cost table: lsm's final P (40 flights) first reached at the least k whose P is as high
+    small = next(p for p in curve.points if p.k == 10 and p.kind == "lsm")
+    first = small if small.p >= big.p else big
+    assert (
+        f"| {big.p:.3f} | [{big.ci[0]:.3f}, {big.ci[1]:.3f}] | {big.training_simulated_s:,.0f} "
+        f"| {first.k} flights ({first.training_simulated_s:,.0f} s) |"
+    ) in (tmp_path / "README.md").read_text()
 
 
 def test_ppo_checkpoints_go_on_the_figure_and_the_cost_table_beside_the_learned_rules(
@@ -386,16 +391,23 @@ def test_ppo_checkpoints_go_on_the_figure_and_the_cost_table_beside_the_learned_
         )  # fmt: skip
         return PPOCurvePoint(policy, 150.0 * step / 1000)
 
-    ppo = [point(20_000, 0.55), point(160_000, 0.8), point(160_000, 0.7, "deterministic")]
+    ppo = [
+        point(20_000, 0.55),
+        point(100_000, 0.82),  # already above the last checkpoint's P
+        point(160_000, 0.8),
+        point(160_000, 0.7, "deterministic"),
+    ]
     write_results(train, held_out, tmp_path, sizes=(10,), kinds=("lsm",), figure=True, ppo=ppo)
     readme = (tmp_path / "README.md").read_text()
     assert (
-        "| PPO seed (seed_0, median) | 160,000 steps | 0.800 | [0.720, 0.860] | 24,000 |" in readme
+        "| PPO seed (seed_0, median) | 160,000 steps | 0.800 | [0.720, 0.860] | 24,000 "
+        "| 100,000 steps (15,000 s) |" in readme
     )
+    assert "| 20,000 steps | 0.550 | [0.470, 0.610] | 3,000 | 20,000 steps (3,000 s) |" in readme
     assert "| lsm (learned) | 10 flights" in readme
     assert "deterministic" not in readme  # the curve is the median action mode's
     saved = json.loads((tmp_path / "learning_curve.json").read_text())["ppo"]
-    assert [q["training_simulated_s"] for q in saved] == [3000.0, 24000.0, 24000.0]
+    assert [q["training_simulated_s"] for q in saved] == [3000.0, 15000.0, 24000.0, 24000.0]
     assert (tmp_path / "learning_curve.png").stat().st_size > 10_000
 
 
