@@ -47,11 +47,29 @@ class _RandomClose:
         return decide
 
 
+def _scenario_aware() -> object:
+    """A scenario-aware rule (GP of close time on the launch-time scenario estimate) whose
+    close time grows with the observed distance, 1.0-1.5 s over the DoE's 25-35 m: it reads
+    the launch observation's noise and closes off the fixed times' instants."""
+    from surrogates.features import DEFAULT_FEATURES
+    from surrogates.scenario_aware import ScenarioAwareCloseTime
+
+    rng = np.random.default_rng(5)
+    x = rng.uniform(0.0, 0.1, size=(12, len(DEFAULT_FEATURES)))
+    x[:, 0] = np.linspace(25.0, 35.0, 12)  # distance_m
+    return ScenarioAwareCloseTime((0.5, 2.0), n_restarts_optimizer=0).fit(
+        x, 1.0 + 0.05 * (x[:, 0] - 25.0)
+    )
+
+
 @pytest.fixture(scope="module")
 def rules() -> list[object]:
     # fixed times on and off the decision grid (0.1 s), a state-aware rule, an episodic
-    # random rule, a rule that never closes and None
-    return [1.0, 1.55, 0.0, _near(4.0), _RandomClose(0.3, 0.5), lambda obs: False, None, 1.0]
+    # random rule, a rule that never closes, None, and a scenario-aware rule
+    return [
+        1.0, 1.55, 0.0, _near(4.0), _RandomClose(0.3, 0.5), lambda obs: False, None,
+        _scenario_aware(), 1.0,
+    ]  # fmt: skip
 
 
 @pytest.mark.slow  # each rule is also simulated directly, two of them to the 60 s deadline
@@ -68,8 +86,9 @@ def test_every_rule_on_a_flight_is_bit_identical_to_simulating_it(
     assert closed[0] == closed[-1] == pytest.approx(1.0)
     assert closed[5] is None and closed[6] is None  # never closed: ended at the deadline
     assert outs[5].end_time_s == pytest.approx(small_config.closing.close_deadline_s)
-    # the state-aware and the random rule closed somewhere else than the fixed times
-    assert len({c for c in closed if c is not None}) >= 4
+    # the state-aware, random and scenario-aware rules closed somewhere else than the fixed times
+    assert len({c for c in closed if c is not None}) >= 5
+    assert closed[7] not in (closed[0], closed[1])
 
 
 def test_the_observations_are_those_a_rule_sees_in_simulate(small_config: CaptureConfig) -> None:
