@@ -504,8 +504,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         type=Path,
         default=Path("docs/results/learned"),
         help="output folder: rules/KIND.json + .npz, learning_curve.json/.png, README.md, "
-        "best_rule.json (default "
-        "docs/results/learned)",
+        "best_rule.json (default docs/results/learned)",
     )
     ap.add_argument("--no-figure", action="store_true", help="write no learning_curve.png")
     ap.add_argument(
