@@ -195,7 +195,7 @@ def _figure(curve: LearningCurve, path: Path, ppo: Sequence[PPOCurvePoint] = ())
     use_agg()
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    fig, ax = plt.subplots(figsize=(10.5, 4.8))
     for kind in sorted({p.kind for p in curve.points}):
         pts = [p for p in curve.points if p.kind == kind]
         x = [p.training_simulated_s for p in pts]
@@ -227,7 +227,8 @@ def _figure(curve: LearningCurve, path: Path, ppo: Sequence[PPOCurvePoint] = ())
     ax.set_xscale("log")
     ax.set_xlabel("simulated seconds of training")
     ax.set_ylabel("P[success] on held-out flights")
-    ax.legend(fontsize=7)
+    # outside the axes: inside, it hides the early PPO checkpoints' low points
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     save_figure(fig, path)
 
 
