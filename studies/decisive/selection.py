@@ -88,7 +88,12 @@ class PolicyPoint:
         return self.global_step >= MIN_STEPS[self.objective]
 
     def to_json(self) -> dict[str, object]:
+        """Its fields, ``run`` relative to the working folder when under it (a committed
+        choice names no machine's paths), and whether it is a candidate."""
         out = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        run = Path(self.run)
+        if run.is_absolute() and run.is_relative_to(Path.cwd()):
+            out["run"] = run.relative_to(Path.cwd()).as_posix()
         return {**out, "candidate": self.candidate}
 
 

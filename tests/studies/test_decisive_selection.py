@@ -151,3 +151,14 @@ def test_training_goes_on_only_while_a_block_raises_the_best_p_by_the_protocol_s
     assert not block_decision(last, "seed").train_next
     with pytest.raises(InputError, match="no reliability-objective checkpoint"):
         choose(before, "reliability")
+
+
+def test_a_written_choice_names_its_run_relative_to_the_working_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    inside = replace(_point(120_064, 0.8), run=str(tmp_path / "ppo" / "seed_0"))
+    outside = replace(_point(120_064, 0.8), run="/elsewhere/seed_0")
+    assert inside.to_json()["run"] == "ppo/seed_0"
+    assert outside.to_json()["run"] == "/elsewhere/seed_0"
+    assert inside.run == str(tmp_path / "ppo" / "seed_0")  # the point itself keeps its path
