@@ -342,7 +342,10 @@ def write_results(
         _markdown(curve)
         + _cost_table(curve, ppo)
         + f"\nL* (protocol section 4) on these flights: {best.kind} "
-        f"({best.rule_id}, rules/{best.kind}.json).\n",
+        f"({best.rule_id}, rules/{best.kind}.json). It is chosen on the same flights its P "
+        "is read from, as the PPO checkpoints on the curve are, so those P's are selection "
+        "estimates (optimistic for the chosen); only flights that shaped no choice judge "
+        "them.\n",
         encoding="utf-8",
     )
     if figure:

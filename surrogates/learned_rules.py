@@ -86,6 +86,7 @@ from surrogates.flight_data import (
 )
 
 __all__ = [
+    "FORMAT",
     "FORMAT_VERSION",
     "KINDS",
     "ContextualFit",
@@ -107,7 +108,8 @@ IntArray = NDArray[np.int64]
 KINDS: tuple[str, ...] = ("threshold", "lsm", "contextual", "scenario-aware")
 #: Version of the JSON + npz layout.
 FORMAT_VERSION = 1
-_FORMAT = "tethernet-learned-rule"
+#: The ``format`` field of a learned rule's JSON.
+FORMAT = "tethernet-learned-rule"
 #: Penalties C tried by the grouped cross-validation of the success model.
 DEFAULT_CS: tuple[float, ...] = (0.01, 0.1, 1.0, 10.0)
 #: Thresholds τ tried by the threshold rule's cross-validation.
@@ -566,7 +568,7 @@ class LearnedClosingRule:
 
     def _document(self, weights_name: str, digest: str) -> dict[str, Any]:
         return {
-            "format": _FORMAT,
+            "format": FORMAT,
             "format_version": FORMAT_VERSION,
             "kind": self.kind,
             "close_times_s": [float(t) for t in self.close_times_s],
@@ -652,8 +654,8 @@ def load_learned_rule(path: str | Path) -> LearnedClosingRule:
         raise LearnedRuleError(f"cannot read learned rule {js}: {err.strerror}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise LearnedRuleError(f"{js} is not valid JSON: {err}") from None
-    if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
-        raise LearnedRuleError(f"{js} is not a learned closing rule (format != {_FORMAT!r})")
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise LearnedRuleError(f"{js} is not a learned closing rule (format != {FORMAT!r})")
     if doc.get("format_version") != FORMAT_VERSION:
         raise LearnedRuleError(
             f"{js}: format_version = {doc.get('format_version')!r}; this version reads "

@@ -1,4 +1,5 @@
-"""``tethernet evaluate``: P[success] of a trained policy over the DoE or one scenario."""
+"""``tethernet evaluate``: P[success] of a trained policy, or of a learned closing rule, over
+the DoE or one scenario."""
 
 from __future__ import annotations
 
@@ -40,7 +41,6 @@ def keeps_runs(args: argparse.Namespace) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     """``tethernet evaluate``; returns the exit status."""
-    from capture.scenario import DoESampler
     from policy.rule import ACTION_MODES, load_rule
     from policy.select import DEFAULT_CONFIRM_SEED, select_checkpoint
     from reliability.compare import compare, holm
@@ -49,6 +49,13 @@ def run(args: argparse.Namespace) -> int:
     from reliability.rules import RulePair, make_rule
     from studies.compare.records import other_mode
 
+    if is_learned_rule_file(args.model):
+        return _run_learned(args)
+    if args.config is not None or args.preset != "full" or args.no_noise:
+        raise UserError(
+            "--config, --preset and --no-noise are for a learned rule's .json: a policy is "
+            "evaluated on the capture model it was trained on, with the seed Table 5 noise"
+        )
     options.check_count("--n", args.n)
     options.check_count("--n-eval", args.n_eval)
     options.check_count("--from-step", args.from_step, minimum=0, maximum=options.MAX_SEED)
@@ -93,11 +100,7 @@ def run(args: argparse.Namespace) -> int:
             if not given:
                 # Over the DoE the selection's fresh confirmation is the estimate: no rerun.
                 confirmation, seed = sel.confirmation, DEFAULT_CONFIRM_SEED
-        scenarios: Scenario | DoESampler = DoESampler("uniform")
-        study = f"evaluate:{seed}:doe"
-        if given:
-            scenarios = options.fixed_scenario(args)
-            study = f"evaluate:{seed}:scenario:" + json.dumps(scenarios.to_dict(), sort_keys=True)
+        scenarios, study = _runs(args, given, seed)
         mc = MonteCarlo(config=rule.capture_config, runner=runner, store=store, study=study)
         # the other action modes, on the same runs (deterministic and sampled side by side);
         # other_mode's first, as reports show it
@@ -183,13 +186,126 @@ def run(args: argparse.Namespace) -> int:
     for key, ctl in controls.items():
         print(f"state-blind control {key} ({ctl.rule_id}), from the policy's close times:")
         print(ctl)
+    _print_pairs(pairs, adjusted)
+    if rule.capture_config.net.nodes_per_side < 17:
+        print("  (trained and evaluated on the small 9x9 net: a reduced model, not the paper's)")
+    return 0
+
+
+def _runs(
+    args: argparse.Namespace, given: list[str], seed: int
+) -> tuple[Scenario | DoESampler, str]:
+    """The runs' scenarios (the DoE, or the scenario the options give) and their study name."""
+    from capture.scenario import DoESampler
+
+    if not given:
+        return DoESampler("uniform"), f"evaluate:{seed}:doe"
+    scenario = options.fixed_scenario(args)
+    return scenario, f"evaluate:{seed}:scenario:" + json.dumps(scenario.to_dict(), sort_keys=True)
+
+
+def _print_pairs(pairs: dict[str, Comparison], adjusted: dict[str, float]) -> None:
     for key, c in pairs.items():
         print(c)
         print(
             f"  Holm-adjusted McNemar p (across the {len(pairs)} comparisons): {adjusted[key]:.4g}"
         )
-    if rule.capture_config.net.nodes_per_side < 17:
-        print("  (trained and evaluated on the small 9x9 net: a reduced model, not the paper's)")
+
+
+def is_learned_rule_file(path: str | Path) -> bool:
+    """Whether ``path`` is a learned closing rule's ``.json`` (:mod:`surrogates.learned_rules`,
+    recognised by its ``format`` field), not a policy or a run folder."""
+    from surrogates.learned_rules import FORMAT
+
+    p = Path(path)
+    if p.suffix != ".json" or not p.is_file():
+        return False
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    return isinstance(doc, dict) and doc.get("format") == FORMAT
+
+
+def _run_learned(args: argparse.Namespace) -> int:
+    """``tethernet evaluate RULE.json``: P[success] of a learned closing rule on the capture
+    model of --config/--preset (default: the full model with the seed Table 5 noise), with
+    --compare-fixed and --controls on the same runs (Holm across the comparisons)."""
+    from reliability.compare import compare, holm
+    from reliability.context import MonteCarlo
+    from reliability.rule_flights import estimate_rules
+    from reliability.rules import make_rule, rule_kind
+
+    for flag, given in (("--select", args.select), ("--from-step", args.from_step)):
+        if given:
+            raise UserError(
+                f"{flag} selects a policy's checkpoints: {args.model} is a learned rule"
+            )
+    options.check_count("--n", args.n)
+    options.check_seed(args)
+    given = options.check_doe_options(args)
+    options.check_runner_options(args)
+    config, uncertainty = options.load_model(args, args.compare_fixed)
+    try:
+        rule = make_rule("learned", {"path": args.model}, key="learned")
+        rule_kind("learned").check_model(rule.closing, config)
+    except ValueError as err:  # a refused file or a model its grid does not fit: one line
+        raise UserError(str(err)) from None
+    store = args.store
+    if store is not None:
+        from reliability.store import check_store_path
+
+        check_store_path(store)
+    scenarios, study = _runs(args, given, args.seed)
+    progress = not args.json and sys.stderr.isatty()
+    with options.make_runner(args) as runner:
+        mc = MonteCarlo(
+            config=config, uncertainty=uncertainty, runner=runner, store=store, study=study
+        )
+        fixed_rule = (
+            None
+            if args.compare_fixed is None
+            else make_rule("fixed", {"close_time_s": args.compare_fixed})
+        )
+        batch = [rule, *([fixed_rule] if fixed_rule is not None else [])]
+        ests = estimate_rules(batch, scenarios, args.n, args.seed, mc=mc, progress=progress)
+        est = ests[0]
+        controls: dict[str, SuccessEstimate] = {}
+        if args.controls:
+            _, controls = _controls(
+                rule, est, scenarios, args.n, args.seed, mc=mc, progress=progress
+            )
+    pairs: dict[str, Comparison] = {}
+    if fixed_rule is not None:
+        pairs["learned_vs_fixed"] = compare(est, ests[1])
+    for key, ctl in controls.items():
+        pairs[f"learned_vs_{key}"] = compare(est, ctl)
+    adjusted = dict(zip(pairs, holm([c.mcnemar_pvalue for c in pairs.values()]), strict=True))
+    if args.json:
+        out: dict[str, object] = {
+            "learned": est.to_dict(),
+            "rule_file": str(args.model),
+            "paired_all": {
+                k: {**c.to_dict(), "mcnemar_pvalue_holm": float(adjusted[k])}
+                for k, c in pairs.items()
+            },
+        }
+        if fixed_rule is not None:
+            out["fixed"] = ests[1].to_dict()
+        if controls:
+            out["controls"] = {k: c.to_dict() for k, c in controls.items()}
+        options.print_json(out)
+        return 0
+    print(f"learned rule: {args.model}  ({rule.rule_id})")
+    print(est)
+    if fixed_rule is not None:
+        print(ests[1])
+    for key, ctl in controls.items():
+        print(f"state-blind control {key} ({ctl.rule_id}), from the rule's close times:")
+        print(ctl)
+    _print_pairs(pairs, adjusted)
+    if config.net.nodes_per_side < 17:
+        print("  (evaluated on a reduced net: a reduced model, not the paper's)")
     return 0
 
 
@@ -282,7 +398,10 @@ def _controls(
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``tethernet evaluate``."""
     p.add_argument(
-        "model", metavar="RUN_DIR_OR_MODEL", help="training run directory or model .safetensors"
+        "model",
+        metavar="RUN_DIR_OR_MODEL",
+        help="training run directory or model .safetensors, or a learned closing rule's .json "
+        "(`python -m studies.learned_rules`; evaluated on the model of --config/--preset)",
     )
     options.add_runs_option(p, 100, "runs (confirmation set with --select)")
     options.add_seed_option(
@@ -335,13 +454,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--store", type=Path, default=None, help="SQLite result store to use")
     p.add_argument("--json", action="store_true", help="print the estimate(s) as JSON")
+    # a learned rule carries no capture model (a policy does): these give it one
+    options.add_model_options(p)
     options.add_runner_options(p, default_backend="batch")
 
 
 #: ``tethernet evaluate``.
 COMMAND = options.Command(
     "evaluate",
-    help="P[success] of a trained policy (every action mode) over the DoE or a scenario",
+    help="P[success] of a trained policy (every action mode) or a learned rule over the DoE "
+    "or a scenario",
     description=(
         "Estimate the capture success probability of a trained policy as a closing rule, "
         "on the capture model it was trained on and with the seed Table 5 noise. Runs "
@@ -349,7 +471,9 @@ COMMAND = options.Command(
         "close time on exactly the same runs and prints the paired test; the policy's "
         "other action modes (deterministic / stochastic / median) always run on them too, and "
         "--controls adds its state-blind controls, with Holm-adjusted p-values. Stored in "
-        "RUN_DIR/evaluation.sqlite (or --store), so a rerun resumes."
+        "RUN_DIR/evaluation.sqlite (or --store), so a rerun resumes. A learned closing "
+        "rule's .json (python -m studies.learned_rules) is evaluated the same way on the "
+        "model of --config/--preset/--no-noise (default: the full model, seed Table 5 noise)."
     ),
     add_arguments=add_arguments,
     run=run,

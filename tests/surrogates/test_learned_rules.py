@@ -328,6 +328,45 @@ def test_a_learned_rule_simulated_gets_the_tables_outcome_bit_for_bit(
     assert len(seen) >= 2, seen  # the rules did close at different grid times
 
 
+def test_tethernet_evaluate_flies_a_learned_rule_file_as_its_table_says(
+    tiny_config: CaptureConfig,
+    tiny_tables: Path,
+    tiny_toml: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from studies.cli import main
+    from tests.helpers import cli_error
+
+    path = tiny_tables / f"seed{SEED}.sqlite"
+    flights = TrainingFlights.from_stores([path], SEED, SIM_GRID, N, config=tiny_config)
+    rule = _varied_rules(flights)[1]  # the LSM rule
+    js = rule.save(tmp_path / "lsm")
+    idx = rule.close_indices(flights)
+    model = ["--preset", "small", "--config", str(tiny_toml)]
+    argv = ["evaluate", str(js), *model, "--doe", "--n", str(N), "--seed", str(SEED)]
+    assert main([*argv, "--compare-fixed", "0.5", "--workers", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    # the same DoE runs as the table's flights: the outcomes the table holds, paired
+    learned, fixed = out["learned"], out["fixed"]
+    assert learned["rule_id"] == rule.rule_id and learned["n"] == N
+    assert learned["k"] == int(sum(flights.table.success[i, idx[i]] for i in range(N)))
+    got = [r["cqi"] for r in learned["records"]]
+    assert got == [float(flights.table.cqi[i, idx[i]]) for i in range(N)]
+    assert fixed["k"] == int(flights.table.success[:, SIM_GRID.index(0.5)].sum())
+    assert set(out["paired_all"]) == {"learned_vs_fixed"}
+    # user errors are one line: a policy-only option, a tampered weight file
+    assert "--select selects a policy's checkpoints" in cli_error(capsys, [*argv, "--select"])
+    npz = js.with_suffix(".npz")
+    arrays = dict(np.load(npz, allow_pickle=False))
+    name = sorted(arrays)[-1]
+    np.savez(npz, **{**arrays, name: arrays[name] + 1e-3})
+    assert "SHA-256" in cli_error(capsys, argv)
+    # a policy carries its own model: the model options are refused for one
+    policy_argv = ["evaluate", str(tmp_path / "run"), "--preset", "small"]
+    assert "are for a learned rule's .json" in cli_error(capsys, policy_argv)
+
+
 # ------------------------------------------------------------------ learning curves
 def test_a_learning_curve_on_held_out_flights(
     train: TrainingFlights, held_out: TrainingFlights, tmp_path: Path
