@@ -43,10 +43,10 @@ def run(args: argparse.Namespace) -> int:
     """``tethernet evaluate``; returns the exit status."""
     from policy.rule import ACTION_MODES, load_rule
     from policy.select import DEFAULT_CONFIRM_SEED, select_checkpoint
-    from reliability.compare import compare, holm
+    from reliability.compare import compare
     from reliability.context import MonteCarlo
     from reliability.rule_flights import estimate_rules
-    from reliability.rules import RulePair, make_rule
+    from reliability.rules import RulePair
     from studies.compare.records import other_mode
 
     if is_learned_rule_file(args.model):
@@ -77,11 +77,7 @@ def run(args: argparse.Namespace) -> int:
                 f"--compare-fixed = {t} is outside the allowed range [0, {deadline:g}] s "
                 "(the close deadline of the policy's capture model)"
             )
-    store = _store(args)
-    if store is not None:
-        from reliability.store import check_store_path
-
-        check_store_path(store)
+    store = _checked_store(args)
     seed = args.seed
     confirmation: SuccessEstimate | None = None
     progress = not args.json and sys.stderr.isatty()
@@ -113,11 +109,7 @@ def run(args: argparse.Namespace) -> int:
         # mode comparisons ("stochastic_vs_deterministic"), the fixed time, the controls
         policy = _policy_rule(rule, "policy")
         other_rules = [_policy_rule(o, o.actions) for o in others]
-        fixed_rule = (
-            None
-            if args.compare_fixed is None
-            else make_rule("fixed", {"close_time_s": args.compare_fixed})
-        )
+        fixed_rule = _fixed_rule(args)
         # Every rule on the same runs, each run flown once for all of them (the policy itself
         # only when the selection's confirmation is not already its estimate).
         batch: list[Rule] = [*([policy] if confirmation is None else []), *other_rules]
@@ -142,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
     for other_rule, other_est in zip(other_rules, other_ests, strict=True):
         compared.append((RulePair(other_rule, as_mode), compare(other_est, est)))
     pairs = {pair.name: c for pair, c in compared}
-    adjusted = dict(zip(pairs, holm([c.mcnemar_pvalue for c in pairs.values()]), strict=True))
+    adjusted = _holm_adjusted(pairs)
     decisions = {
         m.actions: _decisions(m, e) for m, e in ((rule, est), *zip(others, other_ests, strict=True))
     }
@@ -158,10 +150,7 @@ def run(args: argparse.Namespace) -> int:
                 for o, e in zip(others, other_ests, strict=True)
             },
             "decisions": decisions,
-            "paired_all": {
-                k: {**c.to_dict(), "mcnemar_pvalue_holm": float(adjusted[k])}
-                for k, c in pairs.items()
-            },
+            "paired_all": _paired_json(pairs, adjusted),
         }
         if fixed is not None:
             out["fixed"] = fixed.to_dict()
@@ -190,6 +179,38 @@ def run(args: argparse.Namespace) -> int:
     if rule.capture_config.net.nodes_per_side < 17:
         print("  (trained and evaluated on the small 9x9 net: a reduced model, not the paper's)")
     return 0
+
+
+def _checked_store(args: argparse.Namespace) -> Path | None:
+    """:func:`_store`, its path checked (folder exists, not a link) before any run."""
+    store = _store(args)
+    if store is not None:
+        from reliability.store import check_store_path
+
+        check_store_path(store)
+    return store
+
+
+def _fixed_rule(args: argparse.Namespace) -> Rule | None:
+    """The --compare-fixed close time as a rule (None: not given)."""
+    from reliability.rules import make_rule
+
+    if args.compare_fixed is None:
+        return None
+    return make_rule("fixed", {"close_time_s": args.compare_fixed})
+
+
+def _holm_adjusted(pairs: dict[str, Comparison]) -> dict[str, float]:
+    """Each comparison's McNemar p, Holm-adjusted across all of ``pairs``."""
+    from reliability.compare import holm
+
+    p_values = holm([c.mcnemar_pvalue for c in pairs.values()])
+    return {k: float(p) for k, p in zip(pairs, p_values, strict=True)}
+
+
+def _paired_json(pairs: dict[str, Comparison], adjusted: dict[str, float]) -> dict[str, object]:
+    """``--json``'s ``paired_all``: each comparison with its Holm-adjusted p."""
+    return {k: {**c.to_dict(), "mcnemar_pvalue_holm": adjusted[k]} for k, c in pairs.items()}
 
 
 def _runs(
@@ -231,7 +252,7 @@ def _run_learned(args: argparse.Namespace) -> int:
     """``tethernet evaluate RULE.json``: P[success] of a learned closing rule on the capture
     model of --config/--preset (default: the full model with the seed Table 5 noise), with
     --compare-fixed and --controls on the same runs (Holm across the comparisons)."""
-    from reliability.compare import compare, holm
+    from reliability.compare import compare
     from reliability.context import MonteCarlo
     from reliability.rule_flights import estimate_rules
     from reliability.rules import make_rule, rule_kind
@@ -251,22 +272,14 @@ def _run_learned(args: argparse.Namespace) -> int:
         rule_kind("learned").check_model(rule.closing, config)
     except ValueError as err:  # a refused file or a model its grid does not fit: one line
         raise UserError(str(err)) from None
-    store = args.store
-    if store is not None:
-        from reliability.store import check_store_path
-
-        check_store_path(store)
+    store = _checked_store(args)
     scenarios, study = _runs(args, given, args.seed)
     progress = not args.json and sys.stderr.isatty()
     with options.make_runner(args) as runner:
         mc = MonteCarlo(
             config=config, uncertainty=uncertainty, runner=runner, store=store, study=study
         )
-        fixed_rule = (
-            None
-            if args.compare_fixed is None
-            else make_rule("fixed", {"close_time_s": args.compare_fixed})
-        )
+        fixed_rule = _fixed_rule(args)
         batch = [rule, *([fixed_rule] if fixed_rule is not None else [])]
         ests = estimate_rules(batch, scenarios, args.n, args.seed, mc=mc, progress=progress)
         est = ests[0]
@@ -280,15 +293,12 @@ def _run_learned(args: argparse.Namespace) -> int:
         pairs["learned_vs_fixed"] = compare(est, ests[1])
     for key, ctl in controls.items():
         pairs[f"learned_vs_{key}"] = compare(est, ctl)
-    adjusted = dict(zip(pairs, holm([c.mcnemar_pvalue for c in pairs.values()]), strict=True))
+    adjusted = _holm_adjusted(pairs)
     if args.json:
         out: dict[str, object] = {
             "learned": est.to_dict(),
             "rule_file": str(args.model),
-            "paired_all": {
-                k: {**c.to_dict(), "mcnemar_pvalue_holm": float(adjusted[k])}
-                for k, c in pairs.items()
-            },
+            "paired_all": _paired_json(pairs, adjusted),
         }
         if fixed_rule is not None:
             out["fixed"] = ests[1].to_dict()
