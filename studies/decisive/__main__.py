@@ -39,7 +39,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from studies.cli.options import add_model_options
+from studies.cli.options import StudyHelpFormatter, add_model_options
 from studies.decisive.primary import (
     GRID_S,
     HELD_OUT_SEED,
@@ -93,38 +93,39 @@ def _grid(args: argparse.Namespace) -> list[float]:
     return grid(args.grid_start_s, args.grid_stop_s, args.grid_step_s)
 
 
+def _step(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser], name: str, text: str
+) -> argparse.ArgumentParser:
+    """One step's subcommand: ``text`` both in the list of steps and atop its ``--help``."""
+    return sub.add_parser(name, help=text, description=text, formatter_class=StudyHelpFormatter)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m studies.decisive",
         description="The decisive comparison (docs/results/decisive/protocol.md): choose F*, "
         "freeze the rules, and report the held-out analyses (nothing is simulated).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=StudyHelpFormatter,
     )
     sub = p.add_subparsers(dest="command", required=True)
-    best = sub.add_parser(
-        "best-fixed",
-        help="F*: the training table's grid time with the most successes",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+    best = _step(sub, "best-fixed", "F*: the training table's grid time with the most successes")
     best.add_argument("table", type=_folder, help="the training table's folder of block stores")
     best.add_argument("--seed", type=int, default=TRAINING_SEED, help="the table's study seed")
     best.add_argument("--n", type=int, default=200, help="flights of the table to read")
     _add_table_options(best)
-    sel = sub.add_parser(
-        "select-ppo",
-        help="the PPO checkpoints and action modes chosen on the selection flights",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    sel = _step(
+        sub, "select-ppo", "the PPO checkpoints and action modes chosen on the selection flights"
     )
     sel.add_argument("table", type=_folder, help="the selection table's folder of block stores")
     sel.add_argument("--rules", type=Path, help="its rules file (default: TABLE/rules.toml)")
     sel.add_argument("--seed", type=int, default=SELECTION_SEED, help="the table's study seed")
     sel.add_argument("--n", type=int, default=200, help="selection flights to read")
     sel.add_argument("--out", type=Path, help="also write the choice as JSON here")
-    asm = sub.add_parser(
+    asm = _step(
+        sub,
         "assemble",
-        help="write the protocol's rules file from the choices on training and selection data, "
+        "write the protocol's rules file from the choices on training and selection data, "
         "and freeze it",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     asm.add_argument("out", type=Path, help="the rules file to write (frozen.json beside it)")
     asm.add_argument("--training", type=_folder, required=True, help="training table's folder")
@@ -133,18 +134,16 @@ def _parser() -> argparse.ArgumentParser:
     asm.add_argument(
         "--selection-rules", type=Path, help="its rules file (default: SELECTION/rules.toml)"
     )
-    fr = sub.add_parser(
-        "freeze",
-        help="build every rule of a rules file and write its manifest (ids, file hashes)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    fr = _step(
+        sub, "freeze", "build every rule of a rules file and write its manifest (ids, file hashes)"
     )
     fr.add_argument("rules", type=Path, help="the [[rules]] file (keys F_star, F_BO, PPO_seed, …)")
     fr.add_argument("--l-star", required=True, help="the key chosen as L* (SA, C, L_thr, L_bi)")
     fr.add_argument("--manifest", type=Path, help="where to write it (frozen.json beside rules)")
-    ctl = sub.add_parser(
+    ctl = _step(
+        sub,
         "controls",
-        help="PPO_seed's state-blind controls from its held-out close times, as a rules file",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        "PPO_seed's state-blind controls from its held-out close times, as a rules file",
     )
     ctl.add_argument("manifest", type=Path, help="the frozen rules' manifest (frozen.json)")
     ctl.add_argument("--held-out", type=_folder, required=True, help="the held-out table's folder")
@@ -152,11 +151,7 @@ def _parser() -> argparse.ArgumentParser:
     ctl.add_argument("--n", type=int, default=N_HELD_OUT, help="held-out flights")
     ctl.add_argument("--out", type=Path, help="the rules file (default: controls.toml beside it)")
     add_model_options(ctl)
-    rep = sub.add_parser(
-        "report",
-        help="the held-out analyses into summary.json, report.md and report.html",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+    rep = _step(sub, "report", "the held-out analyses into summary.json, report.md and report.html")
     rep.add_argument("manifest", type=Path, help="the frozen rules' manifest (frozen.json)")
     rep.add_argument("--held-out", type=_folder, required=True, help="the held-out table's folder")
     rep.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="the held-out study seed")

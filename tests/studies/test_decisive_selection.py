@@ -162,3 +162,19 @@ def test_a_written_choice_names_its_run_relative_to_the_working_folder(
     assert inside.to_json()["run"] == "ppo/seed_0"
     assert outside.to_json()["run"] == "/elsewhere/seed_0"
     assert inside.run == str(tmp_path / "ppo" / "seed_0")  # the point itself keeps its path
+
+
+@pytest.mark.parametrize(
+    "step", ["best-fixed", "select-ppo", "assemble", "freeze", "controls", "report"]
+)
+def test_each_step_help_says_what_it_does_and_no_placeholder_defaults(
+    step: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        decisive([step, "--help"])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    # the step's one-line summary heads its --help (not only the list of steps)
+    head = text.split("positional arguments:")[0]
+    assert len(head.split("\n\n", 1)[1].strip()) > 20
+    assert "(default: None)" not in text
