@@ -256,6 +256,7 @@ def _run_learned(args: argparse.Namespace) -> int:
     from reliability.context import MonteCarlo
     from reliability.rule_flights import estimate_rules
     from reliability.rules import make_rule, rule_kind
+    from studies.compare.records import POLICY
 
     for flag, given in (("--select", args.select), ("--from-step", args.from_step)):
         if given:
@@ -285,8 +286,10 @@ def _run_learned(args: argparse.Namespace) -> int:
         est = ests[0]
         controls: dict[str, SuccessEstimate] = {}
         if args.controls:
+            # the one rule evaluated: its controls keyed random_close / median_close, as a
+            # policy's (control_rules prefixes another rule's key, for a second policy)
             _, controls = _controls(
-                rule, est, scenarios, args.n, args.seed, mc=mc, progress=progress
+                rule.with_key(POLICY), est, scenarios, args.n, args.seed, mc=mc, progress=progress
             )
     pairs: dict[str, Comparison] = {}
     if fixed_rule is not None:

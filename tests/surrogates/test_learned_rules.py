@@ -355,6 +355,15 @@ def test_tethernet_evaluate_flies_a_learned_rule_file_as_its_table_says(
     assert got == [float(flights.table.cqi[i, idx[i]]) for i in range(N)]
     assert fixed["k"] == int(flights.table.success[:, SIM_GRID.index(0.5)].sum())
     assert set(out["paired_all"]) == {"learned_vs_fixed"}
+    # its state-blind controls, from its own close times on these runs
+    assert main([*argv, "--controls", "--workers", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["paired_all"]) == {"learned_vs_random_close", "learned_vs_median_close"}
+    times = sorted(r["close_time_s"] for r in out["learned"]["records"])
+    median_s = out["controls"]["median_close"]["records"][0]["close_time_s"]
+    assert median_s == pytest.approx(float(np.median(times)))
+    drawn = [r["close_time_s"] for r in out["controls"]["random_close"]["records"]]
+    assert set(drawn) <= set(times)
     # user errors are one line: a policy-only option, a tampered weight file
     assert "--select selects a policy's checkpoints" in cli_error(capsys, [*argv, "--select"])
     npz = js.with_suffix(".npz")
