@@ -255,7 +255,7 @@ def _run_learned(args: argparse.Namespace) -> int:
     from reliability.compare import compare
     from reliability.context import MonteCarlo
     from reliability.rule_flights import estimate_rules
-    from reliability.rules import make_rule, rule_kind
+    from reliability.rules import RulePair, make_rule, rule_kind
     from studies.compare.records import POLICY
 
     for flag, given in (("--select", args.select), ("--from-step", args.from_step)):
@@ -284,18 +284,21 @@ def _run_learned(args: argparse.Namespace) -> int:
         batch = [rule, *([fixed_rule] if fixed_rule is not None else [])]
         ests = estimate_rules(batch, scenarios, args.n, args.seed, mc=mc, progress=progress)
         est = ests[0]
+        control_rules: dict[str, Rule] = {}
         controls: dict[str, SuccessEstimate] = {}
         if args.controls:
             # the one rule evaluated: its controls keyed random_close / median_close, as a
             # policy's (control_rules prefixes another rule's key, for a second policy)
-            _, controls = _controls(
+            control_rules, controls = _controls(
                 rule.with_key(POLICY), est, scenarios, args.n, args.seed, mc=mc, progress=progress
             )
-    pairs: dict[str, Comparison] = {}
+    # named as the policy path names its pairs: learned_vs_fixed, learned_vs_random_close, ...
+    compared: list[tuple[RulePair, Comparison]] = []
     if fixed_rule is not None:
-        pairs["learned_vs_fixed"] = compare(est, ests[1])
+        compared.append((RulePair(rule, fixed_rule), compare(est, ests[1])))
     for key, ctl in controls.items():
-        pairs[f"learned_vs_{key}"] = compare(est, ctl)
+        compared.append((RulePair(rule, control_rules[key]), compare(est, ctl)))
+    pairs = {pair.name: c for pair, c in compared}
     adjusted = _holm_adjusted(pairs)
     if args.json:
         out: dict[str, object] = {
