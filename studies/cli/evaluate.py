@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from reliability.compare import Comparison
     from reliability.context import MonteCarlo
     from reliability.estimate import SuccessEstimate
-    from reliability.rules import Rule
+    from reliability.rules import Rule, RulePair
 
 __all__ = ["COMMAND"]
 
@@ -125,11 +125,8 @@ def run(args: argparse.Namespace) -> int:
             control_rules, controls = _controls(
                 policy, est, scenarios, args.n, seed, mc=mc, progress=progress
             )
-    compared: list[tuple[RulePair, Comparison]] = []
-    if fixed is not None and fixed_rule is not None:
-        compared.append((RulePair(policy, fixed_rule), compare(est, fixed)))
-    for key, ctl in controls.items():
-        compared.append((RulePair(policy, control_rules[key]), compare(est, ctl)))
+    fixed_pair = (fixed_rule, fixed) if fixed is not None and fixed_rule is not None else None
+    compared = _compared_with(policy, est, fixed_pair, control_rules, controls)
     as_mode = policy.with_key(args.actions)
     for other_rule, other_est in zip(other_rules, other_ests, strict=True):
         compared.append((RulePair(other_rule, as_mode), compare(other_est, est)))
@@ -200,6 +197,27 @@ def _fixed_rule(args: argparse.Namespace) -> Rule | None:
     return make_rule("fixed", {"close_time_s": args.compare_fixed})
 
 
+def _compared_with(
+    rule: Rule,
+    est: SuccessEstimate,
+    fixed: tuple[Rule, SuccessEstimate] | None,
+    control_rules: dict[str, Rule],
+    controls: dict[str, SuccessEstimate],
+) -> list[tuple[RulePair, Comparison]]:
+    """The evaluated rule paired with the fixed time (when one is given) and with each
+    state-blind control, on the same runs: pairs named ``<rule>_vs_<other>``, the rule first."""
+    from reliability.compare import compare
+    from reliability.rules import RulePair
+
+    compared: list[tuple[RulePair, Comparison]] = []
+    if fixed is not None:
+        fixed_rule, fixed_est = fixed
+        compared.append((RulePair(rule, fixed_rule), compare(est, fixed_est)))
+    for key, ctl in controls.items():
+        compared.append((RulePair(rule, control_rules[key]), compare(est, ctl)))
+    return compared
+
+
 def _holm_adjusted(pairs: dict[str, Comparison]) -> dict[str, float]:
     """Each comparison's McNemar p, Holm-adjusted across all of ``pairs``."""
     from reliability.compare import holm
@@ -252,10 +270,9 @@ def _run_learned(args: argparse.Namespace) -> int:
     """``tethernet evaluate RULE.json``: P[success] of a learned closing rule on the capture
     model of --config/--preset (default: the full model with the seed Table 5 noise), with
     --compare-fixed and --controls on the same runs (Holm across the comparisons)."""
-    from reliability.compare import compare
     from reliability.context import MonteCarlo
     from reliability.rule_flights import estimate_rules
-    from reliability.rules import RulePair, make_rule, rule_kind
+    from reliability.rules import make_rule, rule_kind
     from studies.compare.records import POLICY
 
     for flag, given in (("--select", args.select), ("--from-step", args.from_step)):
@@ -293,11 +310,8 @@ def _run_learned(args: argparse.Namespace) -> int:
                 rule.with_key(POLICY), est, scenarios, args.n, args.seed, mc=mc, progress=progress
             )
     # named as the policy path names its pairs: learned_vs_fixed, learned_vs_random_close, ...
-    compared: list[tuple[RulePair, Comparison]] = []
-    if fixed_rule is not None:
-        compared.append((RulePair(rule, fixed_rule), compare(est, ests[1])))
-    for key, ctl in controls.items():
-        compared.append((RulePair(rule, control_rules[key]), compare(est, ctl)))
+    fixed_pair = (fixed_rule, ests[1]) if fixed_rule is not None else None
+    compared = _compared_with(rule, est, fixed_pair, control_rules, controls)
     pairs = {pair.name: c for pair, c in compared}
     adjusted = _holm_adjusted(pairs)
     if args.json:
