@@ -9,6 +9,8 @@
 # end, Ctrl-C) goes on where it stopped. Nothing here prints an outcome; the report is the
 # separate last step (README.md). Commit each block's .xz as it completes (the runner rewrites it
 # then, and every 30 min while a block is being flown).
+# Edit it by writing a new file and renaming it over this one (a running bash reads the file
+# as it goes; an edit in place would change what it reads next).
 # Usage: nohup nice -n 5 bash docs/results/decisive/run_remaining.sh > /tmp/decisive.log 2>&1 &
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
@@ -20,6 +22,7 @@ f_star_s="$("$python" -c "import tomllib; r = tomllib.load(open('$here/primary_r
 "$python" -m studies.flight_blocks "$here/held-out" --seed 34000 --n 400 --block-size 25 \
     --workers 2 --rules "$here/rules.toml" --blind
 for contact in bouncy mujoco-default; do
+    mkdir -p "$here/contact-$contact"  # the runner flies into an existing folder only
     "$python" -m studies.flight_blocks "$here/contact-$contact" --seed 34000 --n 150 \
         --block-size 25 --workers 2 --config "$here/contact-$contact.toml" \
         --grid-start-s "$f_star_s" --grid-stop-s "$f_star_s" \
