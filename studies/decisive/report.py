@@ -52,6 +52,20 @@ def _utc(text: str) -> float:
     return dt.datetime.fromisoformat(text).timestamp()
 
 
+def _distinct_names(result: DecisiveResult) -> dict[str, str]:
+    """Each rule drawn once: protocol name -> its label, a rule that is another under a second
+    name (L* = L_bi) labelled with both and its second name left out."""
+    labels: dict[str, str] = {}
+    first_of: dict[str, str] = {}
+    for name, s in result.rules.items():
+        if s.rule_id in first_of:
+            labels[first_of[s.rule_id]] += f" (= {name})"
+        else:
+            first_of[s.rule_id] = name
+            labels[name] = name
+    return labels
+
+
 def _figures(result: DecisiveResult, fig_dir: Path) -> list[Block]:
     from studies.plots import save_figure, use_agg
 
@@ -59,10 +73,34 @@ def _figures(result: DecisiveResult, fig_dir: Path) -> list[Block]:
     import matplotlib.pyplot as plt
 
     fig_dir.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
-    for name, curve in result.curves.items():
-        (line,) = ax.plot(curve.thresholds, curve.p, label=name)
-        ax.fill_between(curve.thresholds, curve.low, curve.high, color=line.get_color(), alpha=0.12)
+    labels = _distinct_names(result)
+    # a rule is the primary family's under either of its names (L_bi is L*)
+    primary_ids = {
+        result.rules[n].rule_id
+        for t in result.primary
+        for n in t.name.split(" vs ")
+        if n in result.rules
+    }
+    primary = {n for n, s in result.rules.items() if s.rule_id in primary_ids}
+    # tab20's dark shades first: up to 20 rules each get their own colour.
+    tab20 = plt.get_cmap("tab20")  # an integer indexes its 20 colours
+    colours = [tab20(i) for i in (*range(0, 20, 2), *range(1, 20, 2))]
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    for i, (name, label) in enumerate(labels.items()):
+        curve = result.curves.get(name)
+        if curve is None:
+            continue
+        colour = colours[i % len(colours)]
+        ax.plot(
+            curve.thresholds,
+            curve.p,
+            label=label,
+            color=colour,
+            linewidth=2.0 if name in primary else 1.2,
+            linestyle="-" if name in primary else "--",
+        )
+        if name in primary:  # pointwise intervals of the primary family's rules only
+            ax.fill_between(curve.thresholds, curve.low, curve.high, color=colour, alpha=0.12)
     ax.axvline(2.0, color="0.4", linestyle=":", linewidth=1)
     ax.set_xlabel("success threshold c (success: target held and CQI < c)")
     ax.set_ylabel("P[success] on the held-out flights")
@@ -71,33 +109,46 @@ def _figures(result: DecisiveResult, fig_dir: Path) -> list[Block]:
     blocks = [
         Block(
             "figure",
-            "Each rule's P[success] against the success threshold c, with pointwise 95% "
-            "Clopper–Pearson intervals; the protocol's threshold is c = 2 (dotted).",
+            "Each rule's P[success] against the success threshold c; the primary family's "
+            "rules (solid) with pointwise 95% Clopper–Pearson intervals, the others dashed; "
+            "the protocol's threshold is c = 2 (dotted).",
             figure="threshold_curves.png",
         )
     ]
-    if result.bands:
-        fig, ax = plt.subplots(figsize=(7.5, 4.5))
-        for name, band in result.bands.items():
-            (line,) = ax.plot(band.thresholds, band.diff, label=f"{name} − F*")
-            ax.fill_between(
-                band.thresholds, band.low, band.high, color=line.get_color(), alpha=0.12
-            )
-        ax.axhline(0.0, color="0.3", linewidth=1)
-        ax.axvline(2.0, color="0.4", linestyle=":", linewidth=1)
-        ax.set_xlabel("success threshold c")
-        ax.set_ylabel("paired ΔP against F*")
-        ax.legend(fontsize=8, ncol=2)
+    banded = [(name, result.bands[name]) for name in labels if name in result.bands]
+    if banded:
+        n_cols = min(3, len(banded))
+        n_rows = -(-len(banded) // n_cols)
+        fig, axes = plt.subplots(
+            n_rows,
+            n_cols,
+            figsize=(3.2 * n_cols, 2.4 * n_rows + 0.4),
+            sharex=True,
+            sharey=True,
+            squeeze=False,
+        )
+        for ax, (name, band) in zip(axes.flat, banded, strict=False):
+            ax.fill_between(band.thresholds, band.low, band.high, color="C0", alpha=0.25)
+            ax.plot(band.thresholds, band.diff, color="C0", linewidth=1.5)
+            ax.axhline(0.0, color="0.3", linewidth=1)
+            ax.axvline(2.0, color="0.4", linestyle=":", linewidth=1)
+            ax.set_title(f"{labels[name]} − F*", fontsize=9)
+        for ax in axes.flat[len(banded) :]:
+            ax.set_visible(False)
+        for ax in axes[-1]:
+            ax.set_xlabel("success threshold c")
+        for ax in axes[:, 0]:
+            ax.set_ylabel("paired ΔP")
         save_figure(fig, fig_dir / "difference_bands.png")
-        level = next(iter(result.bands.values())).level
+        level = banded[0][1].level
         blocks.append(
             Block(
                 "figure",
-                f"Paired difference of P[success at c] against F*, with simultaneous "
-                f"{100 * level:g}% bands (bootstrap over flights, max-|t|): a rule is ahead at "
-                "every threshold only where its whole band lies above 0. Measured coverage of "
-                "such bands on synthetic paired data: 93.5% at 400 flights, 91.5% at 150, for "
-                "a nominal 95% (protocol, Additions 4).",
+                f"Paired difference of P[success at c] against F*, one panel a rule, with "
+                f"simultaneous {100 * level:g}% bands (bootstrap over flights, max-|t|): a rule "
+                "is ahead at every threshold only where its whole band lies above 0. Measured "
+                "coverage of such bands on synthetic paired data: 93.5% at 400 flights, 91.5% "
+                "at 150, for a nominal 95% (protocol, Additions 4).",
                 figure="difference_bands.png",
             )
         )
@@ -159,9 +210,11 @@ def plain_words(result: DecisiveResult) -> list[str]:
         for preset, tests in result.contact.items():
             same = next((u for u in tests if u.name == t.name), None)
             if same is not None:
+                u = same.comparison
                 text += (
-                    f" Under the {preset!r} contact model: {same.verdict} (ΔP "
-                    f"{same.comparison.diff_success:+.3f})."
+                    f" Under the {preset!r} contact model: ΔP {u.diff_success:+.3f} "
+                    f"({u.diff_success_ci[0]:+.3f} to {u.diff_success_ci[1]:+.3f}), "
+                    f"{'shown better' if same.shown_better else 'not shown'}."
                 )
         out.append(text)
     if result.hindsight is not None:

@@ -27,6 +27,7 @@ from studies.decisive.analysis import (
 )
 from studies.decisive.frozen import freeze, load_frozen
 from studies.decisive.primary import GRID_S
+from studies.decisive.report import _distinct_names
 
 REPO = Path(__file__).resolve().parents[2]
 POLICY = REPO / "docs/results/full/policy_seed/seed_0/checkpoints/step_000160000"
@@ -278,14 +279,21 @@ def test_the_command_line_freezes_reports_and_refuses_in_one_line(
     assert summary["held_out"]["n"] == 40
     assert [t["n"] for t in summary["contact"]["bouncy"]] == [20, 20, 20]
     assert summary["provenance"]["frozen_utc"]
-    for name in ("report.md", "report.html", "figures/threshold_curves.png"):
+    for name in ("report.md", "report.html", *(f"figures/{f}" for f in _FIGURES)):
         assert (out / name).is_file()
     report = (out / "report.md").read_text()
     for t in summary["primary"]:
         a, _, b = t["name"].partition(" vs ")
         verb = "captures" if t["shown_better"] else "is not shown to capture"
         assert f"{a} {verb} more often than {b}: " in report, t["name"]
-    assert "Under the 'bouncy' contact model:" in report
+    # each claim carries the contact model's own ΔP and interval, as stored
+    for u in summary["contact"]["bouncy"]:
+        lo, hi = u["diff_success_ci"]
+        said = "shown better" if u["shown_better"] else "not shown"
+        assert (
+            f"Under the 'bouncy' contact model: ΔP {u['diff_success']:+.3f} "
+            f"({lo:+.3f} to {hi:+.3f}), {said}." in report
+        ), u["name"]
     capsys.readouterr()
     # one more flight than stored: one line, exit 2
     assert decisive([*argv, "--n", "41"]) == 2
@@ -426,3 +434,21 @@ def test_the_rules_file_is_assembled_from_the_choices_and_frozen(
     (learned / "best_rule.json").write_text("{}")
     with pytest.raises(InputError, match="no L\\* chosen"):
         assemble_rules(out, **choices)
+
+
+#: The report's figures.
+_FIGURES = ("threshold_curves.png", "difference_bands.png")
+
+
+def test_a_rule_frozen_under_two_names_is_drawn_once_with_both() -> None:
+    """L* is one of the learned rules under a second name: the figures draw it once."""
+    from types import SimpleNamespace
+
+    rules = {
+        name: SimpleNamespace(rule_id=rule_id)
+        for name, rule_id in [("F*", "fixed:21.0"), ("L_bi", "learned:a"), ("L*", "learned:a")]
+    }
+    assert _distinct_names(SimpleNamespace(rules=rules)) == {  # type: ignore[arg-type]
+        "F*": "F*",
+        "L_bi": "L_bi (= L*)",
+    }
