@@ -330,7 +330,9 @@ class RuleSummary:
     :ivar successes: runs that succeed; ``n`` runs; ``p`` their share with its Clopper–Pearson
         interval ``ci``.
     :ivar mean_cqi: mean CQI over the runs with one, with its bootstrap interval ``cqi_ci``.
-    :ivar n_diverged: diverged runs (failures); ``n_never_closed`` runs it never closed.
+    :ivar n_diverged: diverged runs (failures); ``n_never_closed`` runs it never closed;
+        ``n_not_contained`` runs that closed without diverging and ended with the target
+        outside the net's hull (failures at every threshold c).
     :ivar median_close_time_s: median close instant (s; the smallest instant by which half the
         closing flights closed, as the median control uses; NaN: none closed).
     :ivar terms: mean of each CQI term over the runs with one (``position``, ``area``,
@@ -348,6 +350,7 @@ class RuleSummary:
     cqi_ci: tuple[float, float]
     n_diverged: int
     n_never_closed: int
+    n_not_contained: int
     median_close_time_s: float
     terms: dict[str, float]
     gap_share: float = math.nan
@@ -377,6 +380,7 @@ def _summary(name: str, est: SuccessEstimate) -> RuleSummary:
         (mean.low, mean.high),
         est.n_diverged,
         len(times) - len(closed),
+        sum(not r.get("diverged") and r.get("target_contained") is False for r in est.records),
         median_close_time(closed) if closed else math.nan,
         terms,
     )

@@ -264,6 +264,7 @@ def _blocks(
                 number(s.median_close_time_s, 1),
                 str(s.n_diverged),
                 str(s.n_never_closed),
+                str(s.n_not_contained),
                 number(s.gap_share, 2),
             )
         )
@@ -278,9 +279,17 @@ def _blocks(
                 "median close (s)",
                 "diverged",
                 "never closed",
+                "target not held",
                 "share of the F*–hindsight gap",
             ),
             rows=tuple(rows),
+        )
+    )
+    b.append(
+        Block(
+            "p",
+            "'target not held': flights the rule closed on that ended with the target outside "
+            "the net's hull: failures at every success threshold.",
         )
     )
     if result.hindsight is not None:

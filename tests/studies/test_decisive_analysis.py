@@ -106,6 +106,9 @@ def test_the_analyses_read_every_rule_from_the_stores_and_agree_with_their_defin
         (data.estimates["L*"].p_hat - f_star) / gap
     )
     assert result.rules["F*"].gap_share == pytest.approx(0.0)
+    # the synthetic flights hold the target exactly when they succeed
+    for name, est in data.estimates.items():
+        assert result.rules[name].n_not_contained == est.n - est.k > 0, name
     # the reported median close is an observed instant, the one the median control closes at
     # (half the flights close at 21.0 s, half at 21.1 s: not their midpoint)
     assert result.rules["PPO_seed"].median_close_time_s == 21.0
