@@ -16,7 +16,7 @@ from reliability.compare import Comparison
 from studies.decisive.analysis import DecisiveResult
 from studies.decisive.primary import FAMILY_ALPHA, PrimaryTest
 from studies.outputs import dumps, write_text
-from studies.report.format import ci_text, number, signed
+from studies.report.format import interval_cell, number, proportion_cell
 from studies.report.page import Block, html_page, markdown_page
 
 __all__ = ["TITLE", "plain_words", "protocol_commit_utc", "write_report"]
@@ -160,7 +160,7 @@ def _test_row(name: str, c: Comparison) -> tuple[str, ...]:
     return (
         name,
         f"{c.n_a_only} / {c.n_b_only}",
-        f"{signed(c.diff_success)} {ci_text(c.diff_success_ci, signed=True)}",
+        interval_cell(c.diff_success, c.diff_success_ci, sign=True),
         f"{c.mcnemar_pvalue:.4g}",
     )
 
@@ -259,8 +259,8 @@ def _blocks(
             (
                 f"{s.name} (= {', '.join(same)})" if s.name == "L*" and same else s.name,
                 s.rule_id,
-                f"{number(s.p)} {ci_text(s.ci)} ({s.successes}/{s.n})",
-                f"{number(s.mean_cqi)} {ci_text(s.cqi_ci)}",
+                proportion_cell(s.p, s.ci, s.successes, s.n),
+                interval_cell(s.mean_cqi, s.cqi_ci),
                 number(s.median_close_time_s, 1),
                 str(s.n_diverged),
                 str(s.n_never_closed),
@@ -297,8 +297,8 @@ def _blocks(
         b.append(
             Block(
                 "p",
-                f"Hindsight bound: {h.successes} of {h.n} flights ({number(h.p)} "
-                f"{ci_text(h.ci)}) are "
+                f"Hindsight bound: {h.successes} of {h.n} flights "
+                f"({interval_cell(h.p, h.ci)}) are "
                 "captured by some time of the dense grid; no rule that closes on that grid can "
                 "capture more of them. The last column is each rule's lead over F* as a share of "
                 "the gap between F* and this bound.",

@@ -17,8 +17,10 @@ __all__ = [
     "ci_text",
     "close_cell",
     "cqi_cell",
+    "interval_cell",
     "number",
     "p_cell",
+    "proportion_cell",
     "signed",
 ]
 
@@ -70,15 +72,26 @@ def ci_text(ci: Sequence[Number] | None, digits: int = 3, signed: bool = False) 
     return f"[{fmt.format(float(lo))}, {fmt.format(float(hi))}]"
 
 
+def interval_cell(x: object, ci: Sequence[Number] | None, *, sign: bool = False) -> str:
+    """``x`` with its interval, ``1.783 [1.751, 1.815]`` (``sign``: a difference,
+    ``+0.035 [-0.014, +0.084]``)."""
+    return f"{signed(x) if sign else number(x)} {ci_text(ci, signed=sign)}"
+
+
+def proportion_cell(p_hat: object, ci: Sequence[Number] | None, k: int, n: int) -> str:
+    """``0.900 [0.555, 0.997] (9/10)``: p-hat, its interval, k/n."""
+    return f"{interval_cell(p_hat, ci)} ({k}/{n})"
+
+
 def p_cell(est: Proportion) -> str:
     """``0.900 [0.555, 0.997] (9/10)``: p-hat, 95% Clopper–Pearson interval, k/n."""
-    return f"{number(est.p_hat)} {ci_text(est.ci_exact)} ({est.k}/{est.n})"
+    return proportion_cell(est.p_hat, est.ci_exact, est.k, est.n)
 
 
 def cqi_cell(est: SuccessEstimate) -> str:
     """Mean CQI with its 95% bootstrap interval."""
     m = est.cqi["mean"]
-    return f"{number(m.value)} {ci_text([m.low, m.high])}"
+    return interval_cell(m.value, [m.low, m.high])
 
 
 def close_cell(stats: CloseTimeStats) -> str:

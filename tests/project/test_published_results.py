@@ -140,7 +140,7 @@ def test_readme_results_open_with_the_committed_decisive_report() -> None:
 
 def assert_section_is_the_report(section: str, summary: dict[str, Any]) -> None:
     """Every rule's and primary test's numbers of the decisive ``summary`` in ``section``."""
-    from studies.report.format import ci_text, number, signed
+    from studies.report.format import interval_cell, proportion_cell
 
     assert "no result yet" not in section
     rows = table_rows(section, escaped=True)
@@ -148,13 +148,13 @@ def assert_section_is_the_report(section: str, summary: dict[str, Any]) -> None:
         row = rule_row(rows, name)
         assert row is not None, f"README's decisive comparison has no row for rule {name!r}"
         cells = " | ".join(row)
-        p = f"{number(est['p'])} {ci_text(est['ci'])} ({est['successes']}/{est['n']})"
-        cqi = f"{number(est['mean_cqi'])} {ci_text(est['cqi_ci'])}"
+        p = proportion_cell(est["p"], est["ci"], est["successes"], est["n"])
+        cqi = interval_cell(est["mean_cqi"], est["cqi_ci"])
         assert p in cells and cqi in cells, f"{name}: README {cells!r} lacks {p} or {cqi}"
     for test in summary["primary"]:
         assert test["name"] in rows, f"README has no row for the primary test {test['name']!r}"
         cells = " | ".join(rows[test["name"]])
-        diff = f"{signed(test['diff_success'])} {ci_text(test['diff_success_ci'], signed=True)}"
+        diff = interval_cell(test["diff_success"], test["diff_success_ci"], sign=True)
         holm = f"{test['holm_pvalue']:.4g}"
         assert diff in cells and holm in cells, f"{test['name']}: README {cells!r}"
 
