@@ -78,6 +78,8 @@ def _write_store(
 
 
 IDS = {"F*": "fixed:21.0", "F_BO": "fixed:24.15", "L*": "L", "PPO_seed": "P"}
+#: The report's figures.
+_FIGURES = ("threshold_curves.png", "difference_bands.png")
 
 
 def test_the_analyses_read_every_rule_from_the_stores_and_agree_with_their_definitions(
@@ -437,10 +439,6 @@ def test_the_rules_file_is_assembled_from_the_choices_and_frozen(
     (learned / "best_rule.json").write_text("{}")
     with pytest.raises(InputError, match="no L\\* chosen"):
         assemble_rules(out, **choices)
-
-
-#: The report's figures.
-_FIGURES = ("threshold_curves.png", "difference_bands.png")
 
 
 def test_a_rule_frozen_under_two_names_is_drawn_once_with_both() -> None:
